@@ -1,0 +1,1 @@
+"""The polstd command line (installed as the package ``polstd_cli``)."""

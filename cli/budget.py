@@ -1,0 +1,207 @@
+"""``polstd budget``: the Monte Carlo LPF error budget of a calibrator set."""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from polstd.errors import InputError
+from polstd.plots import budget_bar_chart, term_label
+from polstd.services.budget import (
+    DEFAULT_SEED,
+    BudgetRequest,
+    execute_budget,
+    list_saved_runs,
+    parse_roll_offsets,
+    prepare_budget,
+    runs_in,
+    save_budget_report,
+    saved_run_report,
+)
+from polstd_cli.support import DefaultCommandGroup, catalog_session, stderr_console, stdout_console
+
+app = typer.Typer(cls=DefaultCommandGroup, no_args_is_help=True,
+                  help="Monte Carlo LPF error budget of a calibrator set: 'polstd budget SET --band 1'.")
+
+
+def _fmt(x: float | None, digits: int = 2) -> str:
+    return "—" if x is None else f"{x:.{digits}f}"
+
+
+def render_report(report: dict[str, Any]) -> None:
+    """The paper-style budget table with the inputs used, on stdout."""
+    console = stdout_console()
+    config = report["config"]
+    table = Table(title=f"LPF error budget — set {report['set']}, CGI Band {report['band']}",
+                  caption="LPF in percentage points (pp); each term run alone, all other errors off")
+    table.add_column("Error term")
+    table.add_column("CBE", justify="right")
+    table.add_column("LPF rms [pp]", justify="right")
+    table.add_column("bias [pp]", justify="right")
+    for term in report["terms"]:
+        table.add_row(term_label(term), term.get("input", ""),
+                      f"{_fmt(term['rmse_pp'])} ± {_fmt(term.get('rmse_se_pp'), 3)}", _fmt(term["bias_pp"]))
+    total = report["total"]
+    table.add_section()
+    table.add_row("Total LPF rms (joint run)", "", f"{_fmt(total['rmse_pp'])} ± {_fmt(total['rmse_se_pp'], 3)}", "")
+    table.add_row("Total LPF offset (bias)", "", f"{total['bias_pp']:+.2f} ± {_fmt(total['bias_se_pp'], 3)}", "")
+    table.add_row("Scatter", "", f"{_fmt(total['scatter_pp'])} ± {_fmt(total['scatter_se_pp'], 3)}", "")
+    table.add_row("Median [16 %, 84 %]", "",
+                  f"{total['median_pp']:+.2f} [{total['p16_pp']:+.2f}, {total['p84_pp']:+.2f}]", "")
+    table.add_row("Fraction with |Δp| > 5 pp", "", f"{100 * total['fraction_beyond_5pp']:.2f} %", "")
+    if report.get("quadrature_sum_pp") is not None:
+        table.add_row("Quadrature sum of the terms", "", _fmt(report["quadrature_sum_pp"]), "")
+    console.print(table)
+    cal_lines = ", ".join(
+        f"{c['role']} {c['star']} {c['p_pct']:.3f}±{c['p_err_pct']:.3f} % at {c['pa_deg']:.1f}±{c['pa_err_deg']:.1f}°"
+        f" [{c['origin']}]" for c in config["calibrators"])
+    diagnostics = report["diagnostics"]
+    snr = ", ".join(f"{c['star']}: {_fmt(s_cat, 1)} (catalog p/σp), {_fmt(s_phot, 1)} (photometric)"
+                    for c, s_cat, s_phot in zip(config["calibrators"], diagnostics["polarized_snr_catalog"],
+                                                diagnostics["polarized_snr_photometric"], strict=True))
+    rolls = ", ".join(f"{r:.2f}°" for r in config["rolls_deg"])
+    lines = [
+        f"calibrators: {cal_lines}",
+        f"target: p = {config['target_p_pct']:g} %, PA = {config['target_pa_deg']:g}° (the paper does not state "
+        f"its target)",
+        f"rolls: nominal φ0 = {config['nominal_roll_deg']:.2f}°, observed at {rolls} — {config['roll_criterion']}",
+        f"detector: flat {config['flat_pct']:g} %, CTI {config['cti_pct']:g} %; target detector response "
+        f"{'redrawn at each roll' if config['target_detector_per_roll'] else 'the same at both rolls'}",
+        f"photometric noise per channel: target {config['noise_target_pct']:.4g} % "
+        f"({config['noise_origin']['target']}), calibrators {config['noise_cal_pct'][0]:.4g} % "
+        f"({config['noise_origin']['calibrators']})",
+        f"dither: {'on' if config['dither'] else 'off'}; f_enc = {config['f_enc']:.3f} ({config['f_enc_source']}); "
+        f"λ/D = {config['lambda_over_d_arcsec']:.4f}″",
+        f"Mueller matrix: {config['mueller_description']}; weak star reconstructed "
+        f"{'with its measured p' if config['weak_as_measured'] else 'as unpolarized'}",
+        f"cond(X) = {', '.join(_fmt(c, 1) for c in diagnostics['condition_number_x'])} per roll; "
+        f"cond(M·X) = {', '.join(_fmt(c, 1) for c in diagnostics['condition_number_mx'])}",
+        f"polarized S/N: {snr}",
+        f"N = {report['realizations']:,} realizations per run, seed {report['seed']}, polstd {report['code_version']}",
+    ]
+    for line in lines:
+        console.print(line)
+    for warning in report.get("warnings", []):
+        stderr_console().print(f"[yellow]warning:[/yellow] {warning}")
+
+
+def write_csv(report: dict[str, Any], path: str) -> None:
+    """The budget lines and the total as CSV."""
+    fields = ["term", "star", "input", "bias_pp", "bias_se_pp", "scatter_pp", "scatter_se_pp", "rmse_pp",
+              "rmse_se_pp", "median_pp", "p16_pp", "p84_pp", "fraction_beyond_5pp"]
+    try:
+        with open(path, "w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=fields, extrasaction="ignore")
+            writer.writeheader()
+            for term in report["terms"]:
+                writer.writerow(term)
+            writer.writerow({"term": "total", **report["total"]})
+    except OSError as exc:
+        raise InputError(f"cannot write: {exc.strerror or exc}", file=path) from None
+
+
+@app.command("run")
+def run_command(
+    ctx: typer.Context,
+    set_name: Annotated[str, typer.Argument(metavar="SET", help="calibrator set (see 'polstd sets')")],
+    band: Annotated[int, typer.Option("--band", help="CGI band: 1 or 4 (2, 3 with --mueller FILE)")],
+    realizations: Annotated[int, typer.Option("-n", "--realizations", help="Monte Carlo realizations per run")]
+    = 100_000,
+    seed: Annotated[int, typer.Option(help="random seed")] = DEFAULT_SEED,
+    target_p: Annotated[float, typer.Option(help="target LPF, %")] = 20.0,
+    target_pa: Annotated[float, typer.Option(help="target PA, deg east of north")] = 30.0,
+    flat: Annotated[float, typer.Option(help="flat-field error per channel, %")] = 0.5,
+    cti: Annotated[float, typer.Option(help="CTI error per channel, %")] = 1.0,
+    noise_target: Annotated[float | None, typer.Option(help="target photometric noise per channel, % [1.0]")]
+    = None,
+    noise_cal: Annotated[float | None, typer.Option(
+        help="calibrator photometric noise per channel, % [0.33; zellem22: 0.10]")] = None,
+    snr_cal: Annotated[float | None, typer.Option(help="calibrator SNR of a channel's total flux")] = None,
+    snr_target: Annotated[float | None, typer.Option(help="target SNR of a channel's total flux")] = None,
+    dither: Annotated[bool | None, typer.Option("--dither/--no-dither",
+                                                help="3x3 dithered observations [set default]")] = None,
+    f_enc: Annotated[float | None, typer.Option(help="enclosed-flux fraction instead of the Airy model")] = None,
+    nominal_roll: Annotated[float | None, typer.Option(help="nominal roll φ0, deg [chosen]")] = None,
+    roll_offsets: Annotated[str, typer.Option(help="roll offsets about φ0, deg")] = "-15,15",
+    mueller: Annotated[str, typer.Option(help="model | identity | FILE.json")] = "model",
+    weak_as_measured: Annotated[bool, typer.Option(help="reconstruct the weak star with its measured p")]
+    = False,
+    target_detector_per_roll: Annotated[bool, typer.Option(
+        "--target-detector-per-roll/--target-detector-fixed",
+        help="redraw the target's detector response at each roll")] = True,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object and nothing else")] = False,
+    csv_path: Annotated[str | None, typer.Option("--csv", help="also write the lines as CSV")] = None,
+    plot: Annotated[str | None, typer.Option(help="also write a bar chart (PNG)")] = None,
+    save: Annotated[bool, typer.Option(help="store the run in the database")] = False,
+) -> None:
+    """Run the LPF error budget of calibrator set SET in one band."""
+    request = BudgetRequest(
+        set_name=set_name, band=band, realizations=realizations, seed=seed, target_p_pct=target_p,
+        target_pa_deg=target_pa, flat_pct=flat, cti_pct=cti, noise_target_pct=noise_target,
+        noise_cal_pct=noise_cal, snr_cal=snr_cal, snr_target=snr_target, dither=dither, f_enc=f_enc,
+        nominal_roll_deg=nominal_roll, roll_offsets_deg=parse_roll_offsets(roll_offsets), mueller=mueller,
+        weak_as_measured=weak_as_measured, target_detector_per_roll=target_detector_per_roll)
+    with catalog_session(ctx) as session:
+        prepared = prepare_budget(session, request)
+    show_progress = sys.stderr.isatty() and not as_json
+    if show_progress:
+        with Progress(TextColumn("Monte Carlo"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                      console=stderr_console(), transient=True) as progress:
+            task = progress.add_task("budget", total=runs_in(prepared))
+            report = execute_budget(prepared, progress=lambda k: progress.advance(task, k))
+    else:
+        report = execute_budget(prepared)
+    if save:
+        with catalog_session(ctx) as session:
+            report["id"] = save_budget_report(session, report)
+    if csv_path:
+        write_csv(report, csv_path)
+    if plot:
+        budget_bar_chart(report, plot)
+    if as_json:
+        typer.echo(json.dumps(report))
+        return
+    render_report(report)
+    if save:
+        stdout_console().print(f"saved as budget run {report['id']}")
+    for label, path in (("CSV", csv_path), ("plot", plot)):
+        if path:
+            stdout_console().print(f"{label} written to {Path(path)}")
+
+
+@app.command("list")
+def list_command(ctx: typer.Context,
+                 as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
+    """List the saved budget runs."""
+    with catalog_session(ctx) as session:
+        runs = list_saved_runs(session)
+    if as_json:
+        typer.echo(json.dumps([r.__dict__ for r in runs]))
+        return
+    table = Table(title="Saved budget runs")
+    for column in ("id", "saved (UTC)", "set", "band", "N", "seed", "total rms [pp]", "offset [pp]"):
+        table.add_column(column)
+    for r in runs:
+        table.add_row(str(r.id), r.created_at, r.set_name, r.band, f"{r.realizations:,}", str(r.seed),
+                      _fmt(r.total_rmse_pp), _fmt(r.total_bias_pp))
+    stdout_console().print(table)
+
+
+@app.command("show")
+def show_command(ctx: typer.Context, run_id: Annotated[int, typer.Argument(metavar="ID")],
+                 as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
+    """Show a saved budget run."""
+    with catalog_session(ctx) as session:
+        report = saved_run_report(session, run_id)
+    if as_json:
+        typer.echo(json.dumps(report))
+        return
+    stdout_console().print(f"budget run {report['id']} saved {report['created_at']}")
+    render_report(report)

@@ -1,0 +1,66 @@
+"""``polstd db``: migrations and backups."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from polstd.db import backup_sqlite, current_revision, downgrade, head_revision, make_engine, upgrade
+from polstd_cli.support import PolstdGroup, state
+
+app = typer.Typer(cls=PolstdGroup, no_args_is_help=True, help="Create, migrate and back up the catalog database.")
+
+
+@app.command("upgrade")
+def upgrade_command(ctx: typer.Context,
+                    revision: Annotated[str, typer.Argument(help="target revision")] = "head") -> None:
+    """Migrate the database up to REVISION (default: head, which includes the built-in data)."""
+    engine = make_engine(state(ctx).db_url)
+    try:
+        before = current_revision(engine)
+        upgrade(engine, revision)
+        typer.echo(f"database {engine.url.render_as_string(hide_password=True)}: "
+                   f"{before or 'empty'} -> {current_revision(engine)}")
+    finally:
+        engine.dispose()
+
+
+@app.command("downgrade")
+def downgrade_command(ctx: typer.Context,
+                      revision: Annotated[str, typer.Argument(help="target revision, or 'base'")]) -> None:
+    """Migrate the database down to REVISION ('base' removes every polstd table)."""
+    engine = make_engine(state(ctx).db_url)
+    try:
+        before = current_revision(engine)
+        downgrade(engine, revision)
+        typer.echo(f"database {engine.url.render_as_string(hide_password=True)}: "
+                   f"{before or 'empty'} -> {current_revision(engine) or 'base'}")
+    finally:
+        engine.dispose()
+
+
+@app.command("current")
+def current_command(ctx: typer.Context) -> None:
+    """Show the database URL, its revision and the newest revision of this polstd."""
+    engine = make_engine(state(ctx).db_url)
+    try:
+        current = current_revision(engine)
+        head = head_revision(engine)
+        note = "up to date" if current == head else ("empty" if current is None else "upgrade available")
+        typer.echo(f"{engine.url.render_as_string(hide_password=True)}\nrevision {current or '(none)'} "
+                   f"(head {head}, {note})")
+    finally:
+        engine.dispose()
+
+
+@app.command("backup")
+def backup_command(ctx: typer.Context,
+                   path: Annotated[str, typer.Argument(help="file to write (must not exist)")]) -> None:
+    """Copy a SQLite database to PATH with SQLite's online backup (safe while in use)."""
+    engine = make_engine(state(ctx).db_url)
+    try:
+        written = backup_sqlite(engine, path)
+        typer.echo(f"backed up to {written}")
+    finally:
+        engine.dispose()

@@ -1,0 +1,41 @@
+"""The ``polstd`` command."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from polstd_cli import budget, db, sets
+from polstd_cli.support import PolstdGroup, State
+
+app = typer.Typer(
+    cls=PolstdGroup,
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    help="polstd: polarimetric standard stars and the Mueller-matrix calibration budget of the Roman CGI.",
+)
+
+
+@app.callback()
+def root(ctx: typer.Context,
+         db_url: Annotated[str | None, typer.Option(
+             "--db", envvar="POLSTD_DB", show_envvar=True,
+             help="SQLAlchemy database URL [default: a SQLite file in the user data directory]")] = None) -> None:
+    """Options shared by every command."""
+    ctx.obj = State(db_url=db_url)
+
+
+app.add_typer(db.app, name="db")
+app.add_typer(budget.app, name="budget")
+app.command("sets")(sets.sets_command)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app(prog_name="polstd")
+
+
+if __name__ == "__main__":
+    main()

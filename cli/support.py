@@ -1,0 +1,102 @@
+"""Command-line plumbing: one-line user errors, the shared state, consoles, sessions."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import typer
+from rich.console import Console
+from typer.core import TyperGroup
+
+from polstd.db import session_scope
+from polstd.errors import PolstdError
+from polstd.services.database import open_catalog
+
+USER_ERROR_EXIT = 1
+
+
+def _is_usage_error(exc: BaseException) -> bool:
+    # Typer's bundled Click exceptions, recognized by their interface.
+    return hasattr(exc, "format_message") and hasattr(exc, "exit_code")
+
+
+class PolstdGroup(TyperGroup):
+    """A Typer group whose errors are one line on stderr with a non-zero exit, never a traceback.
+
+    :class:`~polstd.errors.PolstdError` (user errors raised by polstd) exit
+    with status 1; command-line usage errors with Click's status 2.
+    """
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        try:
+            code = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
+                                standalone_mode=False, **extra)
+            code = code if isinstance(code, int) else 0
+        except PolstdError as exc:
+            typer.echo(f"error: {exc}", err=True)
+            code = USER_ERROR_EXIT
+        except Exception as exc:
+            if not _is_usage_error(exc):
+                raise
+            if type(exc).__name__ == "NoArgsIsHelpError":
+                exc.show()
+            else:
+                typer.echo(f"error: {exc.format_message()}", err=True)
+            code = exc.exit_code
+        if standalone_mode:
+            sys.exit(code)
+        return code
+
+
+class DefaultCommandGroup(PolstdGroup):
+    """A group that runs its ``run`` command when the first word is not a sub-command.
+
+    ``polstd budget fpm --band 1`` is ``polstd budget run fpm --band 1``,
+    while ``polstd budget list`` and ``polstd budget show 3`` stay commands.
+    """
+
+    default_command = "run"
+
+    def resolve_command(self, ctx, args):
+        if args and args[0] not in self.commands and not args[0].startswith("-"):
+            args = [self.default_command, *args]
+        return super().resolve_command(ctx, args)
+
+
+@dataclass
+class State:
+    """Options of the root command, shared with every sub-command through ``ctx.obj``."""
+
+    db_url: str | None = None
+
+
+def state(ctx: typer.Context) -> State:
+    """The root command's state (a default one when a sub-app runs on its own in tests)."""
+    root = ctx.find_root()
+    if not isinstance(root.obj, State):
+        root.obj = State()
+    return root.obj
+
+
+@contextmanager
+def catalog_session(ctx: typer.Context) -> Iterator:
+    """A session on the ready catalog database, in one transaction."""
+    engine, _ = open_catalog(state(ctx).db_url)
+    try:
+        with session_scope(engine) as session:
+            yield session
+    finally:
+        engine.dispose()
+
+
+def stdout_console() -> Console:
+    """Console for results (stdout); 120 columns when stdout is not a terminal (files, pipes)."""
+    return Console(highlight=False, width=None if sys.stdout.isatty() else 120)
+
+
+def stderr_console() -> Console:
+    """Console for progress and warnings (stderr)."""
+    return Console(stderr=True, highlight=False)

@@ -1,0 +1,1 @@
+"""polstd's Alembic migrations (installed as the package ``polstd_migrations``)."""

@@ -1,0 +1,31 @@
+"""Alembic environment for polstd.
+
+polstd runs Alembic programmatically (``polstd db ...``): the engine arrives
+in ``config.attributes["engine"]``.  ``render_as_batch`` lets the same
+revisions alter tables on SQLite.
+"""
+
+from alembic import context
+from sqlalchemy import create_engine
+
+from polstd.db.models import Base
+
+config = context.config
+target_metadata = Base.metadata
+
+
+def run_migrations_online() -> None:
+    engine = config.attributes.get("engine")
+    if engine is None:
+        url = context.get_x_argument(as_dictionary=True).get("url") or config.get_main_option("sqlalchemy.url")
+        engine = create_engine(url)
+    with engine.begin() as connection:
+        context.configure(connection=connection, target_metadata=target_metadata, render_as_batch=True,
+                          compare_type=True)
+        with context.begin_transaction():
+            context.run_migrations()
+
+
+if context.is_offline_mode():
+    raise SystemExit("polstd migrations run online only")
+run_migrations_online()

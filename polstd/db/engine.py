@@ -1,0 +1,97 @@
+"""Engines and sessions.
+
+No engine exists at import time: :func:`make_engine` builds one for a URL
+when a command needs it.  Every SQLite connection gets foreign keys on, WAL
+journaling (for file databases) and a busy timeout.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import platformdirs
+from sqlalchemy import Engine, create_engine, event
+from sqlalchemy.engine import make_url
+from sqlalchemy.exc import ArgumentError
+from sqlalchemy.orm import Session, sessionmaker
+
+from polstd.errors import InputError
+
+ENV_VAR = "POLSTD_DB"
+SQLITE_BUSY_TIMEOUT_MS = 30_000
+
+
+def default_database_url() -> str:
+    """``sqlite:///`` file in the user data directory (platformdirs)."""
+    directory = Path(platformdirs.user_data_dir("polstd", appauthor=False))
+    return f"sqlite:///{directory / 'polstd.sqlite'}"
+
+
+def resolve_database_url(url: str | None = None) -> str:
+    """The URL to use: the explicit one, else ``$POLSTD_DB``, else the default SQLite file."""
+    return url or os.environ.get(ENV_VAR) or default_database_url()
+
+
+def _configure_sqlite(dbapi_connection, _record) -> None:
+    cursor = dbapi_connection.cursor()
+    cursor.execute("PRAGMA foreign_keys=ON")
+    cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
+    mode = cursor.execute("PRAGMA journal_mode").fetchone()[0]
+    if mode != "memory":
+        cursor.execute("PRAGMA journal_mode=WAL")
+    cursor.close()
+
+
+def make_engine(url: str | None = None) -> Engine:
+    """An engine for ``url`` (see :func:`resolve_database_url`), creating a SQLite file's folder."""
+    resolved = resolve_database_url(url)
+    try:
+        parsed = make_url(resolved)
+    except ArgumentError:
+        raise InputError(f"not a database URL: {resolved!r} (e.g. sqlite:///path.db or "
+                         f"postgresql+psycopg://user@host/db)", field="--db") from None
+    if parsed.get_backend_name() == "sqlite":
+        if parsed.database and parsed.database != ":memory:":
+            Path(parsed.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
+        engine = create_engine(parsed)
+        event.listen(engine, "connect", _configure_sqlite)
+        return engine
+    try:
+        return create_engine(parsed, pool_pre_ping=True)
+    except ModuleNotFoundError as exc:
+        raise InputError(f"the database driver for {parsed.drivername!r} is not installed ({exc.name}); "
+                         f"for PostgreSQL: pip install 'polstd[postgres]'", field="--db") from None
+
+
+@contextmanager
+def session_scope(engine: Engine) -> Iterator[Session]:
+    """A session in one transaction: committed on success, rolled back on any error."""
+    factory = sessionmaker(engine, expire_on_commit=False)
+    with factory.begin() as session:
+        yield session
+
+
+def backup_sqlite(engine: Engine, destination: str | Path) -> Path:
+    """Copy a SQLite database with SQLite's online backup API (safe while in use)."""
+    import sqlite3
+
+    if engine.dialect.name != "sqlite":
+        raise InputError(f"db backup uses SQLite's online backup; for {engine.dialect.name} use the "
+                         f"server's tools (e.g. pg_dump)")
+    destination = Path(destination)
+    if destination.exists():
+        raise InputError("already exists; refusing to overwrite", file=str(destination))
+    destination.parent.mkdir(parents=True, exist_ok=True)
+    raw = engine.raw_connection()
+    try:
+        target = sqlite3.connect(destination)
+        try:
+            raw.driver_connection.backup(target)
+        finally:
+            target.close()
+    finally:
+        raw.close()
+    return destination

@@ -1,0 +1,49 @@
+"""Exceptions that carry a message meant for the user.
+
+Anything derived from :class:`PolstdError` is a *user* error (bad input, an
+unknown name, an impossible configuration): the command line prints its
+message on one line and exits non-zero, without a traceback.  Every other
+exception is a bug and is allowed to show its traceback.
+"""
+
+
+class PolstdError(Exception):
+    """Base class of the errors whose message is shown to the user as is."""
+
+
+class InputError(PolstdError):
+    """An input value, option or file is invalid.
+
+    Parameters
+    ----------
+    message
+        What is wrong.
+    file, line, field
+        Where it is wrong, when known; they are prefixed to the message as
+        ``FILE:LINE: field: message``.
+    """
+
+    def __init__(self, message: str, *, file: str | None = None, line: int | None = None,
+                 field: str | None = None):
+        self.file = file
+        self.line = line
+        self.field = field
+        self.reason = message
+        where = ""
+        if file is not None:
+            where = f"{file}:{line}: " if line is not None else f"{file}: "
+        if field is not None:
+            where += f"{field}: "
+        super().__init__(where + message)
+
+
+class NotFoundError(PolstdError):
+    """A named object (star, calibrator set, budget run) does not exist."""
+
+
+class GeometryError(PolstdError):
+    """A calibration geometry is singular or too ill-conditioned to solve."""
+
+
+class DatabaseStateError(PolstdError):
+    """The database is not in a state the command can work with."""

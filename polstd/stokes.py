@@ -1,0 +1,50 @@
+"""Normalized Stokes parameters and position angles.
+
+All functions are vectorized over numpy arrays.  Polarization degrees are in
+the same unit in and out (percent or fraction: these relations are linear);
+angles are in degrees, position angles east of north.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+def normalize_pa(pa_deg: ArrayLike) -> np.ndarray:
+    """Position angle folded into [0, 180) degrees (polarization is a headless vector)."""
+    folded = np.mod(np.asarray(pa_deg, dtype=float), 180.0)
+    # np.mod can return 180.0 for tiny negative inputs because of rounding.
+    return np.where(folded >= 180.0, 0.0, folded)
+
+
+def qu_from_p_pa(p: ArrayLike, pa_deg: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Normalized Stokes q, u from polarization degree p and position angle.
+
+    ``q = p cos 2θ``, ``u = p sin 2θ``; q and u come out in the unit of p.
+    """
+    two_theta = np.deg2rad(2.0 * np.asarray(pa_deg, dtype=float))
+    p = np.asarray(p, dtype=float)
+    return p * np.cos(two_theta), p * np.sin(two_theta)
+
+
+def p_pa_from_qu(q: ArrayLike, u: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Polarization degree (unit of q, u) and position angle in [0, 180) degrees."""
+    q = np.asarray(q, dtype=float)
+    u = np.asarray(u, dtype=float)
+    return np.hypot(q, u), normalize_pa(0.5 * np.rad2deg(np.arctan2(u, q)))
+
+
+def pa_error_from_p(p: ArrayLike, p_err: ArrayLike) -> np.ndarray:
+    """Position-angle uncertainty (degrees) implied by σp: ``σθ = 28.65° σp / p``.
+
+    This is the small-error relation ``σθ = σp / (2p)`` in radians; p and σp in
+    the same unit.
+    """
+    return np.rad2deg(0.5) * np.asarray(p_err, dtype=float) / np.asarray(p, dtype=float)
+
+
+def angle_difference_deg(a: ArrayLike, b: ArrayLike, period: float = 180.0) -> np.ndarray:
+    """Signed smallest difference ``a - b`` of two angles modulo ``period``, in [-period/2, period/2)."""
+    d = np.mod(np.asarray(a, dtype=float) - np.asarray(b, dtype=float) + period / 2.0, period)
+    return d - period / 2.0
