@@ -389,6 +389,8 @@ HEAVY_TAIL_FRACTION = 0.01
 #: ... or when its scatter exceeds this multiple of the half-width of the 16-84 % interval
 #: (1 for a Gaussian).
 HEAVY_TAIL_RATIO = 1.5
+#: The RMSE is called unstable when its standard error exceeds this fraction of it.
+RMSE_UNSTABLE_RELATIVE_SE = 0.1
 
 
 def simulate(inputs: BudgetInputs, switches: ErrorSwitches, n: int, seed, stream: int,
@@ -464,9 +466,10 @@ def input_value_text(inputs: BudgetInputs, term: Term) -> str:
     if term.star_index is not None:
         c = inputs.calibrators[term.star_index]
         if term.key == "calibrator_lpf":
-            return f"{c.p_pct:.3g} ± {c.p_err_pct:.2g} %"
+            decimals = 3 if c.p_pct < 1 else 2
+            return f"{c.p_pct:.{decimals}f} ± {c.p_err_pct:.{decimals}f} %"
         if term.key == "calibrator_pa":
-            return f"{c.pa_deg:.1f} ± {c.pa_err_deg:.2g}°"
+            return f"{c.pa_deg:.1f} ± {c.pa_err_deg:.1f}°"
         return f"{inputs.noise_cal_pct[term.star_index]:.3g} %"
     return {"flat_field": f"{inputs.flat_pct:.3g} %", "cti": f"{inputs.cti_pct:.3g} %",
             "target_noise": f"{inputs.noise_target_pct:.3g} %"}[term.key]
@@ -500,6 +503,12 @@ def heavy_tail_warnings(total: ErrorStatistics, diagnostics: Diagnostics) -> lis
             f"16-84 % interval ({half_width:.3g} pp); the noisy calibration matrix is sometimes nearly "
             f"singular (cond(X) = {max(diagnostics.condition_x):.3g}). Quote the median and interval "
             f"beside the RMSE.")
+    if total.rmse_pp > 0 and total.rmse_se_pp > RMSE_UNSTABLE_RELATIVE_SE * total.rmse_pp:
+        warnings.append(
+            f"the RMSE has not converged: its Monte Carlo standard error is {total.rmse_se_pp:.3g} pp, "
+            f"{100 * total.rmse_se_pp / total.rmse_pp:.0f} % of its value; a few near-singular realizations "
+            f"dominate it (the error distribution may have no finite variance), and more realizations will "
+            f"not make it stable")
     if max(diagnostics.condition_x) > 100:
         warnings.append(f"the calibration is poorly conditioned: cond(X) = {max(diagnostics.condition_x):.3g}")
     return warnings

@@ -69,13 +69,13 @@ def band_prediction(session: Session, star_id: int, band: str) -> tuple[BandPred
         .where(SerkowskiFit.star_id == star_id, SerkowskiFit.is_current, BandPrediction.band == band)
     ).first()
     if current is not None:
-        return current.tuple()
+        return tuple(current)
     published = session.execute(
         select(BandPrediction, SerkowskiFit).join(SerkowskiFit)
         .where(SerkowskiFit.star_id == star_id, SerkowskiFit.method == "published", BandPrediction.band == band)
         .order_by(SerkowskiFit.created_at.desc(), SerkowskiFit.id.desc())
     ).first()
-    return None if published is None else published.tuple()
+    return None if published is None else tuple(published)
 
 
 def add_budget_run(session: Session, *, set_name: str, band: str, seed: int, realizations: int,

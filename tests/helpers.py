@@ -1,0 +1,30 @@
+"""Helpers shared by the tests (importable because pytest puts tests/ on sys.path)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = REPO.parent / "shared" / "data"
+
+
+def shared_file(relative: str) -> Path:
+    """A file of ../shared/data, or skip the test with the reason."""
+    path = SHARED_DATA / relative
+    if not path.exists():
+        pytest.skip(f"shared data file {path} is absent (the repository's sibling ../shared/data)")
+    return path
+
+
+def table_contents(engine) -> dict[str, list[tuple]]:
+    """Every row of every polstd table, sorted, for before/after comparisons."""
+    from sqlalchemy import inspect, text
+
+    contents = {}
+    with engine.connect() as connection:
+        for table in sorted(inspect(connection).get_table_names()):
+            rows = connection.execute(text(f'SELECT * FROM "{table}"')).all()
+            contents[table] = sorted((tuple(map(repr, row)) for row in rows))
+    return contents

@@ -1,0 +1,145 @@
+"""The catalog database on SQLite and PostgreSQL: migrations, built-in data, constraints, backups."""
+
+import sqlite3
+
+import pytest
+from helpers import table_contents
+from sqlalchemy import func, inspect, select, text
+from sqlalchemy.exc import IntegrityError
+
+from polstd.db import (
+    backup_sqlite,
+    current_revision,
+    downgrade,
+    ensure_ready,
+    head_revision,
+    make_engine,
+    session_scope,
+    upgrade,
+)
+from polstd.db.migrate import check
+from polstd.db.models import CalibratorSet, Identifier, SerkowskiFit, Source, Star
+from polstd.db.repository import band_prediction, find_star, get_calibrator_set
+from polstd.errors import DatabaseStateError, InputError, NotFoundError
+
+BUILTIN_STARS = {"TYC 3963-164-1", "TYC 3152-569-1", "Glass C", "HD 175634", "CD-75 527", "HD 98143"}
+
+
+def count(session, model):
+    return session.scalar(select(func.count()).select_from(model))
+
+
+def test_new_database_gets_schema_and_builtin_data_once(db_url):
+    engine = make_engine(db_url)
+    assert ensure_ready(engine) is True
+    assert current_revision(engine) == head_revision(engine)
+    assert ensure_ready(engine) is False  # second command: nothing to do, nothing duplicated
+    upgrade(engine, "head")
+    with session_scope(engine) as session:
+        assert {s.name for s in session.scalars(select(Star))} == BUILTIN_STARS
+        assert count(session, CalibratorSet) == 3
+        assert count(session, SerkowskiFit) == 6
+        nd = get_calibrator_set(session, "ND")
+        assert [m.role for m in nd.members] == ["weak", "polarized", "polarized"]
+        assert [m.star.name for m in nd.members] == ["HD 175634", "CD-75 527", "HD 98143"]
+        star = find_star(session, "cd-75     527")
+        prediction, fit = band_prediction(session, star.id, "4")
+        assert (prediction.p, prediction.p_err, prediction.pa, prediction.pa_err) == (2.295, 0.074, 116.8, 0.6)
+        assert fit.method == "published" and fit.is_current
+        assert band_prediction(session, star.id, "2") is None
+        assert star.ecl_lat_deg == pytest.approx(-65.44, abs=0.01)
+    engine.dispose()
+
+
+def test_migrations_down_to_base_and_up_again_preserving_user_data(db_url):
+    engine = make_engine(db_url)
+    upgrade(engine, "head")
+    with session_scope(engine) as session:
+        user = Star(name="HD 1", ra_deg=1.0, dec_deg=2.0)
+        user.identifiers.append(Identifier(name="HD 1", normalized="hd 1"))
+        session.add(user)
+    # Down past the built-in data: they go, the user's star stays.
+    downgrade(engine, "0001")
+    with session_scope(engine) as session:
+        assert [s.name for s in session.scalars(select(Star))] == ["HD 1"]
+        assert count(session, CalibratorSet) == 0 and count(session, Source) == 0
+    upgrade(engine, "head")
+    with session_scope(engine) as session:
+        assert {s.name for s in session.scalars(select(Star))} == BUILTIN_STARS | {"HD 1"}
+        assert count(session, CalibratorSet) == 3
+    downgrade(engine, "base")
+    assert set(inspect(engine).get_table_names()) <= {"alembic_version"}
+    upgrade(engine, "head")
+    with session_scope(engine) as session:
+        assert count(session, Star) == 6
+    check(engine)  # no drift between the models and the migrations
+    engine.dispose()
+
+
+def test_one_current_fit_per_star_and_foreign_keys_are_enforced(ready_engine):
+    with session_scope(ready_engine) as session:
+        star_id = find_star(session, "Glass C").id
+    with pytest.raises(IntegrityError), session_scope(ready_engine) as session:
+        session.add(SerkowskiFit(star_id=star_id, method="serkowski", is_current=True, status="ok"))
+    with pytest.raises(IntegrityError), session_scope(ready_engine) as session:
+        session.add(Identifier(star_id=10_000, name="ghost", normalized="ghost"))
+    with pytest.raises(IntegrityError), session_scope(ready_engine) as session:
+        session.add(Identifier(star_id=star_id, name="GLASS   c", normalized="glass c"))
+    # Failed transactions left nothing behind.
+    with session_scope(ready_engine) as session:
+        assert count(session, SerkowskiFit) == 6 and count(session, Identifier) == 6
+
+
+def test_sqlite_connections_have_foreign_keys_wal_and_busy_timeout(sqlite_url):
+    engine = make_engine(sqlite_url)
+    with engine.connect() as connection:
+        assert connection.execute(text("PRAGMA foreign_keys")).scalar() == 1
+        assert connection.execute(text("PRAGMA journal_mode")).scalar() == "wal"
+        assert connection.execute(text("PRAGMA busy_timeout")).scalar() >= 5000
+    engine.dispose()
+
+
+def test_sqlite_online_backup_copies_everything(ready_engine, tmp_path):
+    if ready_engine.dialect.name != "sqlite":
+        with pytest.raises(InputError, match="pg_dump"):
+            backup_sqlite(ready_engine, tmp_path / "copy.sqlite")
+        return
+    target = backup_sqlite(ready_engine, tmp_path / "copy.sqlite")
+    copy = make_engine(f"sqlite:///{target}")
+    assert table_contents(copy) == table_contents(ready_engine)
+    copy.dispose()
+    with sqlite3.connect(target) as connection:
+        assert connection.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    with pytest.raises(InputError, match="already exists"):
+        backup_sqlite(ready_engine, target)
+
+
+def test_unknown_set_and_star(ready_engine):
+    with session_scope(ready_engine) as session, pytest.raises(NotFoundError, match="known sets: fpm, nd"):
+        get_calibrator_set(session, "nope")
+
+
+def test_foreign_tables_and_outdated_revisions_are_refused(sqlite_url):
+    engine = make_engine(sqlite_url)
+    with engine.begin() as connection:
+        connection.execute(text("CREATE TABLE other (x INTEGER)"))
+    with pytest.raises(DatabaseStateError, match="no polstd revision"):
+        ensure_ready(engine)
+    engine.dispose()
+
+
+def test_outdated_database_asks_for_upgrade(tmp_path):
+    engine = make_engine(f"sqlite:///{tmp_path / 'old.sqlite'}")
+    upgrade(engine, "0001")
+    with pytest.raises(DatabaseStateError, match="polstd db upgrade"):
+        ensure_ready(engine)
+    engine.dispose()
+
+
+def test_bad_urls_and_revisions(tmp_path):
+    with pytest.raises(InputError, match="not a database URL"):
+        make_engine("definitely not a url")
+    engine = make_engine(f"sqlite:///{tmp_path / 'x.sqlite'}")
+    with pytest.raises(InputError):
+        upgrade(engine, "no-such-revision")
+    engine.dispose()

@@ -1,0 +1,39 @@
+"""The installed ``polstd`` console script works away from the repository (migrations come with it)."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from importlib.resources import files
+from pathlib import Path
+
+import pytest
+
+
+def polstd_command() -> list[str]:
+    script = shutil.which("polstd") or str(Path(sys.executable).with_name("polstd"))
+    if not Path(script).exists():
+        pytest.fail("the polstd console script is not installed next to this Python")
+    return [script]
+
+
+def test_migrations_ship_in_the_package():
+    versions = {p.name for p in files("polstd_migrations").joinpath("versions").iterdir()}
+    assert {"0001_baseline_schema.py", "0002_builtin_standards.py"} <= versions
+    assert files("polstd_migrations").joinpath("env.py").is_file()
+
+
+def test_console_script_from_another_directory(tmp_path):
+    env = {**os.environ, "POLSTD_DB": f"sqlite:///{tmp_path / 'catalog.sqlite'}"}
+    upgraded = subprocess.run([*polstd_command(), "db", "upgrade"], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=300)
+    assert upgraded.returncode == 0, upgraded.stderr
+    assert "empty -> 0002" in upgraded.stdout
+    run = subprocess.run([*polstd_command(), "budget", "zellem22", "--band", "4", "-n", "1000", "--json"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout)["set"] == "zellem22"
+    bad = subprocess.run([*polstd_command(), "budget", "zellem22", "--band", "9"], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 1 and bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
