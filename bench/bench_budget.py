@@ -26,7 +26,15 @@ import time
 
 import numpy as np
 
-from polstd.budget import BudgetInputs, Calibrator, ErrorSwitches, draw_errors, lpf_error, run_budget, total_runs
+from polstd.budget import (
+    BudgetInputs,
+    Calibrator,
+    ErrorSwitches,
+    draw_errors,
+    lpf_error,
+    run_budget,
+    total_runs,
+)
 from polstd.budget_reference import lpf_error_loop
 from polstd.geometry import choose_nominal_roll
 from polstd.mueller import resolve_mueller

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import uuid
+
 import pytest
 from astropy.utils import iers
 

@@ -26,5 +26,5 @@ def table_contents(engine) -> dict[str, list[tuple]]:
     with engine.connect() as connection:
         for table in sorted(inspect(connection).get_table_names()):
             rows = connection.execute(text(f'SELECT * FROM "{table}"')).all()
-            contents[table] = sorted((tuple(map(repr, row)) for row in rows))
+            contents[table] = sorted(tuple(map(repr, row)) for row in rows)
     return contents

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import shared_file
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -16,8 +17,6 @@ from polstd.psf import (
     enclosed_flux_fraction,
 )
 from polstd.stokes import normalize_pa, p_pa_from_qu, pa_error_from_p, qu_from_p_pa
-
-from helpers import shared_file
 
 
 @given(st.floats(0.0, 50.0), st.floats(-720.0, 720.0))
