@@ -4,11 +4,11 @@ import socket
 
 import pytest
 from astropy.utils import iers
-from pytest_socket import SocketBlockedError
+from pytest_socket import SocketBlockedError, SocketConnectBlockedError
 
 
 def test_sockets_to_the_outside_are_refused():
-    with pytest.raises(SocketBlockedError):
+    with pytest.raises((SocketBlockedError, SocketConnectBlockedError)):
         socket.create_connection(("192.0.2.1", 80), timeout=1)
 
 
