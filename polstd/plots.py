@@ -52,3 +52,51 @@ def budget_bar_chart(report: dict[str, Any], path: str | Path) -> Path:
     except OSError as exc:
         raise InputError(f"cannot write the plot: {exc.strerror or exc}", file=str(path)) from None
     return path
+
+
+def serkowski_figure(details: dict[str, Any], path: str | Path) -> Path:
+    """p(λ), q(λ), u(λ) of a star: data, band-averaged model at each measurement, Serkowski curve, CGI bands."""
+    import numpy as np
+
+    from polstd.passbands import CGI_BANDS
+    from polstd.serkowski import serkowski_curve
+
+    path = Path(path)
+    figure = Figure(figsize=(7.0, 7.5), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(3, 1, sharex=True)
+    rows = details["measurements"]
+    lam = np.array([r["wavelength_nm"] or np.nan for r in rows], dtype=float)
+    fit = details["fit"]
+    grid = np.linspace(300.0, 2300.0 if np.nanmax(lam, initial=0) > 1000 else 1000.0, 400)
+    curves = None
+    if fit and fit.get("p_max") is not None:
+        curves = serkowski_curve(fit["p_max"], fit["lambda_max_nm"], fit["K"], fit["pa"], grid)
+    for axis, key, label in zip(axes, ("p", "q", "u"), ("p [%]", "q [%]", "u [%]"), strict=True):
+        for band in CGI_BANDS.values():
+            axis.axvspan(band.lower_nm, band.upper_nm, color="tab:orange", alpha=0.15, lw=0)
+        if key == "p":
+            values = np.array([np.hypot(r["q"], r["u"]) for r in rows])
+            errors = np.array([r["p_err"] or r["q_err"] for r in rows], dtype=float)
+        else:
+            values = np.array([r[key] for r in rows])
+            errors = np.array([r[f"{key}_err"] for r in rows], dtype=float)
+        axis.errorbar(lam, values, yerr=errors, fmt="o", color="k", ms=4, label="measurements")
+        if rows and "model_q" in rows[0]:
+            model = [np.hypot(r["model_q"], r["model_u"]) if key == "p" else r[f"model_{key}"] for r in rows]
+            axis.plot(lam, model, "s", mfc="none", color="tab:blue", label="band-averaged model")
+        if curves is not None:
+            axis.plot(grid, curves["pqu".index(key)], color="tab:blue", lw=1, label="Serkowski law")
+        axis.set_ylabel(label)
+    axes[0].legend(loc="best", fontsize="small")
+    axes[-1].set_xlabel("wavelength [nm] (CGI Bands 1-4 shaded)")
+    title = details["star"]
+    if fit and fit.get("p_max") is not None:
+        title += (f": p_max {fit['p_max']:.3f} %, λmax {fit['lambda_max_nm']:.0f} nm, K {fit['K']:.2f}, "
+                  f"PA {fit['pa']:.1f}° ({fit['status']})")
+    axes[0].set_title(title, fontsize="medium")
+    try:
+        figure.savefig(path, dpi=110)
+    except OSError as exc:
+        raise InputError(f"cannot write the plot: {exc.strerror or exc}", file=str(path)) from None
+    return path

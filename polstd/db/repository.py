@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session, selectinload
 
 from polstd.db.models import (
@@ -17,7 +17,10 @@ from polstd.db.models import (
     CalibratorSet,
     CalibratorSetMember,
     Identifier,
+    Measurement,
     SerkowskiFit,
+    Source,
+    SourceFile,
     Star,
 )
 from polstd.errors import NotFoundError
@@ -99,3 +102,71 @@ def get_budget_run(session: Session, run_id: int) -> BudgetRun:
     if run is None:
         raise NotFoundError(f"no saved budget run with id {run_id} (see 'polstd budget list')")
     return run
+
+
+def stars_by_ids(session: Session, star_ids) -> list[Star]:
+    """Stars with their identifiers, in id order."""
+    return list(session.scalars(select(Star).where(Star.id.in_(list(star_ids)))
+                                .options(selectinload(Star.identifiers)).order_by(Star.id)))
+
+
+def all_star_ids(session: Session) -> list[int]:
+    """Every star's id."""
+    return list(session.scalars(select(Star.id).order_by(Star.id)))
+
+
+def measurements_of(session: Session, star_ids) -> dict[int, list[Measurement]]:
+    """Measurements of the stars, grouped by star, with their sources."""
+    grouped: dict[int, list[Measurement]] = {int(i): [] for i in star_ids}
+    rows = session.scalars(select(Measurement).where(Measurement.star_id.in_(list(grouped)))
+                           .options(selectinload(Measurement.source)).order_by(Measurement.id))
+    for m in rows:
+        grouped[m.star_id].append(m)
+    return grouped
+
+
+def current_fits(session: Session, star_ids) -> dict[int, SerkowskiFit]:
+    """The current fit of each star that has one, with its predictions."""
+    rows = session.scalars(select(SerkowskiFit).where(SerkowskiFit.star_id.in_(list(star_ids)),
+                                                      SerkowskiFit.is_current)
+                           .options(selectinload(SerkowskiFit.predictions), selectinload(SerkowskiFit.source)))
+    return {f.star_id: f for f in rows}
+
+
+def fit_history(session: Session, star_id: int) -> list[SerkowskiFit]:
+    """Every fit of a star, newest first."""
+    return list(session.scalars(select(SerkowskiFit).where(SerkowskiFit.star_id == star_id)
+                                .options(selectinload(SerkowskiFit.predictions))
+                                .order_by(SerkowskiFit.id.desc())))
+
+
+def add_fit(session: Session, fit: SerkowskiFit, make_current: bool) -> SerkowskiFit:
+    """Store a new fit; when ``make_current`` it replaces the star's current fit (history is kept)."""
+    if make_current:
+        session.execute(update(SerkowskiFit).where(SerkowskiFit.star_id == fit.star_id, SerkowskiFit.is_current)
+                        .values(is_current=False))
+    fit.is_current = make_current
+    session.add(fit)
+    return fit
+
+
+def identifier_map(session: Session) -> dict[str, int]:
+    """Every normalized identifier and its star id."""
+    return {normalized: star_id for normalized, star_id in session.execute(select(Identifier.normalized, Identifier.star_id))}
+
+
+def star_positions(session: Session) -> tuple[list[int], list[float], list[float]]:
+    """Ids, RA and Dec (deg) of every star."""
+    rows = session.execute(select(Star.id, Star.ra_deg, Star.dec_deg).order_by(Star.id)).all()
+    return [r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows]
+
+
+def source_file_by_sha(session: Session, sha256: str) -> SourceFile | None:
+    """The ingested file with this content, if any."""
+    return session.scalars(select(SourceFile).where(SourceFile.sha256 == sha256)
+                           .options(selectinload(SourceFile.source))).first()
+
+
+def source_by_name(session: Session, name: str) -> Source | None:
+    """The source called ``name``."""
+    return session.scalars(select(Source).where(Source.name == name)).one_or_none()

@@ -1,0 +1,111 @@
+"""``polstd fit``, ``polstd star`` and ``polstd ingest measurements``."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from polstd.plots import serkowski_figure
+from polstd.services.fitting import FitSettings, fit_star_ids, refit_stars
+from polstd.services.ingest import ingest_measurements
+from polstd.services.stars import star_details
+from polstd_cli.render import refit_json, render_refits
+from polstd_cli.support import PolstdGroup, catalog_session, stdout_console
+
+KOption = Annotated[str, typer.Option("--k", help="K prescription: 1.15 | wilking | whittet | free")]
+SpectraOption = Annotated[str | None, typer.Option(
+    "--spectra", help="Kurucz grid directory [$POLSTD_SPECTRA, $PYSYN_CDBS/grid/ck04models, else blackbody]")]
+JsonOption = Annotated[bool, typer.Option("--json", help="print JSON only")]
+
+ingest_app = typer.Typer(cls=PolstdGroup, no_args_is_help=True, help="Ingest polarimetry into the catalog.")
+
+
+def fit_command(ctx: typer.Context,
+                stars: Annotated[list[str] | None, typer.Argument(metavar="[STAR]...", help="stars to fit")] = None,
+                all_stars: Annotated[bool, typer.Option("--all", help="fit every star")] = False,
+                k_mode: KOption = "1.15", spectra: SpectraOption = None, as_json: JsonOption = False) -> None:
+    """Fit the Serkowski law to stars' measurements and store their CGI Band 1-4 predictions."""
+    settings = FitSettings(k_mode=k_mode, spectra_dir=spectra)
+    with catalog_session(ctx) as session:
+        summaries = refit_stars(session, fit_star_ids(session, stars or [], all_stars), settings)
+    if as_json:
+        typer.echo(json.dumps(refit_json(summaries)))
+        return
+    render_refits(summaries)
+
+
+def star_command(ctx: typer.Context, name: Annotated[str, typer.Argument(help="star name or identifier")],
+                 plot: Annotated[str | None, typer.Option(help="write the p, q, u versus λ figure (PNG)")] = None,
+                 spectra: SpectraOption = None, as_json: JsonOption = False) -> None:
+    """Show a star: identifiers, coordinates, photometry, measurements, current fit and predictions."""
+    with catalog_session(ctx) as session:
+        details = star_details(session, name, spectra)
+    if plot:
+        serkowski_figure(details, plot)
+    if as_json:
+        typer.echo(json.dumps(details))
+        return
+    console = stdout_console()
+    console.print(f"[bold]{details['star']}[/bold]  ({', '.join(details['identifiers'])})")
+    console.print(f"RA {details['ra']:.5f}°, Dec {details['dec']:.5f}° (ICRS), β {details['ecl_lat']:.2f}°")
+    photometry = {k: details[k] for k in ("V", "G", "bp_rp", "ruwe", "distance_pc", "object_type", "spectral_type",
+                                           "gaia_source_id") if details[k] is not None}
+    console.print(", ".join(f"{k} {v}" for k, v in photometry.items()) or "no photometry")
+    table = Table(title="Measurements (percent, degrees)")
+    for column in ("source", "filter", "λ [nm]", "p", "PA", "q", "u", "model q", "model u", "epoch"):
+        table.add_column(column)
+    for m in details["measurements"]:
+        def fmt(x, d=3):
+            return "—" if x is None else f"{x:.{d}f}"
+        table.add_row(m["source"], m["filter"], fmt(m["wavelength_nm"], 0), f"{fmt(m['p'])}±{fmt(m['p_err'])}",
+                      f"{fmt(m['pa'], 1)}±{fmt(m['pa_err'], 1)}", fmt(m["q"]), fmt(m["u"]), fmt(m.get("model_q")),
+                      fmt(m.get("model_u")), m["epoch"] or "")
+    console.print(table)
+    fit = details["fit"]
+    if fit is None:
+        console.print("no fit")
+    else:
+        if fit["p_max"] is not None:
+            console.print(f"current fit #{fit['fit_id']} ({fit['method']}, {fit['status']}): p_max "
+                          f"{fit['p_max']:.3f}±{fit['p_max_err']:.3f} %, λmax {fit['lambda_max_nm']:.0f}±"
+                          f"{fit['lambda_max_err_nm']:.0f} nm, K {fit['K']:.3f}±{fit['K_err']:.3f}, PA "
+                          f"{fit['pa']:.1f}±{fit['pa_err']:.1f}°, χ²ν "
+                          f"{'—' if fit['chi2_red'] is None else format(fit['chi2_red'], '.2f')}, inflation "
+                          f"{fit['inflation']:.2f}; spectrum {fit['spectrum']}")
+        else:
+            console.print(f"current predictions: {fit['method']} ({fit['reason']})")
+        for band, p in fit["predictions"].items():
+            cov = "" if p["p_err_cov"] is None else f" (covariance: ±{p['p_err_cov']:.3f})"
+            console.print(f"  Band {band}: p = {p['p']:.3f} ± {p['p_err']:.3f} %{cov}, EVPA {p['pa']:.1f} ± "
+                          f"{p['pa_err']:.1f}°")
+    if plot:
+        console.print(f"plot written to {plot}")
+
+
+@ingest_app.command("measurements")
+def ingest_measurements_command(
+        ctx: typer.Context, path: Annotated[str, typer.Argument(metavar="FILE", help="CSV or ECSV table")],
+        source: Annotated[str | None, typer.Option(help="source name [file name]")] = None,
+        reference: Annotated[str | None, typer.Option(help="reference or bibcode of the measurements")] = None,
+        k_mode: KOption = "1.15", spectra: SpectraOption = None, as_json: JsonOption = False) -> None:
+    """Import polarimetry (one row per star and band) and refit the stars it touches."""
+    with catalog_session(ctx) as session:
+        report = ingest_measurements(session, path, source, reference, FitSettings(k_mode, spectra))
+    if as_json:
+        typer.echo(json.dumps({"file": report.file, "source": report.source, "sha256": report.sha256,
+                               "already_ingested": report.already_ingested, "rows": report.rows,
+                               "measurements": report.measurements, "new_stars": report.new_stars,
+                               "ignored_columns": report.ignored_columns, "refits": refit_json(report.refits)}))
+        return
+    console = stdout_console()
+    if report.already_ingested:
+        console.print(f"{report.file} was already ingested (source {report.source}); nothing changed")
+        return
+    console.print(f"{report.file}: {report.measurements} measurements into source {report.source}; "
+                  f"{len(report.new_stars)} new star(s)")
+    if report.ignored_columns:
+        console.print(f"ignored columns: {', '.join(report.ignored_columns)}")
+    render_refits(report.refits)
