@@ -129,7 +129,7 @@ def canonical_filter_name(name: str) -> str:
         return key
     if upper.startswith("CGI") and upper[-1] in CGI_BANDS:
         return f"CGI_BAND{upper[-1]}"
-    return upper
+    return key if len(key) == 1 else upper
 
 
 class FilterLibrary:

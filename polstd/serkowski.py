@@ -291,6 +291,15 @@ def _solve(data: StarData, k_mode: str, free_lambda: bool, free_k: bool, lambda_
     return params, cov, float(np.sum(solution.fun**2))
 
 
+def _linear_p_max(data: StarData, k_mode: str) -> float:
+    """p_max of the weighted linear fit with λmax fixed at 550 nm (closed form)."""
+    k = k_of_lambda(k_mode, FIXED_LAMBDA_MAX_NM)[0]
+    s = np.array([band_average_serkowski(d, FIXED_LAMBDA_MAX_NM, k) for d in data.designs])
+    w = 1.0 / data.sigma**2
+    norm = np.sum(w * s**2)
+    return float(np.hypot(np.sum(w * s * data.q) / norm, np.sum(w * s * data.u) / norm))
+
+
 def fit_serkowski(data: StarData, k_mode: str = "1.15") -> SerkowskiResult:
     """Fit q and u together against the band-averaged Serkowski model.
 
@@ -326,9 +335,10 @@ def fit_serkowski(data: StarData, k_mode: str = "1.15") -> SerkowskiResult:
         free_k = k_mode == "free"
         n_free = 3 + int(free_k)
         distinct = _distinct_wavelengths(data.designs)
-        preliminary = fixed_fit("")
-        if preliminary.p_max <= WEAK_P_MAX_PCT:
-            return fixed_fit(f"weakly polarized (p_max {preliminary.p_max:.3f} % ≤ {WEAK_P_MAX_PCT} %)")
+        preliminary = _linear_p_max(data, "1.15" if k_mode == "free" else k_mode)
+        if preliminary <= WEAK_P_MAX_PCT:
+            return fixed_fit(f"weakly polarized (p_max {preliminary:.3f} % ≤ {WEAK_P_MAX_PCT} % with λmax "
+                             f"fixed at {FIXED_LAMBDA_MAX_NM:.0f} nm)")
         if 2 * n < n_free or distinct < 2 + int(free_k):
             return fixed_fit(f"λmax not constrained: {distinct} distinct wavelength(s), {n} measurement(s)")
         params, cov, chi2 = _solve(data, k_mode, True, free_k, FIXED_LAMBDA_MAX_NM)

@@ -1,0 +1,113 @@
+"""Serkowski fits of synthetic stars: recovery, pull widths, statuses, inflation, predictions."""
+
+import numpy as np
+import pytest
+
+from polstd.designs import DesignFactory
+from polstd.passbands import FilterLibrary
+from polstd.serkowski import (
+    StarData,
+    band_average_serkowski,
+    fit_serkowski,
+    k_of_lambda,
+    monochromatic_design,
+    predict_band_polarization,
+)
+from polstd.synthetic import synthetic_star
+
+FILTERS = ("U", "B", "V", "R", "I", "J", "H", "K")
+
+
+@pytest.fixture(scope="module")
+def factory():
+    return DesignFactory(FilterLibrary())  # blackbody spectra: the fits do not care which
+
+
+@pytest.mark.parametrize("k_mode", ["1.15", "wilking", "whittet", "free"])
+def test_pulls_have_unit_width(factory, k_mode):
+    rng = np.random.default_rng(20261212)
+    pulls = {"p_max": [], "lambda_max": [], "pa": [], "k": []}
+    trials = 160
+    for _ in range(trials):
+        filters = tuple(sorted(rng.choice(FILTERS, size=int(rng.integers(5, 9)), replace=False), key=FILTERS.index))
+        lam = float(rng.uniform(400, 900))
+        k_true = float(rng.uniform(0.8, 1.6)) if k_mode == "free" else None
+        star = synthetic_star(factory, filters, p_max=float(rng.uniform(1.0, 10.0)), lambda_max_nm=lam,
+                              pa_deg=float(rng.uniform(0, 180)), sigma=float(rng.uniform(0.03, 0.1)),
+                              k_mode=k_mode, k=k_true, teff_k=float(rng.uniform(4000, 10000)), rng=rng)
+        fit = fit_serkowski(star.data, k_mode)
+        assert fit.status == "ok", fit.reason
+        pulls["p_max"].append((fit.p_max - star.p_max) / fit.p_max_err)
+        pulls["lambda_max"].append((fit.lambda_max_nm - lam) / fit.lambda_max_err_nm)
+        pulls["pa"].append(((fit.pa - star.pa_deg + 90) % 180 - 90) / fit.pa_err)
+        if k_mode == "free":
+            pulls["k"].append((fit.k - star.k) / fit.k_err)
+    for name, values in pulls.items():
+        if not values:
+            continue
+        values = np.array(values)
+        # Errors are inflated when χ²_ν > 1 and never shrunk, so pulls are slightly narrower than N(0, 1).
+        assert abs(np.mean(values)) < 0.25, name
+        assert 0.75 < np.std(values) < 1.15, (name, np.std(values))
+        assert np.mean(np.abs(values) < 2) > 0.9, name
+
+
+def test_weak_stars_are_fitted_with_lambda_max_fixed(factory):
+    rng = np.random.default_rng(3)
+    star = synthetic_star(factory, ("B", "V", "R", "I"), p_max=0.2, lambda_max_nm=550, pa_deg=70, sigma=0.02, rng=rng)
+    fit = fit_serkowski(star.data)
+    assert fit.status == "lambda_max_fixed" and "weakly polarized" in fit.reason
+    assert fit.lambda_max_nm == 550 and not fit.lambda_max_free
+    assert abs(fit.p_max - 0.2) < 3 * fit.p_max_err
+
+
+def test_unconstrained_and_underdetermined_statuses(factory):
+    one = synthetic_star(factory, ("V",), p_max=3.0, lambda_max_nm=600, pa_deg=10, sigma=0.05, rng=1)
+    fit = fit_serkowski(one.data)
+    assert fit.status == "lambda_max_fixed" and "1 distinct wavelength" in fit.reason
+    assert fit.dof == 0 and fit.chi2_red is None and fit.inflation == 1.0
+    two = synthetic_star(factory, ("V", "R"), p_max=3.0, lambda_max_nm=600, pa_deg=10, sigma=0.05, rng=1)
+    assert fit_serkowski(two.data, "free").status == "lambda_max_fixed"
+    empty = fit_serkowski(StarData([], np.array([]), np.array([]), np.array([])))
+    assert empty.status == "underdetermined"
+    bad = fit_serkowski(StarData([monochromatic_design(550.0)], np.array([1.0]), np.array([np.nan]), np.array([0.1])))
+    assert bad.status == "failed" and bad.reason
+
+
+def test_inflation_only_when_reduced_chi2_exceeds_one(factory):
+    rng = np.random.default_rng(9)
+    star = synthetic_star(factory, FILTERS, p_max=4.0, lambda_max_nm=560, pa_deg=120, sigma=0.15, rng=rng)
+    honest = fit_serkowski(star.data)
+    # The same data claiming three times smaller errors: χ²_ν ≈ 9, errors inflated back.
+    data = StarData(star.data.designs, star.data.q, star.data.u, star.data.sigma / 3)
+    overconfident = fit_serkowski(data)
+    assert overconfident.chi2_red > 1 and overconfident.inflation == pytest.approx(np.sqrt(overconfident.chi2_red))
+    assert overconfident.p_max == pytest.approx(honest.p_max, rel=1e-6)
+    uninflated_honest = honest.p_max_err / honest.inflation
+    assert overconfident.p_max_err == pytest.approx(uninflated_honest / 3 * overconfident.inflation, rel=1e-3)
+    if honest.chi2_red <= 1:
+        assert honest.inflation == 1.0
+
+
+def test_band_predictions(factory):
+    rng = np.random.default_rng(4)
+    star = synthetic_star(factory, FILTERS, p_max=5.0, lambda_max_nm=650, pa_deg=33, sigma=0.05, rng=rng)
+    fit = fit_serkowski(star.data)
+    designs = factory.cgi_designs(5800.0)
+    predictions = {b: predict_band_polarization(fit, d, b) for b, d in designs.items()}
+    for band, value in predictions.items():
+        s = band_average_serkowski(designs[band], fit.lambda_max_nm, fit.k)
+        assert value.p == pytest.approx(fit.p_max * s)
+        assert np.hypot(value.q, value.u) == pytest.approx(value.p)
+        assert value.pa == fit.pa  # the Serkowski model has no rotation of PA with wavelength
+        truth = 5.0 * band_average_serkowski(designs[band], 650.0, 1.15)
+        assert abs(value.p - truth) < 3 * value.p_err
+        assert 0.3 < value.p_err / value.p_err_cov < 3.0
+    # λmax 650 nm: Band 4 (825 nm) is further from the peak than Band 1 (575 nm).
+    assert predictions["4"].p < predictions["1"].p
+
+
+def test_k_prescriptions():
+    assert k_of_lambda("wilking", 550)[0] == pytest.approx(-0.10 + 1.86 * 0.55)
+    assert k_of_lambda("whittet", 550)[0] == pytest.approx(0.01 + 1.66 * 0.55)
+    assert k_of_lambda("1.15", 900)[0] == 1.15

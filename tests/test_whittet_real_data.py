@@ -1,0 +1,60 @@
+"""Real data: K-free fits of Whittet et al. (1992) against its published Serkowski fits."""
+
+import numpy as np
+import pytest
+from helpers import shared_file
+
+from polstd.designs import DesignFactory
+from polstd.errors import InputError
+from polstd.literature import read_whittet1992
+from polstd.passbands import FilterLibrary
+from polstd.spectra import KuruczGrid
+from polstd.validation import compare_whittet, summarize
+
+
+@pytest.fixture(scope="module")
+def comparisons():
+    stars = read_whittet1992(shared_file("literature/whittet1992.csv"))
+    factory = DesignFactory(FilterLibrary(), KuruczGrid(shared_file("spectra/kurucz91_logg45")))
+    return compare_whittet(stars, factory, "free")
+
+
+def test_reader_keeps_missing_values_missing():
+    stars = {s.name: s for s in read_whittet1992(shared_file("literature/whittet1992.csv"))}
+    assert len(stars) == 105
+    first = stars["NGC 1333 No. 3"]
+    assert first.ra_deg == pytest.approx(52.2937, abs=1e-3) and first.dec_deg == pytest.approx(31.3642, abs=1e-3)
+    assert first.spectral_type is None and [b.band for b in first.bands] == ["U", "B", "V", "R", "I", "J", "H", "K"]
+    assert first.published["lambda_max_nm"] == pytest.approx(880.0)
+    assert all(v is None for v in stars["HD 147343"].published.values())  # listed as 0.0 ± 0.0
+
+
+def test_published_fits_are_reproduced(comparisons):
+    summary = summarize(comparisons)
+    assert summary["p_max"]["n"] >= 100
+    for key in ("p_max", "lambda_max_nm", "K"):
+        assert summary[key]["within_2sigma"] >= 0.95, key
+    assert abs(summary["p_max"]["median_difference"]) < 0.05
+    assert abs(summary["lambda_max_nm"]["median_difference"]) < 15.0
+    assert abs(summary["K"]["median_difference"]) < 0.1
+
+
+def test_outliers_rotate_in_position_angle(comparisons):
+    outliers = [c for c in comparisons
+                if max((abs(v) for v in c.pulls.values() if v is not None), default=0.0) >= 2]
+    assert outliers
+    # The Serkowski model has one PA; the stars it cannot reproduce have PAs that rotate across the bands.
+    assert all(c.pa_chi2_red > 4 for c in outliers)
+    others = [c.pa_chi2_red for c in comparisons if c not in outliers]
+    assert np.median(others) < 4
+
+
+def test_bad_catalog_rows_name_file_and_line(tmp_path):
+    text = shared_file("literature/whittet1992.csv").read_text().splitlines()
+    header = text[0]
+    bad = tmp_path / "bad.csv"
+    row = text[1].split(",")
+    row[1] = "not a ra"
+    bad.write_text("\n".join([header, ",".join(row)]) + "\n")
+    with pytest.raises(InputError, match=r"bad.csv:2: RA: unparseable right ascension"):
+        read_whittet1992(bad)
