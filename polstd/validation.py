@@ -80,3 +80,30 @@ def summarize(comparisons: list[PublishedComparison]) -> dict[str, dict[str, flo
         summary[key] = {"n": int(pulls.size), "within_2sigma": float(np.mean(np.abs(pulls) < 2)),
                         "median_difference": float(np.median(diffs)), "median_abs_pull": float(np.median(np.abs(pulls)))}
     return summary
+
+
+def spectrum_sensitivity(kurucz: DesignFactory, blackbody: DesignFactory, p_max: float = 5.0,
+                         teffs=(3600.0, 4500.0, 5800.0, 7500.0, 10000.0, 20000.0),
+                         lambda_maxes=(450.0, 550.0, 700.0),
+                         filter_sets=(("U", "B", "V", "R", "I"), ("V", "R", "I"))) -> list[dict]:
+    """CGI Band 1/4 predictions from noiseless Kurucz-spectrum data fitted with Kurucz vs blackbody spectra."""
+    from polstd.serkowski import band_average_serkowski, predict_band_polarization
+
+    rows = []
+    for filters in filter_sets:
+        for teff in teffs:
+            for lam in lambda_maxes:
+                truth = [band_average_serkowski(kurucz.design(teff, f), lam, 1.15) for f in filters]
+                q = np.array(truth) * p_max
+                data_sigma = np.full(len(filters), 0.01)
+                out = {"teff": teff, "filters": "".join(filters), "lambda_max": lam}
+                for label, factory in (("kurucz", kurucz), ("bb", blackbody)):
+                    designs = [factory.design(teff, f) for f in filters]
+                    fit = fit_serkowski(StarData(designs, q, np.zeros_like(q), data_sigma), "1.15")
+                    cgi = factory.cgi_designs(teff)
+                    out[f"p1_{label}"] = predict_band_polarization(fit, cgi["1"], "1").p
+                    out[f"p4_{label}"] = predict_band_polarization(fit, cgi["4"], "4").p
+                out["d1_pct"] = 100 * (out["p1_bb"] / out["p1_kurucz"] - 1)
+                out["d4_pct"] = 100 * (out["p4_bb"] / out["p4_kurucz"] - 1)
+                rows.append(out)
+    return rows

@@ -162,3 +162,14 @@ def test_cli_errors_are_one_line(cli, tmp_path):
                           (("ingest", "measurements", str(tmp_path / "none.csv")), "cannot read")]:
         result = cli(*args)
         assert result.exit_code == 1 and message in result.stderr and len(result.stderr.splitlines()) == 1
+
+
+def test_monochromatic_measurements(ready_engine, tmp_path):
+    text = "star,ra,dec,wavelength_nm,p,p_err,pa\nMono,30.0,-80.0,450,2.0,0.05,10\nMono,,,650,2.2,0.05,10\n" \
+           "Mono,,,900,1.8,0.05,11\n"
+    with session_scope(ready_engine) as session:
+        report = ingest_measurements(session, write(tmp_path, text))
+    assert report.refits[0].status == "ok"
+    with session_scope(ready_engine) as session:
+        assert set(session.scalars(select(Measurement.filter_name))) == {"mono"}
+        assert sorted(session.scalars(select(Measurement.wavelength_nm))) == [450.0, 650.0, 900.0]

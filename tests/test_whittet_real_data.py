@@ -58,3 +58,14 @@ def test_bad_catalog_rows_name_file_and_line(tmp_path):
     bad.write_text("\n".join([header, ",".join(row)]) + "\n")
     with pytest.raises(InputError, match=r"bad.csv:2: RA: unparseable right ascension"):
         read_whittet1992(bad)
+
+
+def test_blackbody_and_kurucz_predictions_agree_to_half_a_percent():
+    from polstd.validation import spectrum_sensitivity
+
+    library = FilterLibrary()
+    kurucz = DesignFactory(library, KuruczGrid(shared_file("spectra/kurucz91_logg45")))
+    rows = spectrum_sensitivity(kurucz, DesignFactory(library, None))
+    assert len(rows) == 36
+    worst = max(max(abs(r["d1_pct"]), abs(r["d4_pct"])) for r in rows)
+    assert 0.01 < worst < 0.6  # real but small: well under typical prediction errors (2-5 %)

@@ -85,7 +85,7 @@ def _insert(connection, table, values) -> int:
 def upgrade() -> None:
     connection = op.get_bind()
     now = datetime.now(UTC)
-    source_id = _insert(connection, sources, {"kind": "builtin", "name": SOURCE_NAME, "reference": SOURCE_REFERENCE,
+    source_id = _insert(connection, sources, {"kind": "literature", "name": SOURCE_NAME, "reference": SOURCE_REFERENCE,
                                               "ingested_at": now})
     betas = ecliptic_latitude([s[1] for s in STANDARDS], [s[2] for s in STANDARDS])
     star_ids = {}
