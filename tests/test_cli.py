@@ -67,7 +67,8 @@ def test_table_output_plot_csv_and_saved_runs(cli, tmp_path):
                  "nominal φ0", "cond(X)", "seed 2026", "saved as budget run 1"):
         assert text in result.stdout
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    rows = list(csv.DictReader(table.open()))
+    with table.open() as handle:
+        rows = list(csv.DictReader(handle))
     assert len(rows) == 13 and rows[-1]["term"] == "total"
     listing = cli("budget", "list")
     assert listing.exit_code == 0 and "fpm" in listing.stdout
