@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from polstd_cli import budget, db, fitting, sets
+from polstd_cli import budget, db, fitting, honir, sets
 from polstd_cli.support import PolstdGroup, State
 
 app = typer.Typer(
@@ -33,6 +33,9 @@ app.add_typer(fitting.ingest_app, name="ingest")
 app.command("sets")(sets.sets_command)
 app.command("fit")(fitting.fit_command)
 app.command("star")(fitting.star_command)
+app.add_typer(honir.honir_app, name="honir")
+app.command("nights")(honir.nights_command)
+app.add_typer(honir.night_app, name="night")
 
 
 def main() -> None:

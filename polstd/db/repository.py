@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session, selectinload
 
 from polstd.db.models import (
@@ -16,6 +16,7 @@ from polstd.db.models import (
     BudgetRun,
     CalibratorSet,
     CalibratorSetMember,
+    HonirConstants,
     Identifier,
     Measurement,
     SerkowskiFit,
@@ -115,11 +116,16 @@ def all_star_ids(session: Session) -> list[int]:
     return list(session.scalars(select(Star.id).order_by(Star.id)))
 
 
-def measurements_of(session: Session, star_ids) -> dict[int, list[Measurement]]:
-    """Measurements of the stars, grouped by star, with their sources."""
+def measurements_of(session: Session, star_ids, kinds: tuple[str, ...] | None = None,
+                    with_sources: bool = True) -> dict[int, list[Measurement]]:
+    """Measurements of the stars grouped by star (only of ``kinds`` when given), optionally with their sources."""
     grouped: dict[int, list[Measurement]] = {int(i): [] for i in star_ids}
-    rows = session.scalars(select(Measurement).where(Measurement.star_id.in_(list(grouped)))
-                           .options(selectinload(Measurement.source)).order_by(Measurement.id))
+    query = select(Measurement).where(Measurement.star_id.in_(list(grouped))).order_by(Measurement.id)
+    if kinds is not None:
+        query = query.where(Measurement.kind.in_(kinds))
+    if with_sources:
+        query = query.options(selectinload(Measurement.source))
+    rows = session.scalars(query)
     for m in rows:
         grouped[m.star_id].append(m)
     return grouped
@@ -170,3 +176,44 @@ def source_file_by_sha(session: Session, sha256: str) -> SourceFile | None:
 def source_by_name(session: Session, name: str) -> Source | None:
     """The source called ``name``."""
     return session.scalars(select(Source).where(Source.name == name)).one_or_none()
+
+
+def honir_constants(session: Session, version: str | None = None) -> list[HonirConstants]:
+    """Rows of one constants version (default: the newest), or every row when there are none of it."""
+    if version is None:
+        newest = session.scalars(select(HonirConstants).order_by(HonirConstants.created_at.desc(),
+                                                                 HonirConstants.id.desc())).first()
+        if newest is None:
+            return []
+        version = newest.version
+    return list(session.scalars(select(HonirConstants).where(HonirConstants.version == version)
+                                .order_by(HonirConstants.band)))
+
+
+def all_honir_constants(session: Session) -> list[HonirConstants]:
+    """Every constants row, oldest first."""
+    return list(session.scalars(select(HonirConstants).order_by(HonirConstants.created_at, HonirConstants.id)))
+
+
+def nights(session: Session) -> list[Source]:
+    """Ingested observing nights, newest first, with their files."""
+    return list(session.scalars(select(Source).where(Source.kind == "night")
+                                .options(selectinload(Source.files))
+                                .order_by(Source.night_date.desc(), Source.id.desc())))
+
+
+def measurements_of_source(session: Session, source_id: int) -> list[Measurement]:
+    """A source's measurements with their stars."""
+    return list(session.scalars(select(Measurement).where(Measurement.source_id == source_id)
+                                .options(selectinload(Measurement.star))
+                                .order_by(Measurement.star_id, Measurement.filter_name, Measurement.kind,
+                                          Measurement.set_number)))
+
+
+def delete_source_contents(session: Session, source: Source) -> list[int]:
+    """Remove a source's measurements and file records (for --replace); returns the affected star ids."""
+    star_ids = sorted(set(session.scalars(select(Measurement.star_id).where(Measurement.source_id == source.id))))
+    session.execute(delete(Measurement).where(Measurement.source_id == source.id))
+    session.execute(delete(SourceFile).where(SourceFile.source_id == source.id))
+    session.expire(source, ["files"])
+    return star_ids

@@ -30,6 +30,8 @@ from polstd.spectra import KuruczGrid, estimate_teff
 from polstd.stokes import qu_from_p_pa
 
 SUMMARY_BANDS = ("1", "4")
+#: Measurements that enter a fit: single values and the combination of a night's sets (not each set).
+FIT_KINDS = ("single", "combined")
 
 
 @dataclass(frozen=True)
@@ -135,12 +137,12 @@ def refit_stars(session, star_ids, settings: FitSettings = FitSettings(),
     factory = factory or make_design_factory(settings.spectra_dir)
     star_ids = sorted({int(i) for i in star_ids})
     stars = {s.id: s for s in repository.stars_by_ids(session, star_ids)}
-    measurements = repository.measurements_of(session, star_ids)
+    measurements = repository.measurements_of(session, star_ids, kinds=FIT_KINDS, with_sources=False)
     summaries = []
     for star_id in star_ids:
         star = stars[star_id]
         before = {band: prediction_state(session, star_id, band) for band in SUMMARY_BANDS}
-        used = [m for m in measurements[star_id] if m.kind in ("single", "combined")]
+        used = measurements[star_id]
         teff = estimate_teff(star.bp_rp, star.spectral_type)
         spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
         try:
@@ -171,7 +173,12 @@ def refit_stars(session, star_ids, settings: FitSettings = FitSettings(),
                                                       pa_err=value.pa_err, q=float(value.q), u=float(value.u)))
         repository.add_fit(session, row, make_current=result.has_model)
         session.flush()
-        after = {band: prediction_state(session, star_id, band) for band in SUMMARY_BANDS}
+        if result.has_model:
+            new = {p.band: p for p in row.predictions}
+            after = {band: PredictionState(new[band].p, new[band].p_err, new[band].pa, new[band].pa_err,
+                                           f"serkowski fit #{row.id}") for band in SUMMARY_BANDS}
+        else:
+            after = before
         summaries.append(RefitSummary(
             star=star.name, status=result.status, reason=result.reason, became_current=result.has_model,
             fit=fit_to_dict(row, star.name),

@@ -167,8 +167,8 @@ class StarResolver:
             self.session.add(Identifier(star_id=star_id, name=name, normalized=key))
             self.by_name[key] = star_id
 
-    def resolve(self, name: str, ra: float | None, dec: float | None, line: int) -> int:
-        """The star id for a row: by identifier, then position, else a new star."""
+    def find(self, name: str, ra: float | None, dec: float | None) -> int | None:
+        """The star with this identifier, else the nearest one within the radius of (ra, dec), else None."""
         key = normalize_identifier(name)
         if key in self.by_name:
             return self.by_name[key]
@@ -179,9 +179,10 @@ class StarResolver:
                 star_id = self.ids[nearest]
                 self._add_name(star_id, name)
                 return star_id
-        if ra is None:
-            raise InputError(f"star {name!r} is not in the catalog and the row has no ra/dec to create it",
-                             file=self.path, line=line, field="ra")
+        return None
+
+    def create(self, name: str, ra: float, dec: float) -> int:
+        """A new star (with ``name`` as its identifier)."""
         star = Star(name=" ".join(name.split()), ra_deg=ra, dec_deg=dec,
                     ecl_lat_deg=float(ecliptic_latitude(ra, dec)))
         self.session.add(star)
@@ -192,6 +193,16 @@ class StarResolver:
         self.dec.append(dec)
         self.created.append(star.name)
         return star.id
+
+    def resolve(self, name: str, ra: float | None, dec: float | None, line: int) -> int:
+        """The star id for a row: by identifier, then position, else a new star (coordinates needed)."""
+        star_id = self.find(name, ra, dec)
+        if star_id is not None:
+            return star_id
+        if ra is None:
+            raise InputError(f"star {name!r} is not in the catalog and the row has no ra/dec to create it",
+                             file=self.path, line=line, field="ra")
+        return self.create(name, ra, dec)
 
 
 def ingest_measurements(session, path: str | Path, source_name: str | None = None,
