@@ -16,7 +16,7 @@ al. 1992), ``free``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -220,9 +220,24 @@ def _distinct_wavelengths(designs: list[BandDesign]) -> int:
     return int(1 + np.sum(np.diff(effective) > DISTINCT_WAVELENGTH_NM)) if effective.size else 0
 
 
+def _solve_linear(data: StarData, k_mode: str) -> tuple[np.ndarray, np.ndarray, float]:
+    """The λmax- and K-fixed model is linear in (q_max, u_max): its least-squares solution in closed form."""
+    k = k_of_lambda(k_mode, FIXED_LAMBDA_MAX_NM)[0]
+    s = np.array([band_average_serkowski(d, FIXED_LAMBDA_MAX_NM, k) for d in data.designs])
+    w = 1.0 / data.sigma**2
+    norm = float(np.sum(w * s**2))
+    q_max, u_max = float(np.sum(w * s * data.q) / norm), float(np.sum(w * s * data.u) / norm)
+    chi2 = float(np.sum(w * ((q_max * s - data.q) ** 2 + (u_max * s - data.u) ** 2)))
+    cov = np.zeros((4, 4))
+    cov[0, 0] = cov[1, 1] = 1.0 / norm
+    return np.array([q_max, u_max, FIXED_LAMBDA_MAX_NM, k]), cov, chi2
+
+
 def _solve(data: StarData, k_mode: str, free_lambda: bool, free_k: bool, lambda_start: float
            ) -> tuple[np.ndarray, np.ndarray, float]:
     """Least squares; returns the full parameter vector, its (uninflated) covariance, and χ²."""
+    if not free_lambda and not free_k:
+        return _solve_linear(data, k_mode)
     nodes, weights = data.stacked()
     log_nodes = np.log(nodes)
     q, u, sigma = data.q, data.u, data.sigma
@@ -291,15 +306,6 @@ def _solve(data: StarData, k_mode: str, free_lambda: bool, free_k: bool, lambda_
     return params, cov, float(np.sum(solution.fun**2))
 
 
-def _linear_p_max(data: StarData, k_mode: str) -> float:
-    """p_max of the weighted linear fit with λmax fixed at 550 nm (closed form)."""
-    k = k_of_lambda(k_mode, FIXED_LAMBDA_MAX_NM)[0]
-    s = np.array([band_average_serkowski(d, FIXED_LAMBDA_MAX_NM, k) for d in data.designs])
-    w = 1.0 / data.sigma**2
-    norm = np.sum(w * s**2)
-    return float(np.hypot(np.sum(w * s * data.q) / norm, np.sum(w * s * data.u) / norm))
-
-
 def fit_serkowski(data: StarData, k_mode: str = "1.15") -> SerkowskiResult:
     """Fit q and u together against the band-averaged Serkowski model.
 
@@ -335,12 +341,13 @@ def fit_serkowski(data: StarData, k_mode: str = "1.15") -> SerkowskiResult:
         free_k = k_mode == "free"
         n_free = 3 + int(free_k)
         distinct = _distinct_wavelengths(data.designs)
-        preliminary = _linear_p_max(data, "1.15" if k_mode == "free" else k_mode)
-        if preliminary <= WEAK_P_MAX_PCT:
-            return fixed_fit(f"weakly polarized (p_max {preliminary:.3f} % ≤ {WEAK_P_MAX_PCT} % with λmax "
-                             f"fixed at {FIXED_LAMBDA_MAX_NM:.0f} nm)")
+        preliminary = fixed_fit("")
+        if preliminary.p_max <= WEAK_P_MAX_PCT:
+            return replace(preliminary, reason=f"weakly polarized (p_max {preliminary.p_max:.3f} % ≤ "
+                                               f"{WEAK_P_MAX_PCT} % with λmax fixed at {FIXED_LAMBDA_MAX_NM:.0f} nm)")
         if 2 * n < n_free or distinct < 2 + int(free_k):
-            return fixed_fit(f"λmax not constrained: {distinct} distinct wavelength(s), {n} measurement(s)")
+            return replace(preliminary, reason=f"λmax not constrained: {distinct} distinct wavelength(s), "
+                                               f"{n} measurement(s)")
         params, cov, chi2 = _solve(data, k_mode, True, free_k, FIXED_LAMBDA_MAX_NM)
         full = finish(params, cov, chi2, True, free_k, "ok", "", k_mode)
         lam_lo, lam_hi = LAMBDA_MAX_BOUNDS_NM
@@ -348,7 +355,7 @@ def fit_serkowski(data: StarData, k_mode: str = "1.15") -> SerkowskiResult:
         loose = not (full.lambda_max_err_nm < MAX_RELATIVE_LAMBDA_ERROR * full.lambda_max_nm)
         if at_bound or loose:
             why = "at its bound" if at_bound else f"σλmax {full.lambda_max_err_nm:.0f} nm ≥ 50 % of λmax"
-            return fixed_fit(f"λmax not constrained ({full.lambda_max_nm:.0f} nm {why})")
+            return replace(preliminary, reason=f"λmax not constrained ({full.lambda_max_nm:.0f} nm {why})")
         return full
     except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
         return SerkowskiResult("failed", str(exc), k_mode, n)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete, insert, select, update
 from sqlalchemy.orm import Session, selectinload
 
 from polstd.db.models import (
@@ -23,6 +23,7 @@ from polstd.db.models import (
     Source,
     SourceFile,
     Star,
+    utcnow,
 )
 from polstd.errors import NotFoundError
 from polstd.identifiers import normalize_identifier
@@ -217,3 +218,73 @@ def delete_source_contents(session: Session, source: Source) -> list[int]:
     session.execute(delete(SourceFile).where(SourceFile.source_id == source.id))
     session.expire(source, ["files"])
     return star_ids
+
+
+def fit_inputs(session: Session, star_ids) -> tuple[dict[int, tuple], dict[int, list[tuple]]]:
+    """For a batch refit: (name, BP−RP, spectral type) per star and the fit-relevant measurements per star.
+
+    Measurements are tuples (filter_name, wavelength_nm, q, u, q_err, u_err, p, p_err, pa), only of the
+    kinds ``single`` and ``combined``.
+    """
+    ids = [int(i) for i in star_ids]
+    stars = {}
+    measurements: dict[int, list[tuple]] = {i: [] for i in ids}
+    for chunk in _chunks(ids):
+        for row in session.execute(select(Star.id, Star.name, Star.bp_rp, Star.spectral_type)
+                                   .where(Star.id.in_(chunk))):
+            stars[row[0]] = tuple(row[1:])
+        query = (select(Measurement.star_id, Measurement.filter_name, Measurement.wavelength_nm, Measurement.q,
+                        Measurement.u, Measurement.q_err, Measurement.u_err, Measurement.p, Measurement.p_err,
+                        Measurement.pa)
+                 .where(Measurement.star_id.in_(chunk), Measurement.kind.in_(("single", "combined")))
+                 .order_by(Measurement.id))
+        for row in session.execute(query):
+            measurements[row[0]].append(tuple(row[1:]))
+    return stars, measurements
+
+
+def prediction_values(session: Session, star_ids, bands) -> dict[int, dict[str, tuple]]:
+    """What each star's set values are now, per band: (p, p_err, pa, pa_err, fit method, fit id).
+
+    The current fit's prediction when it has one for the band, else the newest published prediction.
+    """
+    ids = [int(i) for i in star_ids]
+    out: dict[int, dict[str, tuple]] = {i: {} for i in ids}
+    columns = (SerkowskiFit.star_id, BandPrediction.band, BandPrediction.p, BandPrediction.p_err, BandPrediction.pa,
+               BandPrediction.pa_err, SerkowskiFit.method, SerkowskiFit.id)
+    for chunk in _chunks(ids):
+        published = (select(*columns).join(SerkowskiFit)
+                     .where(SerkowskiFit.star_id.in_(chunk), SerkowskiFit.method == "published",
+                            BandPrediction.band.in_(list(bands)))
+                     .order_by(SerkowskiFit.created_at, SerkowskiFit.id))
+        for row in session.execute(published):
+            out[row[0]][row[1]] = tuple(row[2:])
+        current = (select(*columns).join(SerkowskiFit)
+                   .where(SerkowskiFit.star_id.in_(chunk), SerkowskiFit.is_current,
+                          BandPrediction.band.in_(list(bands))))
+        for row in session.execute(current):
+            out[row[0]][row[1]] = tuple(row[2:])
+    return out
+
+
+def insert_fits(session: Session, fits: list[dict[str, Any]], predictions: list[list[dict[str, Any]]]) -> list[int]:
+    """Bulk-insert fits (and their predictions); a fit with ``is_current`` replaces its star's current fit."""
+    if not fits:
+        return []
+    becoming_current = [f["star_id"] for f in fits if f["is_current"]]
+    for chunk in _chunks(becoming_current):
+        session.execute(update(SerkowskiFit).where(SerkowskiFit.star_id.in_(chunk), SerkowskiFit.is_current)
+                        .values(is_current=False))
+    now = utcnow()
+    rows = [{"created_at": now, **f} for f in fits]
+    ids = list(session.scalars(insert(SerkowskiFit).returning(SerkowskiFit.id, sort_by_parameter_order=True), rows))
+    prediction_rows = [{"fit_id": fit_id, **p} for fit_id, preds in zip(ids, predictions, strict=True) for p in preds]
+    if prediction_rows:
+        session.execute(insert(BandPrediction), prediction_rows)
+    return ids
+
+
+def _chunks(values: list, size: int = 900):
+    """Slices small enough for the bound-parameter limits of every backend."""
+    for start in range(0, len(values), size):
+        yield values[start:start + size]

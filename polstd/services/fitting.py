@@ -15,7 +15,7 @@ import numpy as np
 
 import polstd
 from polstd.db import repository
-from polstd.db.models import BandPrediction, SerkowskiFit
+from polstd.db.models import SerkowskiFit
 from polstd.designs import DesignFactory
 from polstd.errors import InputError
 from polstd.passbands import FilterLibrary
@@ -86,103 +86,122 @@ class RefitSummary:
     changes: list[PredictionChange] = field(default_factory=list)
 
 
-def prediction_state(session, star_id: int, band: str) -> PredictionState | None:
-    """The prediction a star's set values come from in ``band``."""
-    found = repository.band_prediction(session, star_id, band)
-    if found is None:
+def _state(value: tuple | None) -> PredictionState | None:
+    if value is None:
         return None
-    prediction, fit = found
-    origin = f"{fit.method} fit #{fit.id}" if fit.method != "published" else "published"
-    return PredictionState(prediction.p, prediction.p_err, prediction.pa, prediction.pa_err, origin)
+    p, p_err, pa, pa_err, method, fit_id = value
+    return PredictionState(p, p_err, pa, pa_err, "published" if method == "published" else f"{method} fit #{fit_id}")
 
 
 def measurement_stokes(measurement) -> tuple[float, float, float]:
     """(q, u, σ) in percent of a stored measurement; σq = σu = σp."""
-    if measurement.q is not None and measurement.u is not None:
-        errors = [e for e in (measurement.q_err, measurement.u_err, measurement.p_err) if e is not None]
-        sigma = float(np.mean(errors[:2])) if errors else float("nan")
-        return measurement.q, measurement.u, sigma
-    q, u = qu_from_p_pa(measurement.p, measurement.pa)
-    return float(q), float(u), measurement.p_err if measurement.p_err is not None else float("nan")
+    return _stokes(measurement.q, measurement.u, measurement.q_err, measurement.u_err, measurement.p,
+                   measurement.p_err, measurement.pa)
+
+
+def _stokes(q, u, q_err, u_err, p, p_err, pa) -> tuple[float, float, float]:
+    if q is not None and u is not None:
+        errors = [e for e in (q_err, u_err) if e is not None] or ([p_err] if p_err is not None else [])
+        return q, u, float(np.mean(errors)) if errors else float("nan")
+    q, u = qu_from_p_pa(p, pa)
+    return float(q), float(u), p_err if p_err is not None else float("nan")
+
+
+def fit_values_dict(values: dict[str, Any], predictions: list[dict[str, Any]], star_name: str, fit_id: int | None,
+                    is_current: bool) -> dict[str, Any]:
+    """The JSON form of a fit (keys of ``polstd fit --json``) from its column values."""
+    return {
+        "star": star_name, "status": values.get("status"), "reason": values.get("reason"),
+        "method": values.get("method"), "p_max": values.get("p_max"), "p_max_err": values.get("p_max_err"),
+        "lambda_max_nm": values.get("lambda_max_nm"), "lambda_max_err_nm": values.get("lambda_max_err_nm"),
+        "K": values.get("k"), "K_err": values.get("k_err"), "k_mode": values.get("k_mode"), "pa": values.get("pa"),
+        "pa_err": values.get("pa_err"), "chi2_red": values.get("chi2_red"), "inflation": values.get("inflation"),
+        "n_meas": values.get("n_meas"), "spectrum": values.get("spectrum"), "teff_k": values.get("teff_k"),
+        "fit_id": fit_id, "is_current": is_current,
+        "predictions": {p["band"]: {"p": p["p"], "p_err": p["p_err"], "p_err_cov": p.get("p_err_cov"), "pa": p["pa"],
+                                    "pa_err": p["pa_err"]} for p in sorted(predictions, key=lambda x: x["band"])},
+    }
+
+
+FIT_COLUMNS = ("method", "status", "reason", "k_mode", "p_max", "p_max_err", "lambda_max_nm", "lambda_max_err_nm",
+               "k", "k_err", "pa", "pa_err", "chi2_red", "inflation", "n_meas", "spectrum", "teff_k")
 
 
 def fit_to_dict(fit: SerkowskiFit | None, star_name: str) -> dict[str, Any] | None:
-    """The JSON form of a fit (keys of ``polstd fit --json``)."""
+    """The JSON form of a stored fit."""
     if fit is None:
         return None
-    return {
-        "star": star_name, "status": fit.status, "reason": fit.reason, "method": fit.method,
-        "p_max": fit.p_max, "p_max_err": fit.p_max_err, "lambda_max_nm": fit.lambda_max_nm,
-        "lambda_max_err_nm": fit.lambda_max_err_nm, "K": fit.k, "K_err": fit.k_err, "k_mode": fit.k_mode,
-        "pa": fit.pa, "pa_err": fit.pa_err, "chi2_red": fit.chi2_red, "inflation": fit.inflation,
-        "n_meas": fit.n_meas, "spectrum": fit.spectrum, "teff_k": fit.teff_k, "fit_id": fit.id,
-        "is_current": fit.is_current,
-        "predictions": {p.band: {"p": p.p, "p_err": p.p_err, "p_err_cov": p.p_err_cov, "pa": p.pa,
-                                 "pa_err": p.pa_err} for p in sorted(fit.predictions, key=lambda x: x.band)},
-    }
+    predictions = [{"band": p.band, "p": p.p, "p_err": p.p_err, "p_err_cov": p.p_err_cov, "pa": p.pa,
+                    "pa_err": p.pa_err} for p in fit.predictions]
+    return fit_values_dict({c: getattr(fit, c) for c in FIT_COLUMNS}, predictions, star_name, fit.id, fit.is_current)
 
 
 def _finite_or_none(x: float) -> float | None:
     return float(x) if x is not None and np.isfinite(x) else None
 
 
+def _fit_one(measurements: list[tuple], bp_rp, spectral_type, k_mode: str, factory: DesignFactory):
+    """Fit one star; returns (result, teff estimate, spectrum label, CGI predictions)."""
+    teff = estimate_teff(bp_rp, spectral_type)
+    spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
+    try:
+        designs = [factory.design(teff.teff_k, m[0], m[1]) for m in measurements]
+        values = np.array([_stokes(*m[2:]) for m in measurements]).reshape(-1, 3)
+        result = fit_serkowski(StarData(designs, values[:, 0], values[:, 1], values[:, 2]), k_mode)
+        predictions = ([predict_band_polarization(result, d, b) for b, d in factory.cgi_designs(teff.teff_k).items()]
+                       if result.has_model else [])
+    except InputError as exc:
+        result, predictions = SerkowskiResult("failed", str(exc), k_mode, len(measurements)), []
+    return result, teff, spectrum, predictions
+
+
 def refit_stars(session, star_ids, settings: FitSettings = FitSettings(),
                 factory: DesignFactory | None = None) -> list[RefitSummary]:
     """Fit the Serkowski law to each star's measurements and store the fits and CGI-band predictions.
 
-    One bad star never stops the batch: its fit is stored with status
-    ``failed`` and the reason.
+    Batch operation (bulk reads and inserts): one refit service for every
+    ingest path.  One bad star never stops the batch: its fit is stored with
+    status ``failed`` and the reason.
     """
     k_mode = validate_k_mode(settings.k_mode)
     factory = factory or make_design_factory(settings.spectra_dir)
     star_ids = sorted({int(i) for i in star_ids})
-    stars = {s.id: s for s in repository.stars_by_ids(session, star_ids)}
-    measurements = repository.measurements_of(session, star_ids, kinds=FIT_KINDS, with_sources=False)
-    summaries = []
+    stars, measurements = repository.fit_inputs(session, star_ids)
+    before = repository.prediction_values(session, star_ids, SUMMARY_BANDS)
+    rows, prediction_rows, results = [], [], []
     for star_id in star_ids:
-        star = stars[star_id]
-        before = {band: prediction_state(session, star_id, band) for band in SUMMARY_BANDS}
-        used = measurements[star_id]
-        teff = estimate_teff(star.bp_rp, star.spectral_type)
-        spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
-        try:
-            designs = [factory.design(teff.teff_k, m.filter_name, m.wavelength_nm) for m in used]
-            values = np.array([measurement_stokes(m) for m in used]).reshape(-1, 3)
-            result = fit_serkowski(StarData(designs, values[:, 0], values[:, 1], values[:, 2]), k_mode)
-            cgi = factory.cgi_designs(teff.teff_k) if result.has_model else {}
-        except InputError as exc:
-            result, cgi = SerkowskiResult("failed", str(exc), k_mode, len(used)), {}
-        row = SerkowskiFit(
-            star_id=star_id, method="serkowski", status=result.status, reason=result.reason or None,
-            k_mode=result.k_mode, n_meas=result.n_meas, spectrum=spectrum[:128], teff_k=teff.teff_k,
-            code_version=polstd.__version__)
+        name, bp_rp, spectral_type = stars[star_id]
+        result, teff, spectrum, predictions = _fit_one(measurements[star_id], bp_rp, spectral_type, k_mode, factory)
+        row = {"star_id": star_id, "method": "serkowski", "status": result.status,
+               "reason": result.reason or None, "k_mode": result.k_mode, "n_meas": result.n_meas,
+               "spectrum": spectrum[:128], "teff_k": teff.teff_k, "code_version": polstd.__version__,
+               "is_current": result.has_model}
         if result.has_model:
-            row.p_max, row.p_max_err = result.p_max, result.p_max_err
-            row.lambda_max_nm = result.lambda_max_nm
-            row.lambda_max_err_nm = result.lambda_max_err_nm if result.lambda_max_free else 0.0
-            row.k, row.k_err = result.k, (result.k_err if result.k_free else 0.0)
-            row.pa, row.pa_err = result.pa, result.pa_err
-            row.q_max, row.u_max = result.q_max, result.u_max
-            row.chi2_red, row.inflation = _finite_or_none(result.chi2_red), result.inflation
-            row.covariance = {"parameters": ["q_max", "u_max", "lambda_max_nm", "K"],
-                              "matrix": np.asarray(result.covariance).tolist()}
-            for band, design in cgi.items():
-                value = predict_band_polarization(result, design, band)
-                row.predictions.append(BandPrediction(band=band, p=value.p, p_err=value.p_err,
-                                                      p_err_cov=value.p_err_cov, pa=value.pa,
-                                                      pa_err=value.pa_err, q=float(value.q), u=float(value.u)))
-        repository.add_fit(session, row, make_current=result.has_model)
-        session.flush()
+            row.update(p_max=result.p_max, p_max_err=result.p_max_err, lambda_max_nm=result.lambda_max_nm,
+                       lambda_max_err_nm=result.lambda_max_err_nm if result.lambda_max_free else 0.0,
+                       k=result.k, k_err=result.k_err if result.k_free else 0.0, pa=result.pa, pa_err=result.pa_err,
+                       q_max=result.q_max, u_max=result.u_max, chi2_red=_finite_or_none(result.chi2_red),
+                       inflation=result.inflation,
+                       covariance={"parameters": ["q_max", "u_max", "lambda_max_nm", "K"],
+                                   "matrix": np.asarray(result.covariance).tolist()})
+        rows.append(row)
+        prediction_rows.append([{"band": v.band, "p": v.p, "p_err": v.p_err, "p_err_cov": v.p_err_cov, "pa": v.pa,
+                                 "pa_err": v.pa_err, "q": float(v.q), "u": float(v.u)} for v in predictions])
+        results.append(result)
+    fit_ids = repository.insert_fits(session, rows, prediction_rows)
+    summaries = []
+    for star_id, row, preds, result, fit_id in zip(star_ids, rows, prediction_rows, results, fit_ids, strict=True):
+        previous = {band: _state(before[star_id].get(band)) for band in SUMMARY_BANDS}
         if result.has_model:
-            new = {p.band: p for p in row.predictions}
-            after = {band: PredictionState(new[band].p, new[band].p_err, new[band].pa, new[band].pa_err,
-                                           f"serkowski fit #{row.id}") for band in SUMMARY_BANDS}
+            new = {p["band"]: p for p in preds}
+            after = {band: PredictionState(new[band]["p"], new[band]["p_err"], new[band]["pa"], new[band]["pa_err"],
+                                           f"serkowski fit #{fit_id}") for band in SUMMARY_BANDS}
         else:
-            after = before
+            after = previous
         summaries.append(RefitSummary(
-            star=star.name, status=result.status, reason=result.reason, became_current=result.has_model,
-            fit=fit_to_dict(row, star.name),
-            changes=[PredictionChange(band, before[band], after[band]) for band in SUMMARY_BANDS]))
+            star=stars[star_id][0], status=result.status, reason=result.reason, became_current=result.has_model,
+            fit=fit_values_dict(row, preds, stars[star_id][0], fit_id, result.has_model),
+            changes=[PredictionChange(band, previous[band], after[band]) for band in SUMMARY_BANDS]))
     return summaries
 
 
