@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from polstd_cli import budget, db, fitting, honir, sets
+from polstd_cli import budget, catalogs, db, fitting, honir, sets
 from polstd_cli.support import PolstdGroup, State
 
 app = typer.Typer(
@@ -29,6 +29,7 @@ def root(ctx: typer.Context,
 
 app.add_typer(db.app, name="db")
 app.add_typer(budget.app, name="budget")
+del catalogs  # registers 'ingest catalog' on the ingest sub-app
 app.add_typer(fitting.ingest_app, name="ingest")
 app.command("sets")(sets.sets_command)
 app.command("fit")(fitting.fit_command)

@@ -36,11 +36,12 @@ class DesignFactory:
     library: FilterLibrary
     grid: KuruczGrid | None = None
     _weights: dict[tuple[str, float], np.ndarray] = field(default_factory=dict, repr=False)
+    _bands: dict[str, tuple[Passband, np.ndarray]] = field(default_factory=dict, repr=False)
 
     def spectrum_label(self, teff: float) -> str:
         """What spectrum a star at ``teff`` gets."""
         if self.grid is None:
-            return f"blackbody {teff:.0f} K"
+            return f"blackbody {round(teff, -1):.0f} K"
         parts = self.grid.bracket(teff)
         models = "/".join(f"{t:.0f}" for t, _ in parts)
         return f"Kurucz log g 4.5 [M/H] 0, {teff:.0f} K (models {models} K)"
@@ -63,17 +64,23 @@ class DesignFactory:
             if wavelength_nm is None:
                 raise InputError("a measurement needs a filter or a wavelength")
             return monochromatic_design(wavelength_nm)
-        passband = self.library.get(filter_name)
+        if filter_name not in self._bands:
+            passband = self.library.get(filter_name)
+            self._bands[filter_name] = (passband, passband_nodes(passband, self._n_nodes(passband)))
+        passband, nodes = self._bands[filter_name]
         if self.grid is None:
-            weights = self._unnormalized(passband, round(teff), lambda: (_BLACKBODY_GRID,
-                                                                           blackbody(teff, _BLACKBODY_GRID)))
+            # Blackbody shapes are cached at Teff rounded to 10 K (a 0.2 % Teff change moves band averages by
+            # < 1e-4 of themselves).
+            key_teff = float(round(teff, -1))
+            weights = self._unnormalized(passband, key_teff, lambda: (_BLACKBODY_GRID,
+                                                                       blackbody(key_teff, _BLACKBODY_GRID)))
         else:
             weights = sum(w * self._unnormalized(passband, t, lambda t=t: self.grid.model(t))
                           for t, w in self.grid.bracket(teff))
         total = weights.sum()
         if not total > 0:
             raise InputError(f"the stellar spectrum has no flux in {passband.name}")
-        return BandDesign(passband.name, passband_nodes(passband, self._n_nodes(passband)), weights / total)
+        return BandDesign(passband.name, nodes, weights / total)
 
     def cgi_designs(self, teff: float) -> dict[str, BandDesign]:
         """Designs of the four CGI bands."""

@@ -17,6 +17,7 @@ al. 1992), ``free``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -159,21 +160,24 @@ class SerkowskiResult:
     def has_model(self) -> bool:
         return self.status in ("ok", "lambda_max_fixed")
 
-    @property
+    @cached_property
     def p_max(self) -> float:
         return float(np.hypot(self.q_max, self.u_max))
 
-    @property
+    @cached_property
     def p_max_err(self) -> float:
         return float(np.sqrt(max(_p_gradient(self) @ self.covariance[:2, :2] @ _p_gradient(self), 0.0)))
 
-    @property
+    @cached_property
     def pa(self) -> float:
         return float(normalize_pa(0.5 * np.rad2deg(np.arctan2(self.u_max, self.q_max))))
 
-    @property
+    @cached_property
     def pa_err(self) -> float:
+        """σθ in degrees; 90° (no information) when p_max is exactly zero."""
         q, u, c = self.q_max, self.u_max, self.covariance
+        if self.p_max == 0:
+            return 90.0
         var = (u**2 * c[0, 0] + q**2 * c[1, 1] - 2 * q * u * c[0, 1]) / self.p_max**4
         return float(RAD_TO_DEG_HALF * np.sqrt(max(var, 0.0)))
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import delete, insert, select, update
+from sqlalchemy import bindparam, delete, insert, select, update
 from sqlalchemy.orm import Session, selectinload
 
 from polstd.db.models import (
@@ -276,8 +276,18 @@ def insert_fits(session: Session, fits: list[dict[str, Any]], predictions: list[
         session.execute(update(SerkowskiFit).where(SerkowskiFit.star_id.in_(chunk), SerkowskiFit.is_current)
                         .values(is_current=False))
     now = utcnow()
-    rows = [{"created_at": now, **f} for f in fits]
-    ids = list(session.scalars(insert(SerkowskiFit).returning(SerkowskiFit.id, sort_by_parameter_order=True), rows))
+    session.execute(insert(SerkowskiFit), [{"created_at": now, **f} for f in fits])
+    # One fit per star in a batch, all stamped ``now``: that pair identifies the new rows on every backend
+    # (cheaper than an ordered RETURNING for thousands of rows).
+    stars = [f["star_id"] for f in fits]
+    if len(set(stars)) != len(stars):
+        raise ValueError("insert_fits takes at most one fit per star")
+    by_star = {}
+    for chunk in _chunks(stars):
+        by_star.update({star_id: fit_id for fit_id, star_id in session.execute(
+            select(SerkowskiFit.id, SerkowskiFit.star_id).where(SerkowskiFit.star_id.in_(chunk),
+                                                                SerkowskiFit.created_at == now))})
+    ids = [by_star[star_id] for star_id in stars]
     prediction_rows = [{"fit_id": fit_id, **p} for fit_id, preds in zip(ids, predictions, strict=True) for p in preds]
     if prediction_rows:
         session.execute(insert(BandPrediction), prediction_rows)
@@ -288,3 +298,84 @@ def _chunks(values: list, size: int = 900):
     """Slices small enough for the bound-parameter limits of every backend."""
     for start in range(0, len(values), size):
         yield values[start:start + size]
+
+
+def gaia_map(session: Session) -> dict[int, int]:
+    """Gaia DR3 source id → star id."""
+    return {gaia: star_id for gaia, star_id in session.execute(
+        select(Star.gaia_source_id, Star.id).where(Star.gaia_source_id.is_not(None)))}
+
+
+def star_names(session: Session) -> list[str]:
+    """Every canonical star name."""
+    return list(session.scalars(select(Star.name)))
+
+
+def star_name_map(session: Session, star_ids) -> dict[int, str]:
+    """Star id → canonical name."""
+    out = {}
+    for chunk in _chunks([int(i) for i in star_ids]):
+        out.update({i: n for i, n in session.execute(select(Star.id, Star.name).where(Star.id.in_(chunk)))})
+    return out
+
+
+def insert_stars(session: Session, rows: list[dict[str, Any]]) -> list[int]:
+    """Bulk-insert stars (canonical names unique); returns their ids in order."""
+    if not rows:
+        return []
+    now = utcnow()
+    session.execute(insert(Star), [{"created_at": now, "updated_at": now, **r} for r in rows])
+    names = [r["name"] for r in rows]
+    by_name = {}
+    for chunk in _chunks(names):
+        by_name.update({name: star_id for star_id, name in session.execute(
+            select(Star.id, Star.name).where(Star.name.in_(chunk)))})
+    return [by_name[name] for name in names]
+
+
+def insert_identifiers(session: Session, rows: list[dict[str, Any]]) -> None:
+    """Bulk-insert identifiers (star_id, name, normalized)."""
+    if rows:
+        session.execute(insert(Identifier), rows)
+
+
+def insert_measurements(session: Session, rows: list[dict[str, Any]]) -> None:
+    """Bulk-insert measurements."""
+    if rows:
+        session.execute(insert(Measurement), rows)
+
+
+def fill_missing_star_values(session: Session, updates: list[tuple[int, dict[str, Any]]]) -> None:
+    """Set star attributes that are still NULL (never overwrite a value already there)."""
+    wanted: dict[int, dict[str, Any]] = {}
+    for star_id, values in updates:
+        slot = wanted.setdefault(star_id, {})
+        for key, value in values.items():
+            if value is not None and key not in slot:
+                slot[key] = value
+    ids = [i for i, v in wanted.items() if v]
+    columns = sorted({k for v in wanted.values() for k in v})
+    by_columns: dict[tuple[str, ...], list[dict[str, Any]]] = {}
+    for chunk in _chunks(ids):
+        current = {row[0]: row._mapping for row in session.execute(
+            select(Star.id, *[getattr(Star, c) for c in columns]).where(Star.id.in_(chunk)))}
+        for star_id in chunk:
+            missing = {k: v for k, v in wanted[star_id].items() if current[star_id][k] is None}
+            if missing:
+                by_columns.setdefault(tuple(sorted(missing)), []).append({"star_id_": star_id, **missing})
+    for keys, rows in by_columns.items():
+        statement = update(Star.__table__).where(Star.__table__.c.id == bindparam("star_id_")).values(
+            {k: bindparam(k) for k in keys})
+        session.connection().execute(statement, rows)
+
+
+def measurement_keys(session: Session, star_ids) -> dict[tuple[int, str, str], tuple]:
+    """(star, filter, normalized original reference) → (p, p_err, pa, pa_err) of the stored measurements."""
+    out = {}
+    for chunk in _chunks([int(i) for i in star_ids]):
+        for row in session.execute(select(Measurement.star_id, Measurement.filter_name,
+                                          Measurement.original_reference, Measurement.p, Measurement.p_err,
+                                          Measurement.pa, Measurement.pa_err).where(Measurement.star_id.in_(chunk))):
+            if row[2] is not None:
+                out[(row[0], row[1], normalize_identifier(row[2]))] = tuple(row[3:])
+    return out

@@ -144,6 +144,12 @@ def _fit_one(measurements: list[tuple], bp_rp, spectral_type, k_mode: str, facto
     """Fit one star; returns (result, teff estimate, spectrum label, CGI predictions)."""
     teff = estimate_teff(bp_rp, spectral_type)
     spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
+    # Measurements without a positive uncertainty cannot be weighted (e.g. catalog rows with σp = 0 or missing).
+    usable = [m for m in measurements if (_stokes(*m[2:])[2] or 0) > 0]
+    if len(usable) < len(measurements) and not usable:
+        return (SerkowskiResult("underdetermined", f"none of the {len(measurements)} measurement(s) has an "
+                                f"uncertainty", k_mode, 0), teff, spectrum, [])
+    measurements = usable
     try:
         designs = [factory.design(teff.teff_k, m[0], m[1]) for m in measurements]
         values = np.array([_stokes(*m[2:]) for m in measurements]).reshape(-1, 3)

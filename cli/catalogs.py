@@ -1,0 +1,91 @@
+"""``polstd ingest catalog``."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from polstd.errors import InputError
+from polstd.services.catalogs import ingest_catalog
+from polstd.services.fitting import FitSettings
+from polstd_cli.fitting import JsonOption, KOption, SpectraOption, ingest_app
+from polstd_cli.support import catalog_session, stdout_console
+
+
+def parse_mapping(pairs: list[str] | None, toml_path: str | None) -> dict[str, str]:
+    """``--map p=Pol`` options and/or a TOML file with a [columns] table (field = "column")."""
+    mapping: dict[str, str] = {}
+    if toml_path:
+        try:
+            with open(toml_path, "rb") as handle:
+                document = tomllib.load(handle)
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise InputError(f"cannot read the mapping: {exc}", file=toml_path) from None
+        columns = document.get("columns", document)
+        if not isinstance(columns, dict) or not all(isinstance(v, str) for v in columns.values()):
+            raise InputError("expected a [columns] table of field = \"column\" pairs", file=toml_path)
+        mapping.update(columns)
+    for pair in pairs or []:
+        field_name, sep, column = pair.partition("=")
+        if not sep or not field_name.strip() or not column.strip():
+            raise InputError(f"expected FIELD=COLUMN, got {pair!r}", field="--map")
+        mapping[field_name.strip()] = column.strip()
+    return mapping
+
+
+@ingest_app.command("catalog")
+def ingest_catalog_command(
+        ctx: typer.Context,
+        name: Annotated[str, typer.Argument(help="heiles2000 | whittet1992 | panopoulou2025 | blinov2023 | table")],
+        path: Annotated[str | None, typer.Argument(metavar="[FILE]", help="CSV/ECSV/FITS/VOTable")] = None,
+        vizier: Annotated[bool, typer.Option(help="fetch the catalog from VizieR (all rows)")] = False,
+        skip_bad: Annotated[bool, typer.Option(help="ingest the good rows; write the bad ones to --rejected")]
+        = False,
+        rejected: Annotated[str | None, typer.Option(help="file for rejected rows [FILE.rejected.csv]")] = None,
+        column_map: Annotated[list[str] | None, typer.Option("--map", help="FIELD=COLUMN (repeatable)")] = None,
+        mapping_file: Annotated[str | None, typer.Option("--mapping", help="TOML column mapping")] = None,
+        p_unit: Annotated[str | None, typer.Option(help="percent | fraction, for p columns without a unit")] = None,
+        source: Annotated[str | None, typer.Option(help="source name (for 'table')")] = None,
+        reference: Annotated[str | None, typer.Option(help="reference of the source")] = None,
+        k_mode: KOption = "1.15", spectra: SpectraOption = None, as_json: JsonOption = False) -> None:
+    """Ingest a literature polarimetry catalog, merge its stars, and refit them."""
+    if p_unit not in (None, "percent", "fraction"):
+        raise InputError(f"--p-unit must be percent or fraction, got {p_unit!r}")
+    mapping = parse_mapping(column_map, mapping_file)
+    with catalog_session(ctx) as session:
+        report = ingest_catalog(session, name, path, vizier=vizier, skip_bad=skip_bad, rejected_file=rejected,
+                                source_name=source, reference=reference, mapping=mapping, p_unit=p_unit,
+                                settings=FitSettings(k_mode, spectra))
+    statuses: dict[str, int] = {}
+    for refit in report.refits:
+        statuses[refit.status] = statuses.get(refit.status, 0) + 1
+    if as_json:
+        typer.echo(json.dumps({
+            "catalog": report.catalog, "source": report.source, "file": report.file,
+            "already_ingested": report.already_ingested, "rows": report.rows, "new_stars": report.new_stars,
+            "matched_stars": report.matched_stars, "measurements": report.measurements,
+            "duplicates": report.duplicates, "conflicts": [c.__dict__ for c in report.conflicts],
+            "rejected": [r.__dict__ for r in report.rejected], "rejected_file": report.rejected_file,
+            "refits": statuses}))
+        return
+    console = stdout_console()
+    if report.already_ingested:
+        console.print(f"{report.file} was already ingested (source {report.source}); nothing changed")
+        return
+    console.print(f"{report.catalog}: {report.rows:,} rows → {report.measurements:,} measurements "
+                  f"({report.duplicates:,} duplicates of stored measurements merged); {report.new_stars:,} new "
+                  f"stars, {report.matched_stars:,} matched to the catalog; refits {statuses}")
+    if report.rejected:
+        console.print(f"{len(report.rejected):,} rejected rows written to {report.rejected_file}")
+    if report.conflicts:
+        table = Table(title=f"{len(report.conflicts)} conflicting listings (stored, flagged 'conflict')")
+        for column in ("star", "band", "reference", "stored p, PA", "this catalog p, PA", "where"):
+            table.add_column(column)
+        for c in report.conflicts[:50]:
+            table.add_row(c.star, c.band, c.reference, f"{c.existing[0]:.3f}, {c.existing[1]:.1f}",
+                          f"{c.incoming[0]:.3f}, {c.incoming[1]:.1f}", c.where)
+        console.print(table)
