@@ -35,6 +35,8 @@ FIXED_LAMBDA_MAX_NM = 550.0
 #: Stars with p_max at or below this (percent) are fitted with λmax fixed.
 WEAK_P_MAX_PCT = 0.5
 LAMBDA_MAX_BOUNDS_NM = (150.0, 3000.0)
+#: Starting grid of the λmax fits (variable projection), nm.
+LAMBDA_START_GRID = np.geomspace(250.0, 2000.0, 40)
 K_BOUNDS = (0.01, 10.0)
 #: Wavelengths closer than this count as one when judging whether λmax is constrained.
 DISTINCT_WAVELENGTH_NM = 20.0
@@ -246,9 +248,10 @@ def _solve(data: StarData, k_mode: str, free_lambda: bool, free_k: bool, lambda_
     log_nodes = np.log(nodes)
     q, u, sigma = data.q, data.u, data.sigma
 
+    # λmax is fitted as ln λmax: always positive, and better conditioned.
     def unpack(x):
         q_max, u_max = x[0], x[1]
-        lam = x[2] if free_lambda else FIXED_LAMBDA_MAX_NM
+        lam = float(np.exp(x[2])) if free_lambda else FIXED_LAMBDA_MAX_NM
         if free_k:
             k, dk = x[3 if free_lambda else 2], 0.0
         else:
@@ -271,30 +274,38 @@ def _solve(data: StarData, k_mode: str, free_lambda: bool, free_k: bool, lambda_
         s = np.sum(weights * s_nodes, axis=1)
         columns = [np.concatenate([s / sigma, np.zeros_like(s)]), np.concatenate([np.zeros_like(s), s / sigma])]
         if free_lambda:
-            # dS/dλmax = S (-2K ln(λmax/λ)/λmax - ln² dK/dλmax)
-            ds = np.sum(weights * s_nodes * (-2 * k * ln / lam - ln**2 * dk), axis=1)
+            # dS/d ln λmax = λmax dS/dλmax = S (-2K ln(λmax/λ) - λmax ln² dK/dλmax)
+            ds = np.sum(weights * s_nodes * (-2 * k * ln - lam * ln**2 * dk), axis=1)
             columns.append(np.concatenate([q_max * ds, u_max * ds]) / np.concatenate([sigma, sigma]))
         if free_k:
             ds = np.sum(weights * s_nodes * (-(ln**2)), axis=1)
             columns.append(np.concatenate([q_max * ds, u_max * ds]) / np.concatenate([sigma, sigma]))
         return np.column_stack(columns)
 
-    # Linear start: q_max, u_max at the starting λmax.
-    k0 = 1.15 if free_k else k_of_lambda(k_mode, lambda_start)[0]
-    s0 = np.sum(weights * np.exp(-k0 * (np.log(lambda_start) - log_nodes) ** 2), axis=1)
+    # Start: for each λmax on a grid (and K at its prescription or 1.15) q_max and u_max are linear, so the
+    # best χ² per grid point is closed form (variable projection); start from the best grid point.
     w = 1.0 / sigma**2
-    x0 = [np.sum(w * s0 * q) / np.sum(w * s0**2), np.sum(w * s0 * u) / np.sum(w * s0**2)]
-    lower, upper = [-np.inf, -np.inf], [np.inf, np.inf]
+    grid = LAMBDA_START_GRID if free_lambda else np.array([lambda_start])
+    k_grid = np.full(grid.size, 1.15) if free_k else np.array([k_of_lambda(k_mode, g)[0] for g in grid])
+    s_grid = np.einsum("nm,gnm->gn", weights,
+                       np.exp(-k_grid[:, None, None] * (np.log(grid)[:, None, None] - log_nodes[None]) ** 2))
+    norm = s_grid**2 @ w
+    qg, ug = (s_grid * q) @ w / norm, (s_grid * u) @ w / norm
+    chi2_grid = ((qg[:, None] * s_grid - q) ** 2 + (ug[:, None] * s_grid - u) ** 2) @ w
+    best = int(np.argmin(chi2_grid))
+    x0 = [qg[best], ug[best]]
     if free_lambda:
-        x0.append(lambda_start)
-        lower.append(LAMBDA_MAX_BOUNDS_NM[0])
-        upper.append(LAMBDA_MAX_BOUNDS_NM[1])
+        x0.append(np.log(grid[best]))
     if free_k:
-        x0.append(k0)
-        lower.append(K_BOUNDS[0])
-        upper.append(K_BOUNDS[1])
-    solution = least_squares(residuals, np.array(x0), jac=jacobian, bounds=(lower, upper), method="trf",
-                             x_scale="jac")
+        x0.append(k_grid[best])
+    # Levenberg-Marquardt (MINPACK) from a good start; a λmax that runs off to implausible values is caught
+    # by the caller's bound check and refitted with λmax fixed.
+    with np.errstate(over="ignore", invalid="ignore"):
+        solution = least_squares(residuals, np.array(x0), jac=jacobian, method="lm", x_scale="jac")
+    if free_lambda:
+        solution.x[2] = np.clip(solution.x[2], *np.log(LAMBDA_MAX_BOUNDS_NM))
+    if free_k:
+        solution.x[-1] = np.clip(solution.x[-1], *K_BOUNDS)
     if not solution.success or not np.all(np.isfinite(solution.x)):
         raise RuntimeError(f"least squares did not converge: {solution.message}")
     j = solution.jac
@@ -307,6 +318,8 @@ def _solve(data: StarData, k_mode: str, free_lambda: bool, free_k: bool, lambda_
     cov = np.zeros((4, 4))
     index = [0, 1] + ([2] if free_lambda else []) + ([3] if free_k else [])
     cov[np.ix_(index, index)] = cov_free
+    cov[2, :] *= lam  # from ln λmax back to λmax
+    cov[:, 2] *= lam
     return params, cov, float(np.sum(solution.fun**2))
 
 

@@ -8,6 +8,9 @@ so the calibrator values) as they were.  Percent and degrees throughout.
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -161,52 +164,81 @@ def _fit_one(measurements: list[tuple], bp_rp, spectral_type, k_mode: str, facto
     return result, teff, spectrum, predictions
 
 
+def _fit_row(star_id: int, inputs: tuple, measurements: list[tuple], k_mode: str, factory: DesignFactory
+             ) -> tuple[dict[str, Any], list[dict[str, Any]], str, bool]:
+    """The fit row, prediction rows, reason and whether it has a model, for one star (no database)."""
+    _name, bp_rp, spectral_type = inputs
+    result, teff, spectrum, predictions = _fit_one(measurements, bp_rp, spectral_type, k_mode, factory)
+    row = {"star_id": star_id, "method": "serkowski", "status": result.status,
+           "reason": result.reason or None, "k_mode": result.k_mode, "n_meas": result.n_meas,
+           "spectrum": spectrum[:128], "teff_k": teff.teff_k, "code_version": polstd.__version__,
+           "is_current": result.has_model}
+    if result.has_model:
+        row.update(p_max=result.p_max, p_max_err=result.p_max_err, lambda_max_nm=result.lambda_max_nm,
+                   lambda_max_err_nm=result.lambda_max_err_nm if result.lambda_max_free else 0.0,
+                   k=result.k, k_err=result.k_err if result.k_free else 0.0, pa=result.pa, pa_err=result.pa_err,
+                   q_max=result.q_max, u_max=result.u_max, chi2_red=_finite_or_none(result.chi2_red),
+                   inflation=result.inflation,
+                   covariance={"parameters": ["q_max", "u_max", "lambda_max_nm", "K"],
+                               "matrix": np.asarray(result.covariance).tolist()})
+    prediction_rows = [{"band": v.band, "p": v.p, "p_err": v.p_err, "p_err_cov": v.p_err_cov, "pa": v.pa,
+                        "pa_err": v.pa_err, "q": float(v.q), "u": float(v.u)} for v in predictions]
+    return row, prediction_rows, result.reason, result.has_model
+
+
+#: Batches with at least this many non-linear fits (stars measured at two or more wavelengths) are fitted
+#: in worker processes, one per core; below it the workers' start-up costs more than it saves.
+PARALLEL_MIN_NONLINEAR = 3000
+
+
+def _fit_chunk(task: tuple) -> list[tuple]:
+    """Worker: fit a chunk of stars with a design factory of its own."""
+    items, k_mode, spectra_dir = task
+    factory = make_design_factory(spectra_dir)
+    return [_fit_row(star_id, inputs, measurements, k_mode, factory) for star_id, inputs, measurements in items]
+
+
+def _fit_all(items: list[tuple], k_mode: str, settings: FitSettings, factory: DesignFactory | None) -> list[tuple]:
+    workers = os.cpu_count() or 1
+    nonlinear = sum(len({(m[0], m[1]) for m in measurements}) >= 2 for _, _, measurements in items)
+    if nonlinear < PARALLEL_MIN_NONLINEAR or workers < 2:
+        factory = factory or make_design_factory(settings.spectra_dir)
+        return [_fit_row(star_id, inputs, measurements, k_mode, factory) for star_id, inputs, measurements in items]
+    # "spawn": a forked child would share the parent's database connections.
+    chunks = [items[i::2 * workers] for i in range(2 * workers)]
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        parts = list(pool.map(_fit_chunk, [(chunk, k_mode, settings.spectra_dir) for chunk in chunks]))
+    by_star = {row[0]["star_id"]: row for part in parts for row in part}
+    return [by_star[star_id] for star_id, _, _ in items]
+
+
 def refit_stars(session, star_ids, settings: FitSettings = FitSettings(),
                 factory: DesignFactory | None = None) -> list[RefitSummary]:
     """Fit the Serkowski law to each star's measurements and store the fits and CGI-band predictions.
 
-    Batch operation (bulk reads and inserts): one refit service for every
-    ingest path.  One bad star never stops the batch: its fit is stored with
-    status ``failed`` and the reason.
+    Batch operation (bulk reads and inserts; large batches fitted on every
+    core): one refit service for every ingest path.  One bad star never
+    stops the batch: its fit is stored with status ``failed`` and the reason.
     """
     k_mode = validate_k_mode(settings.k_mode)
-    factory = factory or make_design_factory(settings.spectra_dir)
     star_ids = sorted({int(i) for i in star_ids})
     stars, measurements = repository.fit_inputs(session, star_ids)
     before = repository.prediction_values(session, star_ids, SUMMARY_BANDS)
-    rows, prediction_rows, results = [], [], []
-    for star_id in star_ids:
-        name, bp_rp, spectral_type = stars[star_id]
-        result, teff, spectrum, predictions = _fit_one(measurements[star_id], bp_rp, spectral_type, k_mode, factory)
-        row = {"star_id": star_id, "method": "serkowski", "status": result.status,
-               "reason": result.reason or None, "k_mode": result.k_mode, "n_meas": result.n_meas,
-               "spectrum": spectrum[:128], "teff_k": teff.teff_k, "code_version": polstd.__version__,
-               "is_current": result.has_model}
-        if result.has_model:
-            row.update(p_max=result.p_max, p_max_err=result.p_max_err, lambda_max_nm=result.lambda_max_nm,
-                       lambda_max_err_nm=result.lambda_max_err_nm if result.lambda_max_free else 0.0,
-                       k=result.k, k_err=result.k_err if result.k_free else 0.0, pa=result.pa, pa_err=result.pa_err,
-                       q_max=result.q_max, u_max=result.u_max, chi2_red=_finite_or_none(result.chi2_red),
-                       inflation=result.inflation,
-                       covariance={"parameters": ["q_max", "u_max", "lambda_max_nm", "K"],
-                                   "matrix": np.asarray(result.covariance).tolist()})
-        rows.append(row)
-        prediction_rows.append([{"band": v.band, "p": v.p, "p_err": v.p_err, "p_err_cov": v.p_err_cov, "pa": v.pa,
-                                 "pa_err": v.pa_err, "q": float(v.q), "u": float(v.u)} for v in predictions])
-        results.append(result)
-    fit_ids = repository.insert_fits(session, rows, prediction_rows)
+    fitted = _fit_all([(i, stars[i], measurements[i]) for i in star_ids], k_mode, settings, factory)
+    fit_ids = repository.insert_fits(session, [f[0] for f in fitted], [f[1] for f in fitted])
     summaries = []
-    for star_id, row, preds, result, fit_id in zip(star_ids, rows, prediction_rows, results, fit_ids, strict=True):
+    for star_id, (row, preds, reason, has_model), fit_id in zip(star_ids, fitted, fit_ids, strict=True):
         previous = {band: _state(before[star_id].get(band)) for band in SUMMARY_BANDS}
-        if result.has_model:
+        if has_model:
             new = {p["band"]: p for p in preds}
             after = {band: PredictionState(new[band]["p"], new[band]["p_err"], new[band]["pa"], new[band]["pa_err"],
                                            f"serkowski fit #{fit_id}") for band in SUMMARY_BANDS}
         else:
             after = previous
+        name = stars[star_id][0]
         summaries.append(RefitSummary(
-            star=stars[star_id][0], status=result.status, reason=result.reason, became_current=result.has_model,
-            fit=fit_values_dict(row, preds, stars[star_id][0], fit_id, result.has_model),
+            star=name, status=row["status"], reason=reason, became_current=has_model,
+            fit=fit_values_dict(row, preds, name, fit_id, has_model),
             changes=[PredictionChange(band, previous[band], after[band]) for band in SUMMARY_BANDS]))
     return summaries
 
