@@ -147,7 +147,11 @@ def _text(value) -> str | None:
 
 
 def survey_identifier(prefix: str, value: str | None) -> str | None:
-    """``"HD 79837"``; BD/CD/CPD numbers stored as zone.number floats (``-85.00183``) become ``CPD-85 183``."""
+    """``"HD 79837"``; BD/CD/CPD stored as zone.number floats (``-85.00183``) become ``CPD-85 183``.
+
+    The number has five digits after the point; a float export drops trailing zeros (``-59.0686`` is
+    CPD-59 6860, not 686), so the digits are right-padded to five before reading the number.
+    """
     text = _text(value)
     if text is None:
         return None
@@ -155,7 +159,7 @@ def survey_identifier(prefix: str, value: str | None) -> str | None:
         match = re.fullmatch(r"([+-]?)(\d+)\.(\d+)", text)
         if match:
             sign = match.group(1) or "+"
-            return f"{prefix}{sign}{int(match.group(2)):02d} {int(match.group(3))}"
+            return f"{prefix}{sign}{int(match.group(2)):02d} {int(match.group(3).ljust(5, '0'))}"
         return f"{prefix}{text}"
     try:
         return f"{prefix} {int(float(text))}"

@@ -16,9 +16,12 @@ from polstd.db.models import (
     BudgetRun,
     CalibratorSet,
     CalibratorSetMember,
+    GaiaNeighbour,
     HonirConstants,
     Identifier,
     Measurement,
+    Selection,
+    SelectionMember,
     SerkowskiFit,
     Source,
     SourceFile,
@@ -379,3 +382,49 @@ def measurement_keys(session: Session, star_ids) -> dict[tuple[int, str, str], t
             if row[2] is not None:
                 out[(row[0], row[1], normalize_identifier(row[2]))] = tuple(row[3:])
     return out
+
+
+def selection_rows(session: Session):
+    """Everything the selection needs, in a few whole-table queries (no IN lists).
+
+    Returns the star rows (id, name, ra, dec, β, G, V, BP−RP, RUWE, Gaia id), the fit-relevant
+    measurements (star, p, p_err, original reference), the Band 1 predictions (current fit, else
+    published; star → p) and the Gaia neighbours (star, separation, G).
+    """
+    stars = session.execute(select(Star.id, Star.name, Star.ra_deg, Star.dec_deg, Star.ecl_lat_deg, Star.gaia_g,
+                                   Star.v_mag, Star.bp_rp, Star.ruwe, Star.gaia_source_id).order_by(Star.id)).all()
+    measurements = session.execute(select(Measurement.star_id, Measurement.p, Measurement.p_err,
+                                          Measurement.original_reference, Measurement.source_id)
+                                   .where(Measurement.kind.in_(("single", "combined")))).all()
+    predictions: dict[int, float] = {}
+    published = (select(SerkowskiFit.star_id, BandPrediction.p).join(SerkowskiFit)
+                 .where(SerkowskiFit.method == "published", BandPrediction.band == "1"))
+    current = (select(SerkowskiFit.star_id, BandPrediction.p).join(SerkowskiFit)
+               .where(SerkowskiFit.is_current, BandPrediction.band == "1"))
+    for query in (published, current):
+        predictions.update({star_id: p for star_id, p in session.execute(query)})
+    neighbours = session.execute(select(GaiaNeighbour.star_id, GaiaNeighbour.separation_arcsec,
+                                        GaiaNeighbour.g_mag)).all()
+    return stars, measurements, predictions, neighbours
+
+
+def save_selection(session: Session, name: str, criteria: dict[str, Any], members: list[dict[str, Any]]) -> int:
+    """Store (or replace) a named selection; returns its id."""
+    existing = session.scalars(select(Selection).where(Selection.name == name)).one_or_none()
+    if existing is not None:
+        session.delete(existing)
+        session.flush()
+    selection = Selection(name=name, criteria=criteria)
+    session.add(selection)
+    session.flush()
+    if members:
+        session.execute(insert(SelectionMember), [{"selection_id": selection.id, **m} for m in members])
+    return selection.id
+
+
+def selection_star_ids(session: Session, name: str) -> list[int]:
+    """The stars of a saved selection; NotFoundError when there is none of that name."""
+    selection = session.scalars(select(Selection).where(Selection.name == name)).one_or_none()
+    if selection is None:
+        raise NotFoundError(f"no saved selection called {name!r} (save one with 'polstd select --save NAME')")
+    return list(session.scalars(select(SelectionMember.star_id).where(SelectionMember.selection_id == selection.id)))

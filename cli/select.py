@@ -1,0 +1,57 @@
+"""``polstd select``."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from polstd.services.selection import export_candidates, run_selection, save_selection, selection_json
+from polstd_cli.support import catalog_session, stdout_console
+
+
+def select_command(
+        ctx: typer.Context,
+        sample: Annotated[str, typer.Option(help="faint | bright | all")] = "all",
+        pol_class: Annotated[str, typer.Option("--class", help="polarized | weak | all")] = "all",
+        criteria_file: Annotated[str | None, typer.Option("--criteria", help="TOML list of [[cut]] tables")] = None,
+        csv_path: Annotated[str | None, typer.Option("--csv", help="write the candidates as CSV")] = None,
+        ecsv_path: Annotated[str | None, typer.Option("--ecsv", help="write the candidates as ECSV")] = None,
+        save: Annotated[str | None, typer.Option(help="store the candidates as a named selection")] = None,
+        as_json: Annotated[bool, typer.Option("--json", help="print JSON only")] = False,
+        limit: Annotated[int, typer.Option(help="rows of the candidate table to print")] = 50) -> None:
+    """Apply the selection cuts: the funnel, then the candidates."""
+    with catalog_session(ctx) as session:
+        result = run_selection(session, sample, pol_class, criteria_file)
+        saved = save_selection(session, save, result) if save else None
+    if csv_path:
+        export_candidates(result, csv_path, "csv")
+    if ecsv_path:
+        export_candidates(result, ecsv_path, "ecsv")
+    if as_json:
+        typer.echo(json.dumps(selection_json(result)))
+        return
+    console = stdout_console()
+    funnel = Table(title="Selection funnel", caption="unknown: a value the cut needs is missing (not kept, "
+                                                      "not silently dropped: counted here)")
+    for column in ("cut", "criterion", "considered", "remaining", "unknown"):
+        funnel.add_column(column)
+    for step in result.funnel:
+        funnel.add_row(step.cut, step.description, f"{step.considered:,}", f"{step.remaining:,}",
+                       f"{step.unknown:,}")
+    console.print(funnel)
+    table = Table(title=f"{len(result.candidates):,} candidates" +
+                  (f" (first {limit})" if len(result.candidates) > limit else ""))
+    for column in ("star", "RA", "Dec", "β", "G", "V", "RUWE", "p [%]", "p from", "class", "sample"):
+        table.add_column(column)
+
+    def fmt(x, d=2):
+        return "—" if x is None else f"{x:.{d}f}"
+    for c in result.candidates[:limit]:
+        table.add_row(c["star"], fmt(c["ra"], 4), fmt(c["dec"], 4), fmt(c["ecl_lat"], 1), fmt(c["G"]), fmt(c["V"]),
+                      fmt(c["ruwe"]), fmt(c["p_pct"], 3), c["p_origin"], c["class"] or "—", c["sample"] or "—")
+    console.print(table)
+    if saved is not None:
+        console.print(f"saved as selection {save!r}")

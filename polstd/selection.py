@@ -1,0 +1,210 @@
+"""Candidate selection: named, reorderable cuts applied as a funnel (pure, vectorized over stars).
+
+Default criteria (Mizuki et al. 2026): ecliptic latitude |β| > 54° (barycentric
+true ecliptic of J2000), Gaia G ≤ 14, no Gaia neighbour within 12″ with
+ΔG < 3, RUWE ≤ 1.4; samples ``faint`` (G ≥ 10.9 and, where V is known,
+V ≥ 10.9) and ``bright`` (G < 9 and at least two independent polarization
+measurements); classes ``polarized`` (p ≥ 2 %) and ``weak`` (p ≤ 0.5 %), p being
+the current Band 1 prediction when there is one, else the measured p
+(``p_from = "measured"`` in a class cut uses the measured p alone).
+
+Each cut sees the stars that passed the previous cuts and sorts them into
+pass, fail and *unknown* (a value it needs is missing).  Unknown stars do not
+go on to the next cut — they are never silently kept — and the funnel reports
+how many there were at each step, so they are never silently dropped either.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from polstd.errors import InputError
+
+
+@dataclass
+class StarColumns:
+    """Per-star inputs of the selection (NaN = missing).
+
+    Attributes
+    ----------
+    ecl_lat_deg, gaia_g, v_mag, ruwe
+        As in the catalog.
+    crossmatched
+        True when the star has Gaia data (its neighbours were looked for).
+    bright_neighbours
+        Number of Gaia neighbours within the neighbour radius with ΔG below the limit.
+    independent_measurements
+        Distinct original references with a polarization measurement.
+    p_pct
+        Band 1 prediction when there is one, else the measured p (percent).
+    measured_p_pct
+        The error-weighted mean of the measured p (percent).
+    p_origin
+        ``"B1 prediction"`` or ``"measured"`` (or ``""``).
+    """
+
+    star_id: np.ndarray
+    ecl_lat_deg: np.ndarray
+    gaia_g: np.ndarray
+    v_mag: np.ndarray
+    ruwe: np.ndarray
+    crossmatched: np.ndarray
+    bright_neighbours: np.ndarray
+    independent_measurements: np.ndarray
+    p_pct: np.ndarray
+    p_origin: np.ndarray
+    measured_p_pct: np.ndarray
+
+    def __len__(self) -> int:
+        return self.star_id.size
+
+
+CutFunction = Callable[[StarColumns, dict[str, Any]], tuple[np.ndarray, np.ndarray]]
+
+
+def _ecliptic(s: StarColumns, o):
+    beta = np.abs(s.ecl_lat_deg)
+    return beta > o.get("min_abs_deg", 54.0), np.isnan(beta)
+
+
+def _g_max(s: StarColumns, o):
+    return s.gaia_g <= o.get("max", 14.0), np.isnan(s.gaia_g)
+
+
+def _neighbours(s: StarColumns, o):
+    return s.bright_neighbours == 0, ~s.crossmatched
+
+
+def _ruwe(s: StarColumns, o):
+    return s.ruwe <= o.get("max", 1.4), np.isnan(s.ruwe)
+
+
+def _faint(s: StarColumns, o):
+    limit = o.get("min_mag", 10.9)
+    v_ok = np.isnan(s.v_mag) | (s.v_mag >= o.get("min_v", limit))
+    return (s.gaia_g >= limit) & v_ok, np.isnan(s.gaia_g)
+
+
+def _bright(s: StarColumns, o):
+    return (s.gaia_g < o.get("max_mag", 9.0)) & (s.independent_measurements >= o.get("min_measurements", 2)), \
+        np.isnan(s.gaia_g)
+
+
+def _class_p(s: StarColumns, o) -> np.ndarray:
+    source = o.get("p_from", "prediction")
+    if source not in ("prediction", "measured"):
+        raise InputError(f"p_from must be 'prediction' or 'measured', got {source!r}")
+    return s.p_pct if source == "prediction" else s.measured_p_pct
+
+
+def _polarized(s: StarColumns, o):
+    p = _class_p(s, o)
+    return p >= o.get("min_pct", 2.0), np.isnan(p)
+
+
+def _weak(s: StarColumns, o):
+    p = _class_p(s, o)
+    return p <= o.get("max_pct", 0.5), np.isnan(p)
+
+
+CUTS: dict[str, tuple[CutFunction, str]] = {
+    "ecliptic_latitude": (_ecliptic, "|β| > {min_abs_deg}° (CVZ)"),
+    "gaia_g_max": (_g_max, "G ≤ {max}"),
+    "no_bright_neighbour": (_neighbours, "no Gaia neighbour within 12″ with ΔG < 3"),
+    "ruwe": (_ruwe, "RUWE ≤ {max}"),
+    "sample_faint": (_faint, "faint: G ≥ {min_mag} and V ≥ {min_mag} where known"),
+    "sample_bright": (_bright, "bright: G < {max_mag} and ≥ {min_measurements} independent measurements"),
+    "class_polarized": (_polarized, "polarized: p ≥ {min_pct} % ({p_from})"),
+    "class_weak": (_weak, "weak: p ≤ {max_pct} % ({p_from})"),
+}
+DEFAULT_OPTIONS = {"ecliptic_latitude": {"min_abs_deg": 54.0}, "gaia_g_max": {"max": 14.0},
+                   "no_bright_neighbour": {}, "ruwe": {"max": 1.4},
+                   "sample_faint": {"min_mag": 10.9}, "sample_bright": {"max_mag": 9.0, "min_measurements": 2},
+                   "class_polarized": {"min_pct": 2.0, "p_from": "prediction"},
+                   "class_weak": {"max_pct": 0.5, "p_from": "prediction"}}
+DEFAULT_CUTS = ("ecliptic_latitude", "gaia_g_max", "no_bright_neighbour", "ruwe")
+#: Gaia neighbour criteria used when the catalog's neighbour table is read.
+NEIGHBOUR_RADIUS_ARCSEC = 12.0
+NEIGHBOUR_DELTA_G = 3.0
+
+
+@dataclass(frozen=True)
+class Cut:
+    """A named cut and its options."""
+
+    name: str
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def description(self) -> str:
+        template = CUTS[self.name][1]
+        return template.format(**{**DEFAULT_OPTIONS.get(self.name, {}), **self.options})
+
+
+@dataclass(frozen=True)
+class FunnelStep:
+    """Stars considered by a cut, remaining after it, and undecidable at it."""
+
+    cut: str
+    description: str
+    considered: int
+    remaining: int
+    unknown: int
+
+
+def criteria(sample: str = "all", pol_class: str = "all", toml_path: str | Path | None = None) -> list[Cut]:
+    """The cuts to apply: the TOML file's list (``[[cut]] name = ...``, in order), else the defaults,
+    then the sample and class cuts (unless the TOML already has them)."""
+    if sample not in ("faint", "bright", "all"):
+        raise InputError(f"unknown sample {sample!r}: faint, bright or all", field="--sample")
+    if pol_class not in ("polarized", "weak", "all"):
+        raise InputError(f"unknown class {pol_class!r}: polarized, weak or all", field="--class")
+    if toml_path is not None:
+        try:
+            with open(toml_path, "rb") as handle:
+                document = tomllib.load(handle)
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise InputError(f"cannot read the criteria: {exc}", file=str(toml_path)) from None
+        entries = document.get("cut", [])
+        if not isinstance(entries, list) or not entries:
+            raise InputError("expected [[cut]] tables with a name", file=str(toml_path))
+        cuts = []
+        for i, entry in enumerate(entries, start=1):
+            name = entry.get("name") if isinstance(entry, dict) else None
+            if name not in CUTS:
+                raise InputError(f"cut {i}: unknown name {name!r} (known: {', '.join(CUTS)})", file=str(toml_path),
+                                 field="name")
+            options = {k: v for k, v in entry.items() if k != "name"}
+            unknown = set(options) - set(DEFAULT_OPTIONS[name])
+            if unknown:
+                raise InputError(f"cut {name}: unknown option(s) {', '.join(sorted(unknown))}", file=str(toml_path))
+            cuts.append(Cut(name, options))
+    else:
+        cuts = [Cut(name) for name in DEFAULT_CUTS]
+    names = {c.name for c in cuts}
+    if sample != "all" and f"sample_{sample}" not in names:
+        cuts.append(Cut(f"sample_{sample}"))
+    if pol_class != "all" and f"class_{pol_class}" not in names:
+        cuts.append(Cut(f"class_{pol_class}"))
+    return cuts
+
+
+def apply_cuts(stars: StarColumns, cuts: list[Cut]) -> tuple[np.ndarray, list[FunnelStep]]:
+    """The boolean mask of the candidates and the funnel."""
+    remaining = np.ones(len(stars), dtype=bool)
+    funnel = []
+    for cut in cuts:
+        function = CUTS[cut.name][0]
+        passes, unknown = function(stars, {**DEFAULT_OPTIONS.get(cut.name, {}), **cut.options})
+        considered = int(remaining.sum())
+        unknown_here = remaining & unknown
+        remaining = remaining & passes & ~unknown
+        funnel.append(FunnelStep(cut.name, cut.description, considered, int(remaining.sum()),
+                                 int(unknown_here.sum())))
+    return remaining, funnel
