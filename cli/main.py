@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from polstd_cli import budget, catalogs, db, fitting, honir, select, sets
+from polstd_cli import budget, catalogs, db, fitting, gaia, honir, select, sets
 from polstd_cli.support import PolstdGroup, State
 
 app = typer.Typer(
@@ -37,6 +37,7 @@ app.command("star")(fitting.star_command)
 app.add_typer(honir.honir_app, name="honir")
 app.command("nights")(honir.nights_command)
 app.command("select")(select.select_command)
+app.add_typer(gaia.app, name="gaia")
 app.add_typer(honir.night_app, name="night")
 
 

@@ -428,3 +428,43 @@ def selection_star_ids(session: Session, name: str) -> list[int]:
     if selection is None:
         raise NotFoundError(f"no saved selection called {name!r} (save one with 'polstd select --save NAME')")
     return list(session.scalars(select(SelectionMember.star_id).where(SelectionMember.selection_id == selection.id)))
+
+
+def stars_without_gaia(session: Session) -> list[tuple[int, float, float]]:
+    """(id, RA, Dec) of the stars that have no Gaia DR3 id yet."""
+    return [tuple(r) for r in session.execute(select(Star.id, Star.ra_deg, Star.dec_deg)
+                                              .where(Star.gaia_source_id.is_(None)).order_by(Star.id))]
+
+
+def store_gaia_matches(session: Session, matches) -> tuple[int, list[str]]:
+    """Write counterparts (Gaia id, G, BP−RP, RUWE, parallax; distance where missing) and replace neighbours.
+
+    Returns the number of stars updated and the conflicts (a Gaia id that already belongs to another star).
+    """
+    taken = {gaia: star_id for gaia, star_id in session.execute(
+        select(Star.gaia_source_id, Star.id).where(Star.gaia_source_id.is_not(None)))}
+    conflicts, updated = [], 0
+    for match in matches:
+        star = session.get(Star, match.star_id)
+        if star is None:
+            conflicts.append(f"star id {match.star_id} is not in the catalog")
+            continue
+        session.execute(delete(GaiaNeighbour).where(GaiaNeighbour.star_id == match.star_id))
+        if match.neighbours:
+            session.execute(insert(GaiaNeighbour), [
+                {"star_id": match.star_id, "source_id": s, "separation_arcsec": sep, "g_mag": g}
+                for s, sep, g in match.neighbours])
+        if match.source_id is None:
+            continue
+        owner = taken.get(match.source_id)
+        if owner is not None and owner != match.star_id:
+            conflicts.append(f"Gaia DR3 {match.source_id} matches {star.name} but already belongs to star id {owner}")
+            continue
+        star.gaia_source_id, star.gaia_g, star.bp_rp, star.ruwe = match.source_id, match.g, match.bp_rp, match.ruwe
+        star.parallax_mas, star.parallax_err_mas = match.parallax, match.parallax_error
+        if star.distance_pc is None and match.distance_pc is not None:
+            star.distance_pc = match.distance_pc
+        taken[match.source_id] = match.star_id
+        updated += 1
+    session.flush()
+    return updated, conflicts

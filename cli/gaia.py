@@ -1,0 +1,55 @@
+"""``polstd gaia crossmatch|query|import``."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+import typer
+
+from polstd.services.gaia import crossmatch_online, import_result, parse_radius, write_query
+from polstd_cli.support import PolstdGroup, catalog_session, stdout_console
+
+app = typer.Typer(cls=PolstdGroup, no_args_is_help=True,
+                  help="Gaia DR3 counterparts (G, BP-RP, RUWE, parallax) and neighbours within 12″.")
+RadiusOption = Annotated[str, typer.Option(help="match radius, e.g. 2arcsec")]
+
+
+def _print(report, as_json: bool) -> None:
+    if as_json:
+        typer.echo(json.dumps(report.__dict__))
+        return
+    console = stdout_console()
+    console.print(f"{report.queried:,} stars queried: {report.matched:,} matched, {report.with_neighbours:,} with "
+                  f"neighbours within 12″")
+    for conflict in report.conflicts:
+        console.print(f"conflict: {conflict}")
+
+
+@app.command("crossmatch")
+def crossmatch_command(ctx: typer.Context, radius: RadiusOption = "2arcsec",
+                       as_json: Annotated[bool, typer.Option("--json")] = False) -> None:
+    """Query the Gaia archive (uploaded tables) for the stars without Gaia data."""
+    with catalog_session(ctx) as session:
+        report = crossmatch_online(session, parse_radius(radius))
+    _print(report, as_json)
+
+
+@app.command("query")
+def query_command(ctx: typer.Context,
+                  write: Annotated[str, typer.Option("--write", help="FILE.adql to write (and FILE.upload.vot)")]
+                  ) -> None:
+    """Write the cross-match ADQL and its upload table, to run on the Gaia archive yourself."""
+    with catalog_session(ctx) as session:
+        adql, upload, count = write_query(session, write)
+    stdout_console().print(f"wrote {adql} and {upload} ({count:,} stars); run the query on the Gaia archive with "
+                           f"the upload table and import the result with 'polstd gaia import RESULT'")
+
+
+@app.command("import")
+def import_command(ctx: typer.Context, path: Annotated[str, typer.Argument(metavar="RESULT")],
+                   radius: RadiusOption = "2arcsec", as_json: Annotated[bool, typer.Option("--json")] = False) -> None:
+    """Import the result (VOTable/CSV) of the query written by 'polstd gaia query'."""
+    with catalog_session(ctx) as session:
+        report = import_result(session, path, parse_radius(radius))
+    _print(report, as_json)
