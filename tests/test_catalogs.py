@@ -4,7 +4,6 @@ import io
 import json
 import textwrap
 
-import numpy as np
 import pytest
 from astropy.io.votable import from_table
 from astropy.table import Table
