@@ -19,6 +19,7 @@ from polstd.services.budget import (
     BudgetRequest,
     execute_budget,
     list_saved_runs,
+    parse_member_rolls,
     parse_roll_offsets,
     prepare_budget,
     runs_in,
@@ -67,11 +68,16 @@ def render_report(report: dict[str, Any]) -> None:
                     for c, s_cat, s_phot in zip(config["calibrators"], diagnostics["polarized_snr_catalog"],
                                                 diagnostics["polarized_snr_photometric"], strict=True))
     rolls = ", ".join(f"{r:.2f}°" for r in config["rolls_deg"])
+    if config.get("member_rolls_deg"):
+        rolls = "; ".join(f"{c['star']}: " + ", ".join(f"{r:.1f}°" for r in rr)
+                          for c, rr in zip(config["calibrators"], config["member_rolls_deg"], strict=False))
+        rolls += "; target: " + ", ".join(f"{r:.1f}°" for r in config["member_rolls_deg"][3])
     lines = [
         f"calibrators: {cal_lines}",
         f"target: p = {config['target_p_pct']:g} %, PA = {config['target_pa_deg']:g}° (the paper does not state "
         f"its target)",
-        f"rolls: nominal φ0 = {config['nominal_roll_deg']:.2f}°, observed at {rolls} — {config['roll_criterion']}",
+        (f"rolls: nominal φ0 = {config['nominal_roll_deg']:.2f}°, observed at {rolls} — {config['roll_criterion']}"
+         if config.get("nominal_roll_deg") is not None else f"rolls: {rolls} — {config['roll_criterion']}"),
         f"detector: flat {config['flat_pct']:g} %, CTI {config['cti_pct']:g} %; target detector response "
         f"{'redrawn at each roll' if config['target_detector_per_roll'] else 'the same at both rolls'}",
         f"photometric noise per channel: target {config['noise_target_pct']:.4g} % "
@@ -107,6 +113,14 @@ def write_csv(report: dict[str, Any], path: str) -> None:
         raise InputError(f"cannot write: {exc.strerror or exc}", file=path) from None
 
 
+def _member_dates(date: str | None, dates: str | None) -> tuple[str, ...] | None:
+    if date and dates:
+        raise InputError("give --date or --dates, not both")
+    if date:
+        return (date,)
+    return tuple(d.strip() for d in dates.split(",")) if dates else None
+
+
 @app.command("run")
 def run_command(
     ctx: typer.Context,
@@ -136,6 +150,13 @@ def run_command(
     target_detector_per_roll: Annotated[bool, typer.Option(
         "--target-detector-per-roll/--target-detector-fixed",
         help="redraw the target's detector response at each roll")] = True,
+    date: Annotated[str | None, typer.Option(help="observe every member on this date at its achievable roll")]
+    = None,
+    dates: Annotated[str | None, typer.Option(help="one date per member: D1,D2,D3")] = None,
+    member_rolls: Annotated[str | None, typer.Option(help="roll pairs 'a,b;c,d;e,f;g,h' (members, target)")]
+    = None,
+    axis_offset: Annotated[float, typer.Option(help="CGI polarization axis offset from the roll axis, deg")]
+    = 0.0,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object and nothing else")] = False,
     csv_path: Annotated[str | None, typer.Option("--csv", help="also write the lines as CSV")] = None,
     plot: Annotated[str | None, typer.Option(help="also write a bar chart (PNG)")] = None,
@@ -147,7 +168,9 @@ def run_command(
         target_pa_deg=target_pa, flat_pct=flat, cti_pct=cti, noise_target_pct=noise_target,
         noise_cal_pct=noise_cal, snr_cal=snr_cal, snr_target=snr_target, dither=dither, f_enc=f_enc,
         nominal_roll_deg=nominal_roll, roll_offsets_deg=parse_roll_offsets(roll_offsets), mueller=mueller,
-        weak_as_measured=weak_as_measured, target_detector_per_roll=target_detector_per_roll)
+        weak_as_measured=weak_as_measured, target_detector_per_roll=target_detector_per_roll,
+        member_dates=_member_dates(date, dates), axis_offset_deg=axis_offset,
+        member_rolls_deg=parse_member_rolls(member_rolls) if member_rolls else None)
     with catalog_session(ctx) as session:
         prepared = prepare_budget(session, request)
     show_progress = sys.stderr.isatty() and not as_json

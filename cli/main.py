@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from polstd_cli import budget, catalogs, db, fitting, gaia, honir, select, sets
+from polstd_cli import budget, catalogs, db, fitting, gaia, honir, select, sets, visibility
 from polstd_cli.support import PolstdGroup, State
 
 app = typer.Typer(
@@ -38,6 +38,9 @@ app.add_typer(honir.honir_app, name="honir")
 app.command("nights")(honir.nights_command)
 app.command("select")(select.select_command)
 app.add_typer(gaia.app, name="gaia")
+app.command("visibility")(visibility.visibility_command)
+app.command("roll")(visibility.roll_command)
+app.add_typer(visibility.plan_app, name="plan")
 app.add_typer(honir.night_app, name="night")
 
 

@@ -94,6 +94,10 @@ class BudgetInputs:
         Reconstruct the weak star with its measured p instead of p = 0.
     target_detector_per_roll
         Redraw the target's F at each roll (True) or keep one F for both.
+    member_rolls_deg
+        Optional per-member rolls: four tuples (the three calibrators, then the
+        target) of one roll per observation, θ'_k,r = θ_k − φ_k,r; None: every
+        member at ``rolls_deg``.
     """
 
     calibrators: tuple[Calibrator, Calibrator, Calibrator]
@@ -107,9 +111,20 @@ class BudgetInputs:
     noise_cal_pct: tuple[float, float, float] = (0.33, 0.33, 0.33)
     weak_as_measured: bool = False
     target_detector_per_roll: bool = True
+    member_rolls_deg: tuple[tuple[float, ...], ...] | None = None
 
     def __post_init__(self):
         validate_inputs(self)
+
+    def calibrator_rolls(self, r: int) -> np.ndarray:
+        """φ_k,r of the three calibrators at roll index r (each on its own date when member rolls are given)."""
+        if self.member_rolls_deg is None:
+            return np.full(3, self.rolls_deg[r])
+        return np.array([self.member_rolls_deg[k][r] for k in range(3)])
+
+    def target_roll(self, r: int) -> float:
+        """φ of the target at roll index r."""
+        return self.rolls_deg[r] if self.member_rolls_deg is None else self.member_rolls_deg[3][r]
 
     @property
     def reconstruction_p_frac(self) -> np.ndarray:
@@ -150,6 +165,11 @@ def validate_inputs(inputs: BudgetInputs) -> None:
         raise InputError(f"--target-p must be below 100 %, got {inputs.target_p_pct}")
     if len(inputs.rolls_deg) < 1 or not all(np.isfinite(inputs.rolls_deg)):
         raise InputError("at least one finite roll angle is needed")
+    if inputs.member_rolls_deg is not None:
+        rolls = inputs.member_rolls_deg
+        if len(rolls) != 4 or any(len(r) != len(inputs.rolls_deg) for r in rolls) or \
+                not all(np.isfinite(x) for r in rolls for x in r):
+            raise InputError("member rolls: one finite roll per observation for each calibrator and the target")
     m = np.asarray(inputs.mueller, dtype=float)
     if m.shape != (3, 3) or not np.all(np.isfinite(m)):
         raise InputError("the Mueller matrix must be a finite 3x3 matrix")
@@ -313,16 +333,17 @@ def lpf_error(inputs: BudgetInputs, draws: ErrorDraws) -> np.ndarray:
     p_reconstruction = inputs.reconstruction_p_frac
     p_true = inputs.target_p_pct / 100.0
     total = 0.0
-    for r, roll in enumerate(inputs.rolls_deg):
+    for r in range(len(inputs.rolls_deg)):
+        member_rolls = inputs.calibrator_rolls(r)
         columns = []
         for k, c in enumerate(cals):
             p = p_nominal[k] if draws.p_sim is None else draws.p_sim[k]
             theta = c.pa_deg if draws.theta_sim_deg is None else draws.theta_sim_deg[k]
-            two = np.deg2rad(2.0 * (theta - roll))
+            two = np.deg2rad(2.0 * (theta - member_rolls[k]))
             columns.append(_observe(am, p * np.cos(two), p * np.sin(two),
                                     None if draws.f_cal is None else draws.f_cal[r],
                                     None if draws.eps_cal is None else draws.eps_cal[k, r]))
-        two_t = np.deg2rad(2.0 * (inputs.target_pa_deg - roll))
+        two_t = np.deg2rad(2.0 * (inputs.target_pa_deg - inputs.target_roll(r)))
         s_i, s_q, s_u = _observe(am, p_true * np.cos(two_t), p_true * np.sin(two_t),
                                  None if draws.f_target is None else draws.f_target[r],
                                  None if draws.eps_target is None else draws.eps_target[r])
@@ -333,7 +354,7 @@ def lpf_error(inputs: BudgetInputs, draws: ErrorDraws) -> np.ndarray:
         a12 = (q1 * u2 - u1 * q2, u1 * i2 - i1 * u2, i1 * q2 - q1 * i2)
         det = i1 * a23[0] + q1 * a23[1] + u1 * a23[2]
         y = [(s_i * a[0] + s_q * a[1] + s_u * a[2]) / det for a in (a23, a31, a12)]
-        x = calibration_matrix(p_reconstruction, inputs.pa_deg, roll)
+        x = calibration_matrix(p_reconstruction, inputs.pa_deg, member_rolls)
         i_est = x[0, 0] * y[0] + x[0, 1] * y[1] + x[0, 2] * y[2]
         q_est = x[1, 0] * y[0] + x[1, 1] * y[1] + x[1, 2] * y[2]
         u_est = x[2, 0] * y[0] + x[2, 1] * y[1] + x[2, 2] * y[2]
@@ -431,7 +452,7 @@ class Diagnostics:
     Attributes
     ----------
     condition_x
-        cond(X_r) per roll (it is the same at every roll: rolls are rotations).
+        cond(X_r) per roll (the same at every roll when all members share it: a roll is a rotation).
     condition_mx
         cond(M X_r) per roll, the noiseless observed calibration matrix.
     polarized_snr_catalog
@@ -478,7 +499,7 @@ def input_value_text(inputs: BudgetInputs, term: Term) -> str:
 def diagnose(inputs: BudgetInputs) -> Diagnostics:
     """Condition numbers and polarized SNRs of a configuration."""
     p_x = inputs.reconstruction_p_frac
-    xs = [calibration_matrix(p_x, inputs.pa_deg, r) for r in inputs.rolls_deg]
+    xs = [calibration_matrix(p_x, inputs.pa_deg, inputs.calibrator_rolls(r)) for r in range(len(inputs.rolls_deg))]
     cals = inputs.calibrators
     snr_cat = tuple(float(c.p_pct / c.p_err_pct) if c.p_err_pct > 0 else float("inf") for c in cals)
     snr_phot = tuple(float(np.sqrt(2.0) * c.p_pct / n) if n > 0 else float("inf")

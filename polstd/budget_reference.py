@@ -29,17 +29,18 @@ def lpf_error_loop(inputs: BudgetInputs, draws: ErrorDraws) -> np.ndarray:
     out = np.empty(draws.n)
     for i in range(draws.n):
         p_est = []
-        for r, roll in enumerate(inputs.rolls_deg):
-            x = calibration_matrix(inputs.reconstruction_p_frac, inputs.pa_deg, roll)
+        for r in range(len(inputs.rolls_deg)):
+            rolls = inputs.calibrator_rolls(r)
+            x = calibration_matrix(inputs.reconstruction_p_frac, inputs.pa_deg, rolls)
             y = np.empty((3, 3))
             for k, c in enumerate(cals):
                 p = c.p_pct / 100.0 if draws.p_sim is None else draws.p_sim[k, i]
                 theta = c.pa_deg if draws.theta_sim_deg is None else draws.theta_sim_deg[k, i]
-                channels = ANALYZER @ mueller @ stokes_vector(p, theta, roll)
+                channels = ANALYZER @ mueller @ stokes_vector(p, theta, rolls[k])
                 f = np.ones(4) if draws.f_cal is None else draws.f_cal[r, :, i]
                 eps = np.zeros(4) if draws.eps_cal is None else draws.eps_cal[k, r, :, i] * channels
                 y[:, k] = CHANNELS_TO_STOKES @ (np.diag(f) @ channels + eps)
-            channels = ANALYZER @ mueller @ stokes_vector(p_true, inputs.target_pa_deg, roll)
+            channels = ANALYZER @ mueller @ stokes_vector(p_true, inputs.target_pa_deg, inputs.target_roll(r))
             f = np.ones(4) if draws.f_target is None else draws.f_target[r, :, i]
             eps = np.zeros(4) if draws.eps_target is None else draws.eps_target[r, :, i] * channels
             s_obs = CHANNELS_TO_STOKES @ (np.diag(f) @ channels + eps)

@@ -27,8 +27,11 @@ from polstd.stokes import angle_difference_deg, normalize_pa
 MAX_CONDITION_NUMBER = 1.0e4
 
 
-def calibration_matrix(p: ArrayLike, pa_deg: ArrayLike, roll_deg: float) -> np.ndarray:
-    """X at one roll: columns ``(1, p cos 2(θ-φ), p sin 2(θ-φ))``; p as a fraction."""
+def calibration_matrix(p: ArrayLike, pa_deg: ArrayLike, roll_deg) -> np.ndarray:
+    """X at one roll: columns ``(1, p cos 2(θ-φ), p sin 2(θ-φ))``; p as a fraction.
+
+    ``roll_deg`` is one roll for all three calibrators, or one per calibrator (each observed at its own roll).
+    """
     p = np.asarray(p, dtype=float)
     two_theta = np.deg2rad(2.0 * (np.asarray(pa_deg, dtype=float) - roll_deg))
     return np.vstack([np.ones_like(p), p * np.cos(two_theta), p * np.sin(two_theta)])
@@ -144,9 +147,9 @@ def fixed_rolls(nominal_deg: float, offsets_deg: ArrayLike, p_frac: ArrayLike, p
     )
 
 
-def check_geometry(p_frac: ArrayLike, pa_deg: ArrayLike, rolls_deg: ArrayLike, names: list[str]) -> float:
-    """Worst condition number of X over the rolls; GeometryError when (near-)singular."""
-    conds = [condition_number(calibration_matrix(p_frac, pa_deg, r)) for r in rolls_deg]
+def check_geometry(p_frac: ArrayLike, pa_deg: ArrayLike, rolls_deg, names: list[str]) -> float:
+    """Worst condition number of X over the rolls (each a scalar or per calibrator); GeometryError when singular."""
+    conds = [condition_number(calibration_matrix(p_frac, pa_deg, np.asarray(r, dtype=float))) for r in rolls_deg]
     worst = max(conds)
     if not np.isfinite(worst) or worst > MAX_CONDITION_NUMBER:
         p = np.asarray(p_frac) * 100.0

@@ -100,3 +100,64 @@ def serkowski_figure(details: dict[str, Any], path: str | Path) -> Path:
     except OSError as exc:
         raise InputError(f"cannot write the plot: {exc.strerror or exc}", file=str(path)) from None
     return path
+
+
+def roman_visibility_figure(data: dict[str, Any], path: str | Path, roll: dict[str, Any] | None = None) -> Path:
+    """Sun angle against date with the 54°-126° band and the windows shaded; the allowed roll band below."""
+    import numpy as np
+    from astropy.time import Time
+
+    path = Path(path)
+    jd, angles = data["_jd"], data["_sun_angle"]
+    dates = Time(jd, format="jd").datetime
+    rows = 2 if roll else 1
+    figure = Figure(figsize=(9.0, 3.2 * rows), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    axes[0].axhspan(54, 126, color="tab:green", alpha=0.12, label="allowed Sun angle")
+    for i, star in enumerate(data["stars"]):
+        axes[0].plot(dates, angles[i], lw=1, label=f"{star['star']} ({100 * star['fraction_visible']:.0f} %)")
+    axes[0].set_ylabel("Sun angle [deg]")
+    axes[0].set_ylim(0, 180)
+    axes[0].legend(fontsize="small", loc="upper right")
+    if roll:
+        for member_index in range(len(roll["dates"][0]["members"])):
+            nominal = np.array([d["members"][member_index]["nominal_roll_deg"] for d in roll["dates"]])
+            visible = np.array([d["members"][member_index]["visible"] for d in roll["dates"]])
+            label = roll["dates"][0]["members"][member_index]["star"]
+            axes[1].fill_between(dates, np.where(visible, nominal - 15, np.nan), np.where(visible, nominal + 15, np.nan),
+                                 alpha=0.3, label=f"{label}: allowed roll")
+        axes[1].set_ylabel("roll φ [deg]")
+        axes[1].legend(fontsize="small", loc="upper right")
+    axes[-1].set_xlabel("date (UTC)")
+    axes[0].set_title(f"Roman visibility {data['start']} to {data['end']}")
+    try:
+        figure.savefig(path, dpi=110)
+    except OSError as exc:
+        raise InputError(f"cannot write the plot: {exc.strerror or exc}", file=str(path)) from None
+    return path
+
+
+def ground_hours_figure(data: dict[str, Any], path: str | Path) -> Path:
+    """Hours observable per night against date, nights with ≥ 1 h shaded."""
+    import datetime as dt
+
+    path = Path(path)
+    figure = Figure(figsize=(9.0, 3.4), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    for star in data["stars"]:
+        nights = [dt.date.fromisoformat(d) for d in star["hours_per_night"]]
+        axes.plot(nights, list(star["hours_per_night"].values()), lw=1, label=star["star"])
+        for start, end in star["windows"]:
+            axes.axvspan(dt.date.fromisoformat(start), dt.date.fromisoformat(end), color="tab:green", alpha=0.05)
+    axes.set_ylabel("hours observable per night")
+    axes.set_xlabel("night (local date at its start)")
+    axes.set_title(f"{data['observatory']}: altitude ≥ {data['constraints']['min_altitude_deg']:.0f}°, "
+                   f"astronomical night, Moon ≥ {data['constraints']['min_moon_separation_deg']:.0f}°")
+    axes.legend(fontsize="small", loc="upper right")
+    try:
+        figure.savefig(path, dpi=110)
+    except OSError as exc:
+        raise InputError(f"cannot write the plot: {exc.strerror or exc}", file=str(path)) from None
+    return path

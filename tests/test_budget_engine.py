@@ -153,3 +153,26 @@ def test_unconverged_rmse_is_flagged():
     assert any("has not converged" in w for w in result.warnings)
     # The robust summaries stay sane even so.
     assert abs(result.total.median_pp) < 3.0 and result.total.p84_pp - result.total.p16_pp < 10.0
+
+
+def test_member_rolls_equal_shared_rolls_when_identical_and_match_the_loop():
+    base = inputs_for(FPM)
+    same = replace(base, member_rolls_deg=(base.rolls_deg,) * 4)
+    draws = draw_errors(base, ErrorSwitches.all_on(), 200, np.random.default_rng(3))
+    assert np.array_equal(lpf_error(base, draws), lpf_error(same, draws))
+    separate = replace(base, member_rolls_deg=((0.0, 30.0), (10.0, 40.0), (-20.0, 10.0), (5.0, 35.0)))
+    assert np.allclose(lpf_error(separate, draws), lpf_error_loop(separate, draws), rtol=1e-9, atol=1e-12)
+    with pytest.raises(InputError, match="member rolls"):
+        replace(base, member_rolls_deg=((0.0,), (0.0,), (0.0,), (0.0,)))
+
+
+def test_different_rolls_per_member_can_condition_a_close_pair():
+    # Two polarized stars 14.4° apart in PA: observed 30.6° apart in roll, they sit 45° apart in the instrument.
+    nd = (Calibrator("HD 175634", "weak", 0.104, 0.039, 105.5, 10.4),
+          Calibrator("CD-75 527", "polarized", 2.441, 0.056, 116.8, 0.6),
+          Calibrator("HD 98143", "polarized", 8.083, 0.054, 131.2, 0.7))
+    p = np.array([0.0, 0.02441, 0.08083])
+    pa = np.array([c.pa_deg for c in nd])
+    shared = condition_number(calibration_matrix(p, pa, 0.0))
+    rotated = condition_number(calibration_matrix(p, pa, np.array([0.0, 0.0, -30.6])))
+    assert rotated < 0.6 * shared

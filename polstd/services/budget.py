@@ -61,6 +61,9 @@ class BudgetRequest:
     mueller: str = "model"
     weak_as_measured: bool = False
     target_detector_per_roll: bool = True
+    member_dates: tuple[str, ...] | None = None
+    member_rolls_deg: tuple[tuple[float, ...], ...] | None = None
+    axis_offset_deg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,15 @@ def parse_roll_offsets(text: str) -> tuple[float, ...]:
     if len(set(values)) != len(values):
         raise InputError(f"the roll offsets repeat a value: {text!r}", field="--roll-offsets")
     return values
+
+
+def parse_member_rolls(text: str) -> tuple[tuple[float, ...], ...]:
+    """``"a,b;c,d;e,f;g,h"``: a roll pair for each calibrator and then the target."""
+    groups = [g for g in str(text).split(";")]
+    if len(groups) != 4:
+        raise InputError(f"give four roll lists separated by ';' (three calibrators, then the target), got "
+                         f"{text!r}", field="--member-rolls")
+    return tuple(parse_roll_offsets(g) if g.strip() else () for g in groups)
 
 
 def _noise_fraction(noise_pct: float | None, snr: float | None, f_enc: float, default: float, what: str,
@@ -145,18 +157,40 @@ def prepare_budget(session, request: BudgetRequest) -> PreparedBudget:
                                  for c in calibrators])
     pa = np.array([c.pa_deg for c in calibrators])
     polarized = [c.role == "polarized" for c in calibrators]
-    if request.nominal_roll_deg is None:
+    member_rolls = None
+    if request.member_dates is not None and request.member_rolls_deg is not None:
+        raise InputError("give either --date/--dates or --member-rolls, not both")
+    if request.member_dates is not None:
+        from polstd.services.visibility import member_rolls_for_dates
+
+        member_rolls = member_rolls_for_dates(session, set_values.name, list(request.member_dates),
+                                              request.roll_offsets_deg, request.axis_offset_deg)
+        criterion = (f"each member at its nominal roll (Sun position angle + {request.axis_offset_deg:g}°) on "
+                     f"{', '.join(request.member_dates)}, plus the offsets")
+    elif request.member_rolls_deg is not None:
+        member_rolls = request.member_rolls_deg
+        criterion = "member rolls given by the user"
+    if member_rolls is not None:
+        if any(len(r) != len(member_rolls[0]) for r in member_rolls):
+            raise InputError("every member needs the same number of rolls", field="--member-rolls")
+        rolls = RollChoice(nominal_deg=float("nan"), rolls_deg=tuple(member_rolls[3]), criterion=criterion,
+                           alignment_cost_deg2=float("nan"))
+        roll_sets = [np.array([member_rolls[k][r] for k in range(3)]) for r in range(len(member_rolls[3]))]
+    elif request.nominal_roll_deg is None:
         rolls = choose_nominal_roll(p_reconstruction, pa, polarized, request.roll_offsets_deg, mueller.matrix)
+        roll_sets = list(rolls.rolls_deg)
     else:
         if not math.isfinite(request.nominal_roll_deg):
             raise InputError(f"--nominal-roll must be a number, got {request.nominal_roll_deg}")
         rolls = fixed_rolls(request.nominal_roll_deg, request.roll_offsets_deg, p_reconstruction, pa, polarized)
-    check_geometry(p_reconstruction, pa, rolls.rolls_deg, [c.name for c in calibrators])
+        roll_sets = list(rolls.rolls_deg)
+    check_geometry(p_reconstruction, pa, roll_sets, [c.name for c in calibrators])
     inputs = BudgetInputs(
         calibrators=calibrators, mueller=mueller.matrix, rolls_deg=rolls.rolls_deg,
         target_p_pct=request.target_p_pct, target_pa_deg=request.target_pa_deg, flat_pct=request.flat_pct,
         cti_pct=request.cti_pct, noise_target_pct=noise_target, noise_cal_pct=(noise_cal,) * 3,
-        weak_as_measured=request.weak_as_measured, target_detector_per_roll=request.target_detector_per_roll)
+        weak_as_measured=request.weak_as_measured, target_detector_per_roll=request.target_detector_per_roll,
+        member_rolls_deg=None if member_rolls is None else tuple(tuple(float(x) for x in r) for r in member_rolls))
     return PreparedBudget(request=request, set_values=set_values, inputs=inputs, rolls=rolls,
                           mueller_description=mueller.description, dither=dither, f_enc=f_enc,
                           f_enc_source=f_enc_source, lambda_over_d_arcsec=lambda_over_d_arcsec(band.center_nm),
@@ -204,7 +238,10 @@ def budget_config(prepared: PreparedBudget) -> dict[str, Any]:
         "f_enc": prepared.f_enc,
         "f_enc_source": prepared.f_enc_source,
         "lambda_over_d_arcsec": prepared.lambda_over_d_arcsec,
-        "nominal_roll_deg": prepared.rolls.nominal_deg,
+        "nominal_roll_deg": _finite(prepared.rolls.nominal_deg),
+        "member_rolls_deg": None if inputs.member_rolls_deg is None else [list(r) for r in inputs.member_rolls_deg],
+        "member_dates": list(request.member_dates) if request.member_dates else None,
+        "axis_offset_deg": request.axis_offset_deg,
         "roll_offsets_deg": list(request.roll_offsets_deg),
         "rolls_deg": list(prepared.rolls.rolls_deg),
         "roll_criterion": prepared.rolls.criterion,

@@ -1,0 +1,128 @@
+"""``polstd visibility`` and ``polstd roll``."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from polstd.errors import InputError
+from polstd.plots import roman_visibility_figure
+from polstd.services.visibility import roll_table, roman_visibility, stars_for
+from polstd_cli.support import PolstdGroup, catalog_session, stdout_console
+
+StartOption = Annotated[str | None, typer.Option(help="first date, YYYY-MM-DD [2026-10-30]")]
+EndOption = Annotated[str | None, typer.Option(help="last date [18 months later]")]
+
+
+def visibility_command(
+        ctx: typer.Context,
+        stars: Annotated[list[str] | None, typer.Argument(metavar="[STAR]...")] = None,
+        set_name: Annotated[str | None, typer.Option("--set", help="a calibrator set")] = None,
+        selection: Annotated[str | None, typer.Option("--select", help="a saved selection")] = None,
+        observatory: Annotated[str, typer.Option(help="roman | honir | LAT,LON,ELEV_M")] = "roman",
+        start: StartOption = None, end: EndOption = None,
+        as_json: Annotated[bool, typer.Option("--json")] = False,
+        plot: Annotated[str | None, typer.Option(help="figure (PNG)")] = None) -> None:
+    """When Roman (or a ground site) can observe stars: windows, fraction of days, CVZ."""
+    with catalog_session(ctx) as session:
+        targets = stars_for(session, stars or None, set_name, selection)
+    if observatory.lower() == "roman":
+        data = roman_visibility(targets, start, end)
+        if plot:
+            roman_visibility_figure(data, plot)
+    else:
+        from polstd.services.ground import ground_visibility
+
+        data = ground_visibility(targets, observatory, start, end, plot)
+    public = {k: v for k, v in data.items() if not k.startswith("_")}
+    if as_json:
+        typer.echo(json.dumps(public))
+        return
+    console = stdout_console()
+    table = Table(title=f"Visibility from {public['observatory']}, {public['start']} to {public['end']}")
+    for column in ("star", "CVZ" if public["observatory"] == "roman" else "hours/night (mean)",
+                   "fraction", "windows"):
+        table.add_column(column)
+    for s in public["stars"]:
+        windows = "; ".join(f"{a} → {b}" for a, b in s["windows"][:6]) + (" …" if len(s["windows"]) > 6 else "")
+        first = ("yes" if s["cvz"] else "no") if public["observatory"] == "roman" else f"{s['mean_hours']:.1f}"
+        table.add_row(s["star"], first, f"{100 * s['fraction_visible']:.0f} %", windows or "never")
+    console.print(table)
+    if plot:
+        console.print(f"plot written to {plot}")
+
+
+def roll_command(ctx: typer.Context, set_name: Annotated[str, typer.Argument(metavar="SET")],
+                 start: StartOption = None, end: EndOption = None,
+                 band: Annotated[int, typer.Option(help="band of the calibrator values")] = 1,
+                 axis_offset: Annotated[float, typer.Option(help="CGI polarization axis offset, deg")] = 0.0,
+                 as_json: Annotated[bool, typer.Option("--json")] = False,
+                 every: Annotated[int, typer.Option(help="print every Nth date")] = 7) -> None:
+    """Per date: allowed rolls of each member and cond(X); the best dates, one per member."""
+    if every < 1:
+        raise InputError("--every must be at least 1")
+    with catalog_session(ctx) as session:
+        data = roll_table(session, set_name, start, end, str(band), axis_offset)
+    if as_json:
+        typer.echo(json.dumps(data))
+        return
+    console = stdout_console()
+    table = Table(title=f"Rolls for set {data['set']} (φ_nom = Sun PA at the star + {axis_offset:g}°; ±15°)",
+                  caption="cond(X): all three observed that day at φ_nom ∓ 15°")
+    table.add_column("date")
+    for member in data["dates"][0]["members"]:
+        table.add_column(f"{member['star']} φ range")
+    table.add_column("cond(X)")
+    for row in data["dates"][::every]:
+        cells = [(f"{m['allowed_roll_deg'][0]:.1f}…{m['allowed_roll_deg'][1]:.1f}" if m["visible"] else "not visible")
+                 for m in row["members"]]
+        table.add_row(row["date"], *cells, f"{row['condition_number_same_day']:.1f}" if row["all_visible"] else "—")
+    console.print(table)
+    console.print(f"one shared roll (any date): cond(X) = {data['condition_number_shared_roll']:.1f}")
+    if data["best_same_day"]:
+        console.print(f"best single date: {data['best_same_day']['date']}, cond(X) = "
+                      f"{data['best_same_day']['condition_number']:.1f}")
+    if data["best_separate_days"]:
+        best = data["best_separate_days"]
+        console.print(f"best date per member: {', '.join(best['dates'])}, cond(X) = {best['condition_number']:.1f}"
+                      f" — run 'polstd budget {data['set']} --band {data['band']} --dates {','.join(best['dates'])}'")
+
+
+plan_app = typer.Typer(cls=PolstdGroup, no_args_is_help=True, help="Night plans for ground-based polarimetry.")
+
+
+@plan_app.command("honir")
+def plan_honir(ctx: typer.Context, night: Annotated[str, typer.Option(help="local date of the night start")],
+               selection: Annotated[str | None, typer.Option("--select", help="a saved selection [all stars]")]
+               = None,
+               max_targets: Annotated[int, typer.Option(help="candidates given to the scheduler")] = 30,
+               save: Annotated[str | None, typer.Option(help="write the schedule (CSV or ECSV)")] = None,
+               as_json: Annotated[bool, typer.Option("--json")] = False) -> None:
+    """A HONIR night: the neediest observable candidates scheduled by astroplan's PriorityScheduler."""
+    from polstd.services.ground import plan_night, save_plan
+
+    with catalog_session(ctx) as session:
+        plan = plan_night(session, night, "honir", selection, max_targets)
+    if save:
+        save_plan(plan, save)
+    if as_json:
+        typer.echo(json.dumps(plan))
+        return
+    console = stdout_console()
+    table = Table(title=f"HONIR plan for the night of {plan['night']} (astronomical twilight {plan['dusk']} → "
+                        f"{plan['dawn']} UTC)",
+                  caption="priority 1 = neediest: fewest HONIR bands measured, then the largest Band 1 uncertainty")
+    for column in ("start (UTC)", "end", "min", "star", "bands", "frame [s]", "V", "priority", "bands measured"):
+        table.add_column(column)
+    for row in plan["scheduled"]:
+        table.add_row(row["start"], row["end"][11:], f"{row['minutes']:.0f}", row["star"], row["bands"],
+                      f"{row['frame_exposure_s']:.0f}", "—" if row["V"] is None else f"{row['V']:.1f}",
+                      str(row["priority"]), str(row["bands_measured"]))
+    console.print(table)
+    console.print(f"{len(plan['scheduled'])} of {plan['considered']} observable candidates scheduled "
+                  f"({plan['candidates']} in the pool)")
+    if save:
+        console.print(f"schedule written to {save}")

@@ -1,0 +1,145 @@
+"""Ground-based observability on a time grid, vectorized over stars and times (pure numpy + astropy time).
+
+For many stars astroplan's per-constraint evaluation (a full AltAz transform
+per star and time) is slow; here the altitude comes from spherical trigonometry
+with the apparent local sidereal time, and the Sun and the Moon are computed
+with astropy on a coarse grid (every ``body_step_hours``) and interpolated.
+Constraints: altitude ≥ 30° (or airmass ≤ 2), astronomical twilight (Sun
+altitude < −18°), Moon separation ≥ 30°.  Refraction is ignored (astroplan's
+default too); the Moon is topocentric (its parallax reaches 1°).
+
+Sites are named (``honir``: Higashi-Hiroshima Observatory, 34.3775° N,
+132.7767° E, 511 m) or given as ``LAT,LON,ELEV_M``; astropy's online site
+registry (``EarthLocation.of_site``) is never used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from astropy import units as u
+from astropy.coordinates import EarthLocation
+
+from polstd.errors import InputError
+from polstd.offline import offline_astropy
+
+SITES = {"honir": ("Higashi-Hiroshima Observatory (HONIR, Kanata 1.5-m)", 34.3775, 132.7767, 511.0, "Asia/Tokyo")}
+
+
+@dataclass(frozen=True)
+class Site:
+    """A ground site (degrees, metres)."""
+
+    name: str
+    latitude_deg: float
+    longitude_deg: float
+    elevation_m: float
+    timezone: str = "UTC"
+
+    @property
+    def location(self) -> EarthLocation:
+        return EarthLocation.from_geodetic(self.longitude_deg * u.deg, self.latitude_deg * u.deg,
+                                           self.elevation_m * u.m)
+
+
+def site(spec: str) -> Site:
+    """A named site or ``LAT,LON,ELEV_M``."""
+    key = spec.strip().lower()
+    if key in SITES:
+        name, lat, lon, elevation, timezone = SITES[key]
+        return Site(name, lat, lon, elevation, timezone)
+    parts = spec.split(",")
+    try:
+        lat, lon, elevation = (float(p) for p in parts)
+    except ValueError:
+        raise InputError(f"unknown observatory {spec!r}: roman, honir, or LAT,LON,ELEV_M", field="--observatory") \
+            from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 360):
+        raise InputError(f"latitude/longitude out of range: {spec!r}", field="--observatory")
+    return Site(f"site {lat:g},{lon:g},{elevation:g} m", lat, lon, elevation)
+
+
+@dataclass(frozen=True)
+class GroundConstraints:
+    """Altitude (or airmass), twilight and Moon-separation limits (degrees)."""
+
+    min_altitude_deg: float = 30.0
+    max_airmass: float | None = None
+    sun_max_altitude_deg: float = -18.0
+    min_moon_separation_deg: float = 30.0
+
+    @property
+    def altitude_limit_deg(self) -> float:
+        if self.max_airmass is not None:
+            return float(np.rad2deg(np.arcsin(1.0 / self.max_airmass)))  # plane-parallel: sec z = X
+        return self.min_altitude_deg
+
+
+@dataclass
+class ObservabilityGrid:
+    """Per-star and per-time observability (n_stars, n_times) and its ingredients."""
+
+    jd: np.ndarray
+    altitude_deg: np.ndarray
+    sun_altitude_deg: np.ndarray
+    moon_separation_deg: np.ndarray
+    observable: np.ndarray
+
+
+def _altitude(lat, dec, hour_angle):
+    return np.rad2deg(np.arcsin(np.clip(np.sin(lat) * np.sin(dec) + np.cos(lat) * np.cos(dec) * np.cos(hour_angle),
+                                        -1, 1)))
+
+
+def observability_grid(ra_deg, dec_deg, times, where: Site, constraints: GroundConstraints = GroundConstraints(),
+                       body_step_hours: float = 3.0) -> ObservabilityGrid:
+    """Observability of stars on the time grid ``times`` (astropy Time)."""
+    from astropy.coordinates import TETE, SkyCoord, get_body
+    from astropy.time import Time
+
+    lat = np.deg2rad(where.latitude_deg)
+    jd = times.jd
+    with offline_astropy():
+        lst = times.sidereal_time("apparent", longitude=where.longitude_deg * u.deg).rad
+        # Apparent places (true equator and equinox of date) match the apparent sidereal time; a star's moves by
+        # < 1′ over a year, so one epoch (mid-grid) serves the whole grid.
+        middle = Time(0.5 * (jd[0] + jd[-1]), format="jd", scale="utc")
+        stars = SkyCoord(np.asarray(ra_deg, dtype=float) * u.deg, np.asarray(dec_deg, dtype=float) * u.deg,
+                         frame="icrs").transform_to(TETE(obstime=middle))
+        coarse = Time(np.arange(jd[0] - body_step_hours / 24, jd[-1] + 2 * body_step_hours / 24, body_step_hours / 24),
+                      format="jd", scale="utc")
+        sun = get_body("sun", coarse).transform_to(TETE(obstime=coarse))
+        moon = get_body("moon", coarse, location=where.location).transform_to(
+            TETE(obstime=coarse, location=where.location))
+        sun_xyz = np.asarray(sun.cartesian.xyz.value).T
+        moon_xyz = np.asarray(moon.cartesian.xyz.value).T
+    ra = stars.ra.rad[:, None]
+    dec = stars.dec.rad[:, None]
+
+    def interpolate(xyz):
+        v = np.stack([np.interp(jd, coarse.jd, xyz[:, i]) for i in range(3)], axis=1)
+        return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+    sun_v, moon_v = interpolate(sun_xyz), interpolate(moon_xyz)
+    altitude = _altitude(lat, dec, lst[None, :] - ra)
+    sun_ra, sun_dec = np.arctan2(sun_v[:, 1], sun_v[:, 0]), np.arcsin(sun_v[:, 2])
+    sun_altitude = _altitude(lat, sun_dec, lst - sun_ra)
+    star_v = np.concatenate([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=1)
+    moon_sep = np.rad2deg(np.arccos(np.clip(star_v @ moon_v.T, -1, 1)))
+    observable = ((altitude >= constraints.altitude_limit_deg)
+                  & (sun_altitude < constraints.sun_max_altitude_deg)[None, :]
+                  & (moon_sep >= constraints.min_moon_separation_deg))
+    return ObservabilityGrid(jd, altitude, sun_altitude, moon_sep, observable)
+
+
+def nightly_hours(grid: ObservabilityGrid, step_hours: float, utc_offset_hours: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hours observable per star and night; a night is labelled by the JD number of the local noon it starts at.
+
+    (JD days begin at 12:00 UT, so JD + offset/24 begins its days at local noon.)
+    """
+    local_day = np.floor(grid.jd + utc_offset_hours / 24.0).astype(int)
+    nights, index = np.unique(local_day, return_inverse=True)
+    hours = np.zeros((grid.observable.shape[0], nights.size))
+    np.add.at(hours.T, index, grid.observable.T * step_hours)
+    return nights, hours
