@@ -3,7 +3,7 @@
 For many stars astroplan's per-constraint evaluation (a full AltAz transform
 per star and time) is slow; here the altitude comes from spherical trigonometry
 with the apparent local sidereal time, and the Sun and the Moon are computed
-with astropy on a coarse grid (every ``body_step_hours``) and interpolated.
+with astropy on a coarse grid (every ``body_step_hours``, 6 h) and interpolated.
 Constraints: altitude ≥ 30° (or airmass ≤ 2), astronomical twilight (Sun
 altitude < −18°), Moon separation ≥ 30°.  Refraction is ignored (astroplan's
 default too); the Moon is topocentric (its parallax reaches 1°).
@@ -78,13 +78,25 @@ class GroundConstraints:
 
 @dataclass
 class ObservabilityGrid:
-    """Per-star and per-time observability (n_stars, n_times) and its ingredients."""
+    """Per-star and per-time observability (n_stars, n_times) and its ingredients.
+
+    The per-cell quantities are kept as sin(altitude) and cos(Moon separation): comparing those with the
+    limits avoids an arcsin and an arccos per cell; the angles are derived on request.
+    """
 
     jd: np.ndarray
-    altitude_deg: np.ndarray
+    sin_altitude: np.ndarray
     sun_altitude_deg: np.ndarray
-    moon_separation_deg: np.ndarray
+    cos_moon_separation: np.ndarray
     observable: np.ndarray
+
+    @property
+    def altitude_deg(self) -> np.ndarray:
+        return np.rad2deg(np.arcsin(np.clip(self.sin_altitude, -1, 1)))
+
+    @property
+    def moon_separation_deg(self) -> np.ndarray:
+        return np.rad2deg(np.arccos(np.clip(self.cos_moon_separation, -1, 1)))
 
 
 def _altitude(lat, dec, hour_angle):
@@ -93,44 +105,47 @@ def _altitude(lat, dec, hour_angle):
 
 
 def observability_grid(ra_deg, dec_deg, times, where: Site, constraints: GroundConstraints = GroundConstraints(),
-                       body_step_hours: float = 3.0) -> ObservabilityGrid:
+                       body_step_hours: float = 6.0) -> ObservabilityGrid:
     """Observability of stars on the time grid ``times`` (astropy Time)."""
-    from astropy.coordinates import TETE, SkyCoord, get_body
+    import erfa
+    from astropy.coordinates import get_body
     from astropy.time import Time
 
     lat = np.deg2rad(where.latitude_deg)
     jd = times.jd
     with offline_astropy():
         lst = times.sidereal_time("apparent", longitude=where.longitude_deg * u.deg).rad
-        # Apparent places (true equator and equinox of date) match the apparent sidereal time; a star's moves by
-        # < 1′ over a year, so one epoch (mid-grid) serves the whole grid.
-        middle = Time(0.5 * (jd[0] + jd[-1]), format="jd", scale="utc")
-        stars = SkyCoord(np.asarray(ra_deg, dtype=float) * u.deg, np.asarray(dec_deg, dtype=float) * u.deg,
-                         frame="icrs").transform_to(TETE(obstime=middle))
+        # Apparent places (true equator and equinox of date, to match the apparent sidereal time): one
+        # bias-precession-nutation matrix at mid-grid for stars, Sun and Moon alike; over a year it changes by
+        # < 1.5′ (precession 50″/yr, nutation ≤ 17″).
+        middle = Time(0.5 * (jd[0] + jd[-1]), format="jd", scale="utc").tt
+        to_date = erfa.pnm06a(middle.jd1, middle.jd2)
         coarse = Time(np.arange(jd[0] - body_step_hours / 24, jd[-1] + 2 * body_step_hours / 24, body_step_hours / 24),
                       format="jd", scale="utc")
-        sun = get_body("sun", coarse).transform_to(TETE(obstime=coarse))
-        moon = get_body("moon", coarse, location=where.location).transform_to(
-            TETE(obstime=coarse, location=where.location))
-        sun_xyz = np.asarray(sun.cartesian.xyz.value).T
-        moon_xyz = np.asarray(moon.cartesian.xyz.value).T
-    ra = stars.ra.rad[:, None]
-    dec = stars.dec.rad[:, None]
+        sun_xyz = np.asarray(get_body("sun", coarse).cartesian.xyz.value).T @ to_date.T
+        moon_xyz = np.asarray(get_body("moon", coarse, location=where.location).cartesian.xyz.value).T @ to_date.T
+    icrs = np.stack([np.cos(np.deg2rad(dec_deg)) * np.cos(np.deg2rad(ra_deg)),
+                     np.cos(np.deg2rad(dec_deg)) * np.sin(np.deg2rad(ra_deg)), np.sin(np.deg2rad(dec_deg))],
+                    axis=-1).reshape(-1, 3) @ to_date.T
+    ra = np.arctan2(icrs[:, 1], icrs[:, 0])[:, None]
+    dec = np.arcsin(np.clip(icrs[:, 2], -1, 1))[:, None]
 
     def interpolate(xyz):
         v = np.stack([np.interp(jd, coarse.jd, xyz[:, i]) for i in range(3)], axis=1)
         return v / np.linalg.norm(v, axis=1, keepdims=True)
 
     sun_v, moon_v = interpolate(sun_xyz), interpolate(moon_xyz)
-    altitude = _altitude(lat, dec, lst[None, :] - ra)
+    # sin(alt) = sin φ sin δ + cos φ cos δ cos(LST − α), with cos(LST − α) expanded into outer products.
+    sin_altitude = np.sin(lat) * np.sin(dec) + (np.cos(lat) * np.cos(dec)) * (
+        np.cos(ra) * np.cos(lst)[None, :] + np.sin(ra) * np.sin(lst)[None, :])
     sun_ra, sun_dec = np.arctan2(sun_v[:, 1], sun_v[:, 0]), np.arcsin(sun_v[:, 2])
     sun_altitude = _altitude(lat, sun_dec, lst - sun_ra)
     star_v = np.concatenate([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=1)
-    moon_sep = np.rad2deg(np.arccos(np.clip(star_v @ moon_v.T, -1, 1)))
-    observable = ((altitude >= constraints.altitude_limit_deg)
+    cos_moon = star_v @ moon_v.T
+    observable = ((sin_altitude >= np.sin(np.deg2rad(constraints.altitude_limit_deg)))
                   & (sun_altitude < constraints.sun_max_altitude_deg)[None, :]
-                  & (moon_sep >= constraints.min_moon_separation_deg))
-    return ObservabilityGrid(jd, altitude, sun_altitude, moon_sep, observable)
+                  & (cos_moon <= np.cos(np.deg2rad(constraints.min_moon_separation_deg))))
+    return ObservabilityGrid(jd, sin_altitude, sun_altitude, cos_moon, observable)
 
 
 def nightly_hours(grid: ObservabilityGrid, step_hours: float, utc_offset_hours: float) -> tuple[np.ndarray, np.ndarray]:
