@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from polstd_cli import budget, catalogs, db, fitting, gaia, honir, select, sets, visibility
+from polstd_cli import budget, catalogs, db, export, fitting, gaia, honir, select, sets, visibility
 from polstd_cli.support import PolstdGroup, State
 
 app = typer.Typer(
@@ -32,6 +32,8 @@ app.add_typer(budget.app, name="budget")
 del catalogs  # registers 'ingest catalog' on the ingest sub-app
 app.add_typer(fitting.ingest_app, name="ingest")
 app.command("sets")(sets.sets_command)
+app.add_typer(sets.set_app, name="set")
+app.add_typer(export.app, name="export")
 app.command("fit")(fitting.fit_command)
 app.command("star")(fitting.star_command)
 app.add_typer(honir.honir_app, name="honir")

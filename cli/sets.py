@@ -8,8 +8,11 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
+from polstd.services.setbuilder import create_set, delete_set, show_set
 from polstd.services.sets import summarize_sets
-from polstd_cli.support import catalog_session, stdout_console
+from polstd_cli.support import PolstdGroup, catalog_session, stderr_console, stdout_console
+
+set_app = typer.Typer(cls=PolstdGroup, no_args_is_help=True, help="Create, show and delete calibrator sets.")
 
 
 def sets_command(ctx: typer.Context,
@@ -17,6 +20,11 @@ def sets_command(ctx: typer.Context,
     """List the calibrator sets with their calibrator values in each CGI band."""
     with catalog_session(ctx) as session:
         summaries = summarize_sets(session)
+    render_sets(summaries, as_json)
+
+
+def render_sets(summaries, as_json: bool) -> None:
+    """The sets as tables, or JSON."""
     if as_json:
         typer.echo(json.dumps([
             {"set": s.name, "scenario": s.scenario, "builtin": s.builtin, "description": s.description,
@@ -52,3 +60,39 @@ def sets_command(ctx: typer.Context,
                 origin = v.origin
             table.add_row(role, name, *cells, origin)
         console.print(table)
+
+
+set_app.command("list")(sets_command)
+
+
+@set_app.command("show")
+def set_show(ctx: typer.Context, name: Annotated[str, typer.Argument(metavar="NAME")],
+             as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
+    """Show one calibrator set."""
+    with catalog_session(ctx) as session:
+        summary = show_set(session, name)
+    render_sets([summary], as_json)
+
+
+@set_app.command("create")
+def set_create(ctx: typer.Context, name: Annotated[str, typer.Argument(metavar="NAME")],
+               scenario: Annotated[str, typer.Option(help="fpm | nd")],
+               band: Annotated[int, typer.Option(help="CGI band the set is for")],
+               weak: Annotated[str, typer.Option(help="the weakly polarized star")],
+               polarized: Annotated[list[str], typer.Option(help="a polarized star (give it twice)")],
+               force: Annotated[bool, typer.Option(help="keep members that fail the brightness criteria")] = False,
+               description: Annotated[str | None, typer.Option(help="free text")] = None) -> None:
+    """Create a calibrator set (one weak and two polarized stars)."""
+    with catalog_session(ctx) as session:
+        created = create_set(session, name, scenario, band, weak, polarized, force, description)
+    for warning in created.warnings:
+        stderr_console().print(f"[yellow]warning:[/yellow] {warning} (kept: --force)")
+    stdout_console().print(f"created set {created.name}")
+
+
+@set_app.command("delete")
+def set_delete(ctx: typer.Context, name: Annotated[str, typer.Argument(metavar="NAME")]) -> None:
+    """Delete a user-defined calibrator set."""
+    with catalog_session(ctx) as session:
+        delete_set(session, name)
+    stdout_console().print(f"deleted set {name}")

@@ -468,3 +468,27 @@ def store_gaia_matches(session: Session, matches) -> tuple[int, list[str]]:
         updated += 1
     session.flush()
     return updated, conflicts
+
+
+def add_calibrator_set(session: Session, name: str, scenario: str, band: str | None, star_ids: list[int],
+                       description: str | None = None) -> int:
+    """Store a user set (weak first); returns its id."""
+    calibrator_set = CalibratorSet(name=name, scenario=scenario, band=band, description=description, builtin=False,
+                                   dither=True)
+    for position, star_id in enumerate(star_ids, start=1):
+        calibrator_set.members.append(CalibratorSetMember(position=position, star_id=star_id,
+                                                          role="weak" if position == 1 else "polarized"))
+    session.add(calibrator_set)
+    session.flush()
+    return calibrator_set.id
+
+
+def delete_calibrator_set(session: Session, calibrator_set: CalibratorSet) -> None:
+    """Remove a set and its members."""
+    session.delete(calibrator_set)
+    session.flush()
+
+
+def set_names(session: Session) -> set[str]:
+    """Case-folded names of every set."""
+    return {n.casefold() for n in session.scalars(select(CalibratorSet.name))}

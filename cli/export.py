@@ -1,0 +1,62 @@
+"""``polstd export corgidrp|table|budget|catalog``."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from polstd.services.exports import (
+    export_budget_runs,
+    export_calibrator_table,
+    export_catalog,
+    export_corgidrp,
+)
+from polstd_cli.support import PolstdGroup, catalog_session, stdout_console
+
+app = typer.Typer(cls=PolstdGroup, no_args_is_help=True, help="Files for corgidrp and for publication.")
+FileArgument = Annotated[str, typer.Argument(metavar="FILE")]
+
+
+@app.command("corgidrp")
+def corgidrp_command(ctx: typer.Context, path: FileArgument,
+                     band: Annotated[int, typer.Option(help="CGI band (corgidrp reads one file per band)")],
+                     set_names: Annotated[list[str] | None, typer.Option("--set", help="sets [fpm, nd]")] = None
+                     ) -> None:
+    """The standard-star file of corgidrp's generate_mueller_matrix_cal (TARGET, P, P_err, PA, PA_err)."""
+    with catalog_session(ctx) as session:
+        written = export_corgidrp(session, band, path, set_names)
+    stdout_console().print(f"wrote {written}")
+
+
+@app.command("table")
+def table_command(ctx: typer.Context, path: FileArgument,
+                  set_names: Annotated[list[str], typer.Option("--set", help="calibrator set (repeatable)")],
+                  fmt: Annotated[str, typer.Option("--format", help="csv | ecsv | latex")] = "latex") -> None:
+    """The calibrator table (name, RA, Dec, d, type, V, BP-RP, p_B1, p_B4, EVPA)."""
+    if fmt not in ("csv", "ecsv", "latex"):
+        raise typer.BadParameter("csv, ecsv or latex", param_hint="--format")
+    with catalog_session(ctx) as session:
+        written = export_calibrator_table(session, set_names, fmt, path)
+    stdout_console().print(f"wrote {written}")
+
+
+@app.command("budget")
+def budget_command(ctx: typer.Context, runs: Annotated[list[int], typer.Argument(metavar="RUN...")],
+                   path: Annotated[str, typer.Option("--output", "-o", help="file to write")],
+                   fmt: Annotated[str, typer.Option("--format", help="csv | latex")] = "latex") -> None:
+    """Saved budget runs as the paper's budget table, one pair of columns per run."""
+    with catalog_session(ctx) as session:
+        written = export_budget_runs(session, runs, fmt, path)
+    stdout_console().print(f"wrote {written}")
+
+
+@app.command("catalog")
+def catalog_command(ctx: typer.Context, path: FileArgument,
+                    fmt: Annotated[str, typer.Option("--format", help="ecsv | votable | parquet")] = "ecsv",
+                    selection: Annotated[str | None, typer.Option("--select", help="a saved selection")] = None
+                    ) -> None:
+    """Stars with their current fits and predictions (astropy Table with units)."""
+    with catalog_session(ctx) as session:
+        written = export_catalog(session, fmt, path, selection)
+    stdout_console().print(f"wrote {written}")
