@@ -96,3 +96,55 @@ def set_delete(ctx: typer.Context, name: Annotated[str, typer.Argument(metavar="
     with catalog_session(ctx) as session:
         delete_set(session, name)
     stdout_console().print(f"deleted set {name}")
+
+
+@set_app.command("suggest")
+def set_suggest(ctx: typer.Context, scenario: Annotated[str, typer.Option(help="fpm | nd")],
+                band: Annotated[int, typer.Option(help="CGI band")],
+                selection: Annotated[str | None, typer.Option("--select", help="saved selection [all stars]")] = None,
+                start: Annotated[str | None, typer.Option(help="first date [2026-10-30]")] = None,
+                end: Annotated[str | None, typer.Option(help="last date [18 months later]")] = None,
+                top: Annotated[int, typer.Option(help="suggestions to show")] = 10,
+                confirm: Annotated[int, typer.Option(help="best screened triplets run through the Monte Carlo")]
+                = 50,
+                realizations: Annotated[int, typer.Option("-n", help="Monte Carlo realizations per run")] = 20_000,
+                seed: Annotated[int, typer.Option(help="random seed")] = 2026,
+                save: Annotated[str | None, typer.Option(help="store the best triplet as a set")] = None,
+                as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
+    """Rank every triplet of the candidate pool by its LPF error budget (screening, then Monte Carlo)."""
+    import json
+
+    from polstd.services.suggest import suggest_sets
+
+    with catalog_session(ctx) as session:
+        result = suggest_sets(session, scenario, band, selection, start, end, top, confirm, realizations, seed)
+        if save:
+            best = result["suggestions"][0]
+            create_set(session, save, scenario, band, best["weak"], best["polarized"],
+                       description=f"suggested by polstd (total LPF rms {best['total_rmse_pp']:.2f} pp)")
+            result["saved"] = save
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    console = stdout_console()
+    console.print(f"pool: {result['pool']['weak']} weak × {result['pool']['polarized']} polarized → "
+                  f"{result['triplets']:,} triplets observable on a common date "
+                  f"(of {result['triplets_before_visibility']:,}); screened in {result['screening_seconds']:.1f} s, "
+                  f"best {result['confirmed']} confirmed with N = {result['realizations']:,}")
+    table = Table(title=f"Suggested {scenario} sets for Band {band} (LPF in pp)")
+    for column in ("#", "weak", "polarized", "MC total rms", "screening", "bias", "|Δp|>5pp", "dominant term",
+                   "cond(X)", "common dates"):
+        table.add_column(column)
+    rows = [(str(i), line) for i, line in enumerate(result["suggestions"], start=1)]
+    if result["builtin"]:
+        rows.append((f"built-in {result['builtin']['set']}", result["builtin"]))
+    for label, line in rows:
+        table.add_row(label, line["weak"], " + ".join(line["polarized"]),
+                      f"{line['total_rmse_pp']:.2f} ± {line['total_rmse_se_pp']:.2f}",
+                      "—" if line["screening_rmse_pp"] is None else f"{line['screening_rmse_pp']:.2f}",
+                      f"{line['bias_pp']:+.2f}", f"{100 * line['fraction_beyond_5pp']:.1f} %",
+                      f"{line['dominant_term']} {line['dominant_rmse_pp']:.2f}", f"{line['condition_number']:.0f}",
+                      " → ".join(line["common_visibility"]) or "—")
+    console.print(table)
+    if save:
+        console.print(f"saved the best as set {save}")

@@ -117,10 +117,13 @@ class BudgetInputs:
         validate_inputs(self)
 
     def calibrator_rolls(self, r: int) -> np.ndarray:
-        """φ_k,r of the three calibrators at roll index r (each on its own date when member rolls are given)."""
+        """φ_k,r of the three calibrators at roll index r (each on its own date when member rolls are given).
+
+        Shape (3,), or (3, n) when the rolls are arrays (one value per triplet in a batch).
+        """
         if self.member_rolls_deg is None:
-            return np.full(3, self.rolls_deg[r])
-        return np.array([self.member_rolls_deg[k][r] for k in range(3)])
+            return np.array([self.rolls_deg[r]] * 3, dtype=float)
+        return np.array([self.member_rolls_deg[k][r] for k in range(3)], dtype=float)
 
     def target_roll(self, r: int) -> float:
         """φ of the target at roll index r."""
@@ -128,10 +131,14 @@ class BudgetInputs:
 
     @property
     def reconstruction_p_frac(self) -> np.ndarray:
-        """p_cal,k (fractions) used in X: the weak star is 0 unless weak_as_measured."""
-        p = np.array([c.p_pct for c in self.calibrators]) / 100.0
+        """p_cal,k (fractions) used in X: the weak star is 0 unless weak_as_measured.
+
+        Shape (3,), or (3, n) for a batch whose calibrator values are arrays.
+        """
+        p = np.array([c.p_pct for c in self.calibrators], dtype=float) / 100.0
         if not self.weak_as_measured:
-            p = np.where([c.role == "weak" for c in self.calibrators], 0.0, p)
+            weak = np.array([c.role == "weak" for c in self.calibrators]).reshape((3,) + (1,) * (p.ndim - 1))
+            p = np.where(weak, 0.0, p)
         return p
 
     @property
@@ -148,11 +155,12 @@ def validate_inputs(inputs: BudgetInputs) -> None:
     roles = [c.role for c in cals]
     if roles[0] != "weak" or roles.count("weak") != 1 or roles.count("polarized") != 2:
         raise InputError(f"a calibrator set needs one weak (first) and two polarized stars, got roles {roles}")
-    for c in cals:
+    for c in cals:  # the values may be arrays (a batch of triplets)
         for label, value in (("p", c.p_pct), ("p_err", c.p_err_pct), ("pa", c.pa_deg), ("pa_err", c.pa_err_deg)):
-            if not np.isfinite(value):
+            if not np.all(np.isfinite(value)):
                 raise InputError(f"calibrator {c.name}: {label} is not a finite number")
-        if c.p_pct < 0 or c.p_err_pct < 0 or c.pa_err_deg < 0:
+        if np.any(np.asarray(c.p_pct) < 0) or np.any(np.asarray(c.p_err_pct) < 0) or \
+                np.any(np.asarray(c.pa_err_deg) < 0):
             raise InputError(f"calibrator {c.name}: p and the uncertainties must not be negative")
     named = {"flat": inputs.flat_pct, "cti": inputs.cti_pct, "noise-target": inputs.noise_target_pct,
              "target-p": inputs.target_p_pct}
@@ -163,14 +171,15 @@ def validate_inputs(inputs: BudgetInputs) -> None:
         raise InputError(f"--noise-cal must be non-negative, got {inputs.noise_cal_pct}")
     if inputs.target_p_pct >= 100:
         raise InputError(f"--target-p must be below 100 %, got {inputs.target_p_pct}")
-    if len(inputs.rolls_deg) < 1 or not all(np.isfinite(inputs.rolls_deg)):
+    if len(inputs.rolls_deg) < 1 or not np.all(np.isfinite(np.asarray(inputs.rolls_deg, dtype=float))):
         raise InputError("at least one finite roll angle is needed")
     if inputs.member_rolls_deg is not None:
         rolls = inputs.member_rolls_deg
         if len(rolls) != 4 or any(len(r) != len(inputs.rolls_deg) for r in rolls) or \
-                not all(np.isfinite(x) for r in rolls for x in r):
+                not all(np.all(np.isfinite(x)) for r in rolls for x in r):
             raise InputError("member rolls: one finite roll per observation for each calibrator and the target")
     m = np.asarray(inputs.mueller, dtype=float)
+    # (a batch of triplets keeps one Mueller matrix)
     if m.shape != (3, 3) or not np.all(np.isfinite(m)):
         raise InputError("the Mueller matrix must be a finite 3x3 matrix")
 
@@ -262,7 +271,7 @@ def draw_errors(inputs: BudgetInputs, switches: ErrorSwitches, n: int, rng: np.r
     n_rolls = len(inputs.rolls_deg)
     draws = ErrorDraws(n=n)
     if any(switches.calibrator_lpf):
-        p = np.empty((3, n))
+        p = np.empty((3, n))  # a batch's per-triplet values broadcast into it
         for k, c in enumerate(cals):
             p[k] = c.p_pct / 100.0
             if switches.calibrator_lpf[k]:
@@ -329,8 +338,9 @@ def lpf_error(inputs: BudgetInputs, draws: ErrorDraws) -> np.ndarray:
     """
     am = ANALYZER @ np.asarray(inputs.mueller, dtype=float)
     cals = inputs.calibrators
-    p_nominal = np.array([c.p_pct for c in cals]) / 100.0
+    p_nominal = np.array([c.p_pct for c in cals], dtype=float) / 100.0
     p_reconstruction = inputs.reconstruction_p_frac
+    pa_nominal = np.array([c.pa_deg for c in cals], dtype=float)
     p_true = inputs.target_p_pct / 100.0
     total = 0.0
     for r in range(len(inputs.rolls_deg)):
@@ -354,10 +364,12 @@ def lpf_error(inputs: BudgetInputs, draws: ErrorDraws) -> np.ndarray:
         a12 = (q1 * u2 - u1 * q2, u1 * i2 - i1 * u2, i1 * q2 - q1 * i2)
         det = i1 * a23[0] + q1 * a23[1] + u1 * a23[2]
         y = [(s_i * a[0] + s_q * a[1] + s_u * a[2]) / det for a in (a23, a31, a12)]
-        x = calibration_matrix(p_reconstruction, inputs.pa_deg, member_rolls)
-        i_est = x[0, 0] * y[0] + x[0, 1] * y[1] + x[0, 2] * y[2]
-        q_est = x[1, 0] * y[0] + x[1, 1] * y[1] + x[1, 2] * y[2]
-        u_est = x[2, 0] * y[0] + x[2, 1] * y[1] + x[2, 2] * y[2]
+        # S_est = X y, with X's columns (1, p cos 2θ', p sin 2θ') written out (the values may be arrays).
+        two_x = np.deg2rad(2.0 * (pa_nominal - member_rolls))
+        xq, xu = p_reconstruction * np.cos(two_x), p_reconstruction * np.sin(two_x)
+        i_est = y[0] + y[1] + y[2]
+        q_est = xq[0] * y[0] + xq[1] * y[1] + xq[2] * y[2]
+        u_est = xu[0] * y[0] + xu[1] * y[1] + xu[2] * y[2]
         total = total + np.hypot(q_est, u_est) / i_est
     return np.broadcast_to(total / len(inputs.rolls_deg) - p_true, (draws.n,)).astype(float)
 

@@ -1,0 +1,144 @@
+"""Calibrator sets: create/show/delete, suggestion (screening vs Monte Carlo), exports."""
+
+import csv
+import json
+import re
+
+import numpy as np
+import pytest
+from astropy.table import Table
+from helpers import shared_file
+from pool_generator import add_pool
+from scipy.stats import spearmanr
+
+from polstd.db import make_engine, session_scope
+from polstd.errors import InputError
+from polstd.geometry import axis_alignment_cost
+from polstd.services.suggest import suggest_sets
+from polstd.suggest import alignment_roll_deg
+
+
+def test_closed_form_alignment_roll_is_the_grid_minimum():
+    rng = np.random.default_rng(1)
+    for a, b in rng.uniform(0, 180, (200, 2)):
+        roll = alignment_roll_deg(a, b)
+        assert axis_alignment_cost([a, b], roll) <= axis_alignment_cost([a, b], np.arange(0, 180, 0.05)).min() + 1e-6
+
+
+def test_suggestion_finds_the_planted_triplet_and_screening_ranks_like_the_monte_carlo(ready_engine):
+    with session_scope(ready_engine) as session:
+        add_pool(session, 8, 16, planted=True, selection="pool")
+    with session_scope(ready_engine) as session:
+        result = suggest_sets(session, "fpm", 1, selection="pool", top=5, confirm=30, realizations=20_000)
+    best = result["suggestions"][0]
+    assert (best["weak"], best["polarized"]) == ("Planted W", ["Planted A", "Planted B"])
+    assert best["total_rmse_pp"] < result["builtin"]["total_rmse_pp"]
+    assert result["builtin"]["set"] == "fpm"
+    confirmed = result["all_confirmed"]
+    rho = spearmanr([c["screening_rmse_pp"] for c in confirmed], [c["total_rmse_pp"] for c in confirmed])[0]
+    assert rho > 0.7
+    # First order is close wherever the error distribution has no tail, and too optimistic where it has one
+    # (ill-conditioned triplets): which is why the best are confirmed with the Monte Carlo.
+    tame = [c for c in confirmed if c["fraction_beyond_5pp"] < 1e-3]
+    assert len(tame) >= 10
+    for line in tame:
+        assert line["screening_rmse_pp"] == pytest.approx(line["total_rmse_pp"], rel=0.2)
+    for line in confirmed:
+        if line["fraction_beyond_5pp"] > 0.01:
+            assert line["screening_rmse_pp"] < line["total_rmse_pp"]
+
+
+def test_suggest_refuses_an_empty_pool(ready_engine):
+    with session_scope(ready_engine) as session, pytest.raises(InputError, match="at least one and two"):
+        suggest_sets(session, "nd", 1)
+
+
+def test_set_commands_and_suggest_save(cli):
+    assert cli("sets").exit_code == 0
+    engine = make_engine(cli.url)
+    with session_scope(engine) as session:
+        add_pool(session, 4, 6, planted=True, selection="pool")
+    engine.dispose()
+    result = cli("set", "suggest", "--scenario", "fpm", "--band", "1", "--confirm", "10", "--top", "3", "-n", "5000",
+                 "--save", "best", "--json", "--select", "pool")
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["saved"] == "best" and len(data["suggestions"]) == 3
+    shown = json.loads(cli("set", "show", "best", "--json").stdout)[0]
+    assert [m["name"] for m in shown["members"]] == ["Planted W", "Planted A", "Planted B"]
+    assert cli("set", "list").exit_code == 0 and "best" in cli("set", "list").stdout
+    created = cli("set", "create", "mine", "--scenario", "fpm", "--band", "4", "--weak", "TYC 3963-164-1",
+                  "--polarized", "TYC 3152-569-1", "--polarized", "Glass C")
+    assert created.exit_code == 0
+    for args, message in [
+        (("set", "create", "mine", "--scenario", "fpm", "--band", "4", "--weak", "TYC 3963-164-1", "--polarized",
+          "TYC 3152-569-1", "--polarized", "Glass C"), "exists already"),
+        (("set", "create", "x", "--scenario", "fpm", "--band", "1", "--weak", "TYC 3963-164-1", "--polarized",
+          "TYC 3152-569-1", "--polarized", "CD-75 527"), "too bright for fpm"),
+        (("set", "create", "x", "--scenario", "fpm", "--band", "2", "--weak", "TYC 3963-164-1", "--polarized",
+          "TYC 3152-569-1", "--polarized", "Glass C"), "no prediction in Band 2"),
+        (("set", "create", "x", "--scenario", "nd", "--band", "1", "--weak", "HD 175634", "--polarized",
+          "HD 98143"), "exactly two polarized"),
+        (("set", "delete", "fpm"), "built-in set"),
+    ]:
+        result = cli(*args)
+        assert result.exit_code == 1 and message in result.stderr, (args, result.stderr)
+    forced = cli("set", "create", "x", "--scenario", "fpm", "--band", "1", "--weak", "TYC 3963-164-1", "--polarized",
+                 "TYC 3152-569-1", "--polarized", "CD-75 527", "--force")
+    assert forced.exit_code == 0 and "too bright" in forced.stderr
+    assert cli("set", "delete", "x").exit_code == 0
+    assert "unknown calibrator set" in cli("set", "show", "x").stderr
+
+
+def test_corgidrp_export_reproduces_the_published_rows(cli, tmp_path):
+    published = {}
+    with open(shared_file("corgidrp/stellar_polarization_database.csv")) as handle:
+        for row in csv.reader(handle, skipinitialspace=True):
+            if row and row[0].strip() != "TARGET":
+                published[row[0].strip()] = tuple(float(x) for x in row[1:])
+    path = tmp_path / "stellar_polarization_database_band1.csv"
+    assert cli("export", "corgidrp", str(path), "--band", "1").exit_code == 0
+    with open(path) as handle:
+        rows = list(csv.reader(handle, skipinitialspace=True))
+    assert rows[0] == ["TARGET", "P", "P_err", "PA", "PA_err"]
+    ours = {r[0]: tuple(float(x) for x in r[1:]) for r in rows[1:]}
+    assert len(ours) == 6
+    for name, values in ours.items():
+        assert values == published[name]
+    band4 = tmp_path / "band4.csv"
+    assert cli("export", "corgidrp", str(band4), "--band", "4", "--set", "nd").exit_code == 0
+    assert "CD-75 527, 2.295, 0.074, 116.8, 0.6" in band4.read_text()
+
+
+def _check_latex(text: str, columns: int, rows: int):
+    assert text.count(r"\begin{table}") == text.count(r"\end{table}") == 1
+    assert text.count(r"\begin{tabular}") == text.count(r"\end{tabular}") == 1
+    spec = re.search(r"\\begin\{tabular\}\{([lcr]+)\}", text).group(1)
+    assert len(spec) == columns
+    body = [line for line in text.splitlines() if line.endswith(r"\\")]
+    assert len(body) == rows + 1  # header + rows
+    assert all(line.count("&") == columns - 1 for line in body)
+    assert text.count("{") == text.count("}")
+
+
+def test_table_budget_and_catalog_exports(cli, tmp_path):
+    assert cli("export", "table", str(tmp_path / "t.tex"), "--set", "fpm", "--set", "nd").exit_code == 0
+    _check_latex((tmp_path / "t.tex").read_text(), columns=10, rows=6)
+    assert cli("export", "table", str(tmp_path / "t.ecsv"), "--set", "fpm", "--format", "ecsv").exit_code == 0
+    table = Table.read(tmp_path / "t.ecsv")
+    assert list(table["name"]) == ["TYC 3963-164-1", "TYC 3152-569-1", "Glass C"] and table["p_b1"].unit == "%"
+    for set_name in ("zellem22", "fpm"):
+        assert cli("budget", set_name, "--band", "1", "-n", "2000", "--save").exit_code == 0
+    assert cli("export", "budget", "1", "2", "-o", str(tmp_path / "b.tex")).exit_code == 0
+    _check_latex((tmp_path / "b.tex").read_text(), columns=5, rows=14)
+    assert cli("export", "budget", "1", "2", "-o", str(tmp_path / "b.csv"), "--format", "csv").exit_code == 0
+    with open(tmp_path / "b.csv") as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0][0] == "Error term" and rows[-2][0] == "Total LPF rms" and len(rows[0]) == 5
+    assert "no saved budget run with id 9" in cli("export", "budget", "9", "-o", str(tmp_path / "x.tex")).stderr
+    for fmt, suffix in (("ecsv", "ecsv"), ("votable", "vot"), ("parquet", "parquet")):
+        path = tmp_path / f"catalog.{suffix}"
+        assert cli("export", "catalog", str(path), "--format", fmt).exit_code == 0, fmt
+        catalog = Table.read(path, format={"ecsv": "ascii.ecsv", "vot": "votable", "parquet": "parquet"}[suffix])
+        assert len(catalog) == 6 and str(catalog["p_b1"].unit) in ("%", "percent")
+    assert "unknown catalog format" in cli("export", "catalog", str(tmp_path / "c.x"), "--format", "xls").stderr
