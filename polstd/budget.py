@@ -24,8 +24,8 @@ percentage points (pp).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -586,8 +586,3 @@ def run_budget(inputs: BudgetInputs, realizations: int, seed: int, *, per_term: 
 def total_runs(per_term: bool = True) -> int:
     """Number of Monte Carlo runs in a budget (for progress bars)."""
     return (len(budget_terms()) if per_term else 0) + 1
-
-
-def with_rolls(inputs: BudgetInputs, rolls_deg: Sequence[float]) -> BudgetInputs:
-    """A copy of ``inputs`` observed at other rolls."""
-    return replace(inputs, rolls_deg=tuple(float(r) for r in rolls_deg))

@@ -20,6 +20,15 @@ TERM_LABELS = {
 }
 
 
+def _save(figure: Figure, path: Path, dpi: int) -> Path:
+    """Write a figure; a user error naming the file when it cannot be written."""
+    try:
+        figure.savefig(path, dpi=dpi)
+    except OSError as exc:
+        raise InputError(f"cannot write the plot: {exc.strerror or exc}", file=str(path)) from None
+    return path
+
+
 def term_label(term: dict[str, Any]) -> str:
     """Human label of a budget term dict (``term`` and ``star`` keys)."""
     label = TERM_LABELS.get(term["term"], term["term"])
@@ -47,11 +56,7 @@ def budget_bar_chart(report: dict[str, Any], path: str | Path) -> Path:
     axes.set_xlabel("LPF RMSE [percentage points]")
     axes.set_title(f"polstd budget: set {report['set']}, Band {report['band']}, N = {report['realizations']:,}, "
                    f"seed {report['seed']}")
-    try:
-        figure.savefig(path, dpi=120)
-    except OSError as exc:
-        raise InputError(f"cannot write the plot: {exc.strerror or exc}", file=str(path)) from None
-    return path
+    return _save(figure, path, dpi=120)
 
 
 def serkowski_figure(details: dict[str, Any], path: str | Path) -> Path:
@@ -95,11 +100,7 @@ def serkowski_figure(details: dict[str, Any], path: str | Path) -> Path:
         title += (f": p_max {fit['p_max']:.3f} %, λmax {fit['lambda_max_nm']:.0f} nm, K {fit['K']:.2f}, "
                   f"PA {fit['pa']:.1f}° ({fit['status']})")
     axes[0].set_title(title, fontsize="medium")
-    try:
-        figure.savefig(path, dpi=110)
-    except OSError as exc:
-        raise InputError(f"cannot write the plot: {exc.strerror or exc}", file=str(path)) from None
-    return path
+    return _save(figure, path, dpi=110)
 
 
 def roman_visibility_figure(data: dict[str, Any], path: str | Path, roll: dict[str, Any] | None = None) -> Path:
@@ -131,11 +132,7 @@ def roman_visibility_figure(data: dict[str, Any], path: str | Path, roll: dict[s
         axes[1].legend(fontsize="small", loc="upper right")
     axes[-1].set_xlabel("date (UTC)")
     axes[0].set_title(f"Roman visibility {data['start']} to {data['end']}")
-    try:
-        figure.savefig(path, dpi=110)
-    except OSError as exc:
-        raise InputError(f"cannot write the plot: {exc.strerror or exc}", file=str(path)) from None
-    return path
+    return _save(figure, path, dpi=110)
 
 
 def ground_hours_figure(data: dict[str, Any], path: str | Path) -> Path:
@@ -156,8 +153,4 @@ def ground_hours_figure(data: dict[str, Any], path: str | Path) -> Path:
     axes.set_title(f"{data['observatory']}: altitude ≥ {data['constraints']['min_altitude_deg']:.0f}°, "
                    f"astronomical night, Moon ≥ {data['constraints']['min_moon_separation_deg']:.0f}°")
     axes.legend(fontsize="small", loc="upper right")
-    try:
-        figure.savefig(path, dpi=110)
-    except OSError as exc:
-        raise InputError(f"cannot write the plot: {exc.strerror or exc}", file=str(path)) from None
-    return path
+    return _save(figure, path, dpi=110)

@@ -2,19 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from polstd.db import current_revision, ensure_ready, head_revision, make_engine, resolve_database_url
-
-
-@dataclass(frozen=True)
-class DatabaseStatus:
-    """Where the database is and at which revision."""
-
-    url: str
-    revision: str | None
-    head: str
-    created: bool
+from polstd.db import ensure_ready, make_engine
 
 
 def open_catalog(url: str | None = None):
@@ -25,14 +13,3 @@ def open_catalog(url: str | None = None):
     engine = make_engine(url)
     created = ensure_ready(engine)
     return engine, created
-
-
-def database_status(engine) -> DatabaseStatus:
-    """The URL (password hidden), revision and head of ``engine``'s database."""
-    return DatabaseStatus(url=engine.url.render_as_string(hide_password=True), revision=current_revision(engine),
-                          head=head_revision(engine), created=False)
-
-
-def display_url(url: str | None) -> str:
-    """The URL a command would use, for messages."""
-    return resolve_database_url(url)

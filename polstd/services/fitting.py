@@ -33,8 +33,6 @@ from polstd.spectra import KuruczGrid, estimate_teff
 from polstd.stokes import qu_from_p_pa
 
 SUMMARY_BANDS = ("1", "4")
-#: Measurements that enter a fit: single values and the combination of a night's sets (not each set).
-FIT_KINDS = ("single", "combined")
 
 
 @dataclass(frozen=True)
