@@ -103,35 +103,35 @@ def serkowski_figure(details: dict[str, Any], path: str | Path) -> Path:
     return _save(figure, path, dpi=110)
 
 
-def roman_visibility_figure(data: dict[str, Any], path: str | Path, roll: dict[str, Any] | None = None) -> Path:
-    """Sun angle against date with the 54°-126° band and the windows shaded; the allowed roll band below."""
+def roman_visibility_figure(data: dict[str, Any], path: str | Path) -> Path:
+    """Sun angle against date with the 54°-126° band and each star's windows shaded; below, each star's
+    allowed roll band (nominal roll ± 15°) on the days it is visible."""
     import numpy as np
     from astropy.time import Time
 
     path = Path(path)
-    jd, angles = data["_jd"], data["_sun_angle"]
+    jd, angles, nominal = data["_jd"], data["_sun_angle"], data["_nominal_roll"]
     dates = Time(jd, format="jd").datetime
-    rows = 2 if roll else 1
-    figure = Figure(figsize=(9.0, 3.2 * rows), layout="constrained")
+    figure = Figure(figsize=(9.0, 6.4), layout="constrained")
     FigureCanvasAgg(figure)
-    axes = figure.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
-    axes[0].axhspan(54, 126, color="tab:green", alpha=0.12, label="allowed Sun angle")
+    sun_axes, roll_axes = figure.subplots(2, 1, sharex=True)
+    sun_axes.axhspan(54, 126, color="0.85", label="allowed Sun angle 54°-126°")
     for i, star in enumerate(data["stars"]):
-        axes[0].plot(dates, angles[i], lw=1, label=f"{star['star']} ({100 * star['fraction_visible']:.0f} %)")
-    axes[0].set_ylabel("Sun angle [deg]")
-    axes[0].set_ylim(0, 180)
-    axes[0].legend(fontsize="small", loc="upper right")
-    if roll:
-        for member_index in range(len(roll["dates"][0]["members"])):
-            nominal = np.array([d["members"][member_index]["nominal_roll_deg"] for d in roll["dates"]])
-            visible = np.array([d["members"][member_index]["visible"] for d in roll["dates"]])
-            label = roll["dates"][0]["members"][member_index]["star"]
-            axes[1].fill_between(dates, np.where(visible, nominal - 15, np.nan), np.where(visible, nominal + 15, np.nan),
-                                 alpha=0.3, label=f"{label}: allowed roll")
-        axes[1].set_ylabel("roll φ [deg]")
-        axes[1].legend(fontsize="small", loc="upper right")
-    axes[-1].set_xlabel("date (UTC)")
-    axes[0].set_title(f"Roman visibility {data['start']} to {data['end']}")
+        line, = sun_axes.plot(dates, angles[i], lw=1,
+                              label=f"{star['star']} ({100 * star['fraction_visible']:.0f} % of days)")
+        for start, end in data["_windows_jd"][i]:
+            sun_axes.axvspan(Time(start, format="jd").datetime, Time(end, format="jd").datetime,
+                             color=line.get_color(), alpha=0.08)
+        visible = (angles[i] >= 54) & (angles[i] <= 126)
+        roll = np.unwrap(np.deg2rad(nominal[i]), period=np.pi) * 180 / np.pi
+        roll_axes.fill_between(dates, np.where(visible, roll - 15, np.nan), np.where(visible, roll + 15, np.nan),
+                               color=line.get_color(), alpha=0.35)
+    sun_axes.set_ylabel("Sun angle [deg]")
+    sun_axes.set_ylim(0, 180)
+    sun_axes.legend(fontsize="small", loc="upper right")
+    roll_axes.set_ylabel("allowed roll φ [deg]\n(Sun PA ± 15°)")
+    roll_axes.set_xlabel("date (UTC)")
+    sun_axes.set_title(f"Roman visibility {data['start']} to {data['end']} (windows shaded)")
     return _save(figure, path, dpi=110)
 
 

@@ -87,6 +87,8 @@ def roman_visibility(stars: list[SkyStar], start: str | None, end: str | None) -
     suns = sun_vectors(times)
     result = roman_windows([s.ra for s in stars], [s.dec for s in stars], times.jd, suns)
     return {
+        "_nominal_roll": nominal_roll_deg([s.ra for s in stars], [s.dec for s in stars], suns),
+        "_windows_jd": result.windows,
         "observatory": "roman", "start": first.isoformat(), "end": last.isoformat(),
         "sun_angle_range_deg": [54.0, 126.0],
         "stars": [{"star": s.name, "cvz": bool(result.cvz[i]),
