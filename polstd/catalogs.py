@@ -235,7 +235,7 @@ def _p_scale(column, spec: CatalogSpec, p_unit: str | None) -> float:
         return 1.0
     if unit in ("", "None"):
         return 100.0 if (p_unit or spec.p_unit) == "fraction" else 1.0
-    return 100.0 if unit in ("---", "dimensionless", "") else 1.0
+    return 100.0 if unit in ("---", "dimensionless") else 1.0
 
 
 def sexagesimal_degrees(values, unit) -> np.ndarray:

@@ -250,23 +250,22 @@ def prediction_values(session: Session, star_ids, bands) -> dict[int, dict[str, 
     """What each star's set values are now, per band: (p, p_err, pa, pa_err, fit method, fit id).
 
     The current fit's prediction when it has one for the band, else the newest published prediction.
+    ``star_ids=None`` reads the whole table (no IN lists); stars without any prediction are then absent.
     """
-    ids = [int(i) for i in star_ids]
-    out: dict[int, dict[str, tuple]] = {i: {} for i in ids}
+    ids = None if star_ids is None else [int(i) for i in star_ids]
+    out: dict[int, dict[str, tuple]] = {} if ids is None else {i: {} for i in ids}
     columns = (SerkowskiFit.star_id, BandPrediction.band, BandPrediction.p, BandPrediction.p_err, BandPrediction.pa,
                BandPrediction.pa_err, SerkowskiFit.method, SerkowskiFit.id)
-    for chunk in _chunks(ids):
+    for chunk in [None] if ids is None else _chunks(ids):
+        stars = [] if chunk is None else [SerkowskiFit.star_id.in_(chunk)]
         published = (select(*columns).join(SerkowskiFit)
-                     .where(SerkowskiFit.star_id.in_(chunk), SerkowskiFit.method == "published",
-                            BandPrediction.band.in_(list(bands)))
+                     .where(*stars, SerkowskiFit.method == "published", BandPrediction.band.in_(list(bands)))
                      .order_by(SerkowskiFit.created_at, SerkowskiFit.id))
-        for row in session.execute(published):
-            out[row[0]][row[1]] = tuple(row[2:])
         current = (select(*columns).join(SerkowskiFit)
-                   .where(SerkowskiFit.star_id.in_(chunk), SerkowskiFit.is_current,
-                          BandPrediction.band.in_(list(bands))))
-        for row in session.execute(current):
-            out[row[0]][row[1]] = tuple(row[2:])
+                   .where(*stars, SerkowskiFit.is_current, BandPrediction.band.in_(list(bands))))
+        for query in (published, current):  # later rows win: current over published, newest published last
+            for row in session.execute(query):
+                out.setdefault(row[0], {})[row[1]] = tuple(row[2:])
     return out
 
 
@@ -396,13 +395,7 @@ def selection_rows(session: Session):
     measurements = session.execute(select(Measurement.star_id, Measurement.p, Measurement.p_err,
                                           Measurement.original_reference, Measurement.source_id)
                                    .where(Measurement.kind.in_(("single", "combined")))).all()
-    predictions: dict[int, float] = {}
-    published = (select(SerkowskiFit.star_id, BandPrediction.p).join(SerkowskiFit)
-                 .where(SerkowskiFit.method == "published", BandPrediction.band == "1"))
-    current = (select(SerkowskiFit.star_id, BandPrediction.p).join(SerkowskiFit)
-               .where(SerkowskiFit.is_current, BandPrediction.band == "1"))
-    for query in (published, current):
-        predictions.update({star_id: p for star_id, p in session.execute(query)})
+    predictions = {star_id: bands["1"][0] for star_id, bands in prediction_values(session, None, ("1",)).items()}
     neighbours = session.execute(select(GaiaNeighbour.star_id, GaiaNeighbour.separation_arcsec,
                                         GaiaNeighbour.g_mag)).all()
     return stars, measurements, predictions, neighbours

@@ -146,14 +146,15 @@ def _fit_one(measurements: list[tuple], bp_rp, spectral_type, k_mode: str, facto
     teff = estimate_teff(bp_rp, spectral_type)
     spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
     # Measurements without a positive uncertainty cannot be weighted (e.g. catalog rows with σp = 0 or missing).
-    usable = [m for m in measurements if (_stokes(*m[2:])[2] or 0) > 0]
+    stokes = [_stokes(*m[2:]) for m in measurements]
+    usable = [(m, v) for m, v in zip(measurements, stokes, strict=True) if (v[2] or 0) > 0]
     if len(usable) < len(measurements) and not usable:
         return (SerkowskiResult("underdetermined", f"none of the {len(measurements)} measurement(s) has an "
                                 f"uncertainty", k_mode, 0), teff, spectrum, [])
-    measurements = usable
+    measurements = [m for m, _ in usable]
     try:
         designs = [factory.design(teff.teff_k, m[0], m[1]) for m in measurements]
-        values = np.array([_stokes(*m[2:]) for m in measurements]).reshape(-1, 3)
+        values = np.array([v for _, v in usable]).reshape(-1, 3)
         result = fit_serkowski(StarData(designs, values[:, 0], values[:, 1], values[:, 2]), k_mode)
         predictions = ([predict_band_polarization(result, d, b) for b, d in factory.cgi_designs(teff.teff_k).items()]
                        if result.has_model else [])

@@ -13,7 +13,15 @@ from astropy.time import Time
 from polstd.db import repository
 from polstd.errors import InputError
 from polstd.geometry import calibration_matrix
-from polstd.roman import ROLL_HALF_RANGE_DEG, nominal_roll_deg, roman_windows, sun_vectors
+from polstd.roman import (
+    ROLL_HALF_RANGE_DEG,
+    SUN_ANGLE_RANGE_DEG,
+    nominal_roll_deg,
+    roman_windows,
+    sun_angle_deg,
+    sun_vectors,
+    unit_vectors,
+)
 
 CGI_PERIOD_START = dt.date(2026, 10, 30)
 CGI_PERIOD_MONTHS = 18
@@ -90,7 +98,7 @@ def roman_visibility(stars: list[SkyStar], start: str | None, end: str | None) -
         "_nominal_roll": nominal_roll_deg([s.ra for s in stars], [s.dec for s in stars], suns),
         "_windows_jd": result.windows,
         "observatory": "roman", "start": first.isoformat(), "end": last.isoformat(),
-        "sun_angle_range_deg": [54.0, 126.0],
+        "sun_angle_range_deg": list(SUN_ANGLE_RANGE_DEG),
         "stars": [{"star": s.name, "cvz": bool(result.cvz[i]),
                    "windows": [[_iso(a), _iso(b)] for a, b in result.windows[i]],
                    "fraction_visible": float(result.fraction_visible[i])} for i, s in enumerate(stars)],
@@ -179,14 +187,12 @@ def member_rolls_for_dates(session, set_name: str, dates: list[str], offsets_deg
     times = Time([d.isoformat() for d in parsed])
     suns = sun_vectors(times)
     rolls = []
+    lo, hi = SUN_ANGLE_RANGE_DEG
     for k, (star, when) in enumerate(zip(stars, parsed, strict=True)):
-        angle = float(np.rad2deg(np.arccos(np.clip(np.dot(
-            np.array([np.cos(np.deg2rad(star.dec)) * np.cos(np.deg2rad(star.ra)),
-                      np.cos(np.deg2rad(star.dec)) * np.sin(np.deg2rad(star.ra)), np.sin(np.deg2rad(star.dec))]),
-            suns[k]), -1, 1))))
-        if not 54.0 <= angle <= 126.0:
+        angle = float(sun_angle_deg(unit_vectors(star.ra, star.dec)[None], suns[k:k + 1])[0, 0])
+        if not lo <= angle <= hi:
             raise InputError(f"Roman cannot observe {star.name} on {when}: Sun angle {angle:.1f}° is outside "
-                             f"54°-126°", field="--date")
+                             f"{lo:g}°-{hi:g}°", field="--date")
         nominal = float(nominal_roll_deg(star.ra, star.dec, suns[k:k + 1], axis_offset_deg)[0])
         rolls.append(tuple(nominal + o for o in offsets_deg))
     rolls.append(tuple(float(o) for o in offsets_deg))  # the target: its rolls about its own nominal (0°)
