@@ -18,6 +18,8 @@ from sqlalchemy import create_engine
 
 config = context.config
 target_metadata = config.attributes.get("target_metadata")
+#: The PostgreSQL advisory lock that serializes migrations of one database ("polstd" in ASCII).
+MIGRATION_LOCK_KEY = 0x706F6C737464
 
 
 def compare_type(context, inspected_column, metadata_column, inspected_type, metadata_type):
@@ -40,15 +42,24 @@ def run_migrations_online() -> None:
             "sqlalchemy.url"
         )
         engine = create_engine(url)
-    with engine.begin() as connection:
-        context.configure(
-            connection=connection,
-            target_metadata=target_metadata,
-            render_as_batch=True,
-            compare_type=compare_type,
-        )
-        with context.begin_transaction():
-            context.run_migrations()
+    # One transaction for the whole upgrade (all or nothing: a killed first migration leaves an empty
+    # database), taken with the database's write lock so that concurrent first commands run one after the
+    # other: the second finds the revision the first committed and has nothing to do.
+    with engine.connect() as connection:
+        if connection.dialect.name == "sqlite":
+            connection.info["polstd_sqlite_begin"] = "BEGIN EXCLUSIVE"
+        with connection.begin():
+            if connection.dialect.name == "postgresql":
+                connection.execute(sa.text("SELECT pg_advisory_xact_lock(:key)"), {"key": MIGRATION_LOCK_KEY})
+            context.configure(
+                connection=connection,
+                target_metadata=target_metadata,
+                render_as_batch=True,
+                compare_type=compare_type,
+                transactional_ddl=True,
+            )
+            with context.begin_transaction():
+                context.run_migrations()
 
 
 if context.is_offline_mode():

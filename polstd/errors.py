@@ -58,3 +58,15 @@ class GeometryError(PolstdError):
 
 class DatabaseStateError(PolstdError):
     """The database is not in a state the command can work with."""
+
+
+class ConflictError(DatabaseStateError):
+    """A concurrent writer got there first (a unique key it committed meanwhile); ``constraint`` names it."""
+
+    def __init__(self, message: str, constraint: str | None = None):
+        self.constraint = constraint
+        super().__init__(message)
+
+
+class LockTimeoutError(DatabaseStateError):
+    """Another writer held the database for longer than the lock timeout."""

@@ -36,6 +36,9 @@ def resolve_database_url(url: str | None = None) -> str:
 
 
 def _configure_sqlite(dbapi_connection, _record) -> None:
+    # SQLAlchemy, not the driver, begins the transactions (see _begin_sqlite): pysqlite's own transaction
+    # handling does not put DDL in a transaction, and the first migration must be all or nothing.
+    dbapi_connection.isolation_level = None
     cursor = dbapi_connection.cursor()
     cursor.execute("PRAGMA foreign_keys=ON")
     cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
@@ -43,6 +46,17 @@ def _configure_sqlite(dbapi_connection, _record) -> None:
     if mode != "memory":
         cursor.execute("PRAGMA journal_mode=WAL")
     cursor.close()
+
+
+#: ``connection.info`` key naming how a SQLite transaction begins (``BEGIN IMMEDIATE`` / ``EXCLUSIVE`` take
+#: the write lock at once: the migrations use it to run one at a time).
+SQLITE_BEGIN = "polstd_sqlite_begin"
+
+
+def _begin_sqlite(connection) -> None:
+    if connection.get_execution_options().get("isolation_level") == "AUTOCOMMIT":
+        return  # e.g. a checkpoint or a VACUUM: no transaction
+    connection.exec_driver_sql(connection.info.get(SQLITE_BEGIN, "BEGIN"))
 
 
 def make_engine(url: str | None = None) -> Engine:
@@ -60,6 +74,7 @@ def make_engine(url: str | None = None) -> Engine:
             Path(parsed.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
         engine = create_engine(parsed)
         event.listen(engine, "connect", _configure_sqlite)
+        event.listen(engine, "begin", _begin_sqlite)
         return engine
     try:
         return create_engine(parsed, pool_pre_ping=True)

@@ -15,11 +15,14 @@ cases can call each other.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from importlib import import_module
 from typing import TYPE_CHECKING
 
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session
+
+from polstd.db.locking import begin_connection, translated_conflicts
 
 if TYPE_CHECKING:
     from polstd.db.repositories.budget_runs import BudgetRunRepository
@@ -59,12 +62,30 @@ class UnitOfWork:
     honir_constants: HonirConstantsRepository
     simbad: SimbadCacheRepository
 
-    def __init__(self, engine: Engine):
+    def __init__(
+        self,
+        engine: Engine,
+        *,
+        lock_timeout_s: float | None = None,
+        on_wait: Callable[[str], None] | None = None,
+    ):
         self.engine = engine
         self.session: Session | None = None
         self._depth = 0
         self._committed = False
         self._repositories: dict[str, object] = {}
+        self._write = False
+        self.lock_timeout_s = lock_timeout_s
+        self.on_wait = on_wait
+
+    def writes(self) -> UnitOfWork:
+        """Mark the next (outermost) ``with`` block as a writer: on SQLite it takes the write lock when it
+        begins (``BEGIN IMMEDIATE``), so that what it read cannot be changed under it by another writer, and
+        it waits for a writer that holds the lock — saying so through ``on_wait`` — up to ``lock_timeout_s``;
+        on PostgreSQL it waits for the rows it locks up to the same timeout."""
+        if self._depth == 0:
+            self._write = True
+        return self
 
     @property
     def dialect(self) -> str:
@@ -74,8 +95,15 @@ class UnitOfWork:
         self._depth += 1
         if self._depth > 1:
             return self
-        self.session = Session(self.engine, expire_on_commit=False, autoflush=True)
-        self.session.begin()
+        write, self._write = self._write, False
+        self.session = Session(
+            bind=begin_connection(
+                self.engine, write=write, timeout_s=self.lock_timeout_s, on_wait=self.on_wait
+            ),
+            expire_on_commit=False,
+            autoflush=True,
+            join_transaction_mode="create_savepoint",
+        )
         self._committed = False
         self._repositories = {}
         return self
@@ -99,23 +127,31 @@ class UnitOfWork:
         session, self.session = self.session, None
         if session is None:
             return
+        connection = session.connection()
         try:
             if exc_type is None and self._committed:
-                session.commit()
+                with translated_conflicts():
+                    session.commit()
+                    connection.commit()
             else:
                 session.rollback()
         finally:
             session.close()
+            if connection.in_transaction():
+                connection.rollback()
+            connection.close()
 
     def commit(self) -> None:
         """Commit when the outermost block ends (an inner block's commit is the outer block's)."""
         if self.session is None:
             raise RuntimeError("commit() outside 'with uow:'")
         if self._depth == 1:
-            self.session.flush()
+            with translated_conflicts():
+                self.session.flush()
             self._committed = True
         # Inside a nested block: the outer block decides.
 
     def flush(self) -> None:
         if self.session is not None:
-            self.session.flush()
+            with translated_conflicts():
+                self.session.flush()

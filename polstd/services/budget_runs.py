@@ -65,7 +65,7 @@ def execute_budget(prepared: PreparedBudget, progress: ProgressCallback | None =
 
 def save_budget_report(uow, report: dict[str, Any]) -> int:
     """Store a report as a budget run; returns the run id."""
-    with uow:
+    with uow.writes():
         run_id = uow.budget_runs.add(
             set_name=report["set"],
             band=str(report["band"]),

@@ -202,7 +202,7 @@ def save_selection(uow, name: str, result: SelectionResult) -> int:
         "sample": result.sample,
         "class": result.pol_class,
     }
-    with uow:
+    with uow.writes():
         selection_id = uow.selections.save(name.strip(), stored_criteria, members)
         uow.commit()
     return selection_id

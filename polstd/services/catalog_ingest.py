@@ -19,10 +19,11 @@ from polstd.catalog.identifiers import normalize_identifier
 from polstd.catalog.listings import band_name, listings_agree
 from polstd.catalog.matching import MatchRecord
 from polstd.catalog.readers import CatalogRecord, RejectedRow, catalog_spec, load_catalog
-from polstd.errors import InputError
+from polstd.errors import ConflictError, InputError
 from polstd.polarimetry.star_fits import FitSettings, make_design_factory
 from polstd.polarimetry.stokes import pa_error_from_p
 from polstd.progress import StageProgress
+from polstd.services.ingest_conflicts import already_ingested_after_conflict
 from polstd.services.refits import RefitSummary, refit_in
 from polstd.services.star_assignment import assign_stars
 
@@ -249,7 +250,19 @@ def run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
         rejected=rejected,
     )
     factory = make_design_factory(command.settings.spectra_dir)
-    with uow:
+    try:
+        return _store_catalog(uow, command, records, report, label=label, digest=digest, factory=factory)
+    except ConflictError as conflict:
+        return already_ingested_after_conflict(uow, [digest], report, conflict)
+
+
+def _store_catalog(
+    uow, command: IngestCatalog, records, report: CatalogReport, *, label: str, digest: str, factory
+) -> CatalogReport:
+    """The writes of a catalog ingest: one transaction, as a writer."""
+    spec = catalog_spec(command.name)
+    source_label = report.source
+    with uow.writes():
         previous = uow.sources.by_file_sha(digest)
         if previous is not None:
             report.already_ingested, report.source = True, previous.name

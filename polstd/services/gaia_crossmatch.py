@@ -60,7 +60,7 @@ def parse_radius(text: str) -> float:
 def _store(uow, result, radius: float, where: str, report: GaiaReport) -> None:
     """Store one result in one transaction, and refit (in it) the measured stars whose Teff source changed."""
     matches = reduce_crossmatch(result, radius, NEIGHBOUR_RADIUS_ARCSEC, where)
-    with uow:
+    with uow.writes():
         before = {s.id: fit_input_signature(s) for s in uow.stars.by_ids(matches)}
         updated, conflicts = uow.stars.store_gaia_matches(matches.values())
         report.refitted += refit_if_inputs_changed(uow, before, updated)

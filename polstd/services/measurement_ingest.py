@@ -15,12 +15,13 @@ from pathlib import Path
 from typing import Any
 
 from polstd.catalog.matching import MatchRecord
-from polstd.errors import InputError
+from polstd.errors import ConflictError, InputError
 from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_measurement_rows
 from polstd.io.text_tables import read_table
 from polstd.polarimetry.star_fits import FitSettings, make_design_factory
 from polstd.polarimetry.stokes import qu_from_p_pa
 from polstd.progress import StageProgress
+from polstd.services.ingest_conflicts import already_ingested_after_conflict
 from polstd.services.refits import RefitSummary, refit_in
 from polstd.services.star_assignment import assign_stars
 
@@ -122,7 +123,25 @@ def ingest_measurements(
         rows=len(rows),
         ignored_columns=sorted(set(table.columns) - KNOWN_COLUMNS),
     )
-    with uow:
+    try:
+        return _store_file(
+            uow,
+            table,
+            rows,
+            report,
+            name=name,
+            reference=reference,
+            settings=settings,
+            factory=factory,
+            progress=progress,
+        )
+    except ConflictError as conflict:
+        return already_ingested_after_conflict(uow, [table.sha256], report, conflict)
+
+
+def _store_file(uow, table, rows, report, *, name, reference, settings, factory, progress) -> IngestReport:
+    """The writes of an ingest: one transaction, as a writer."""
+    with uow.writes():
         previous = uow.sources.by_file_sha(table.sha256)
         if previous is not None:
             report.already_ingested, report.source = True, previous.name
@@ -133,7 +152,7 @@ def ingest_measurements(
             if source is not None
             else uow.sources.create(kind="user", name=name, reference=reference)
         )
-        uow.sources.add_files(source_id, [(Path(path).name, table.sha256)])
+        uow.sources.add_files(source_id, [(Path(table.path).name, table.sha256)])
         touched = _store_rows(uow, rows, source_id, reference=reference, path=table.path, report=report)
         uow.flush()
         report.refits = refit_in(uow, touched, settings, factory, progress)

@@ -197,7 +197,7 @@ def _apply(uow, targets: _Targets, answers: dict[str, SimbadObject], report: Res
 def _store(
     uow, targets: _Targets, answers: dict[str, SimbadObject], new: list[SimbadObject], report: ResolveReport
 ) -> None:
-    with uow:
+    with uow.writes():
         uow.simbad.store(new)
         _apply(uow, targets, answers, report)
         uow.commit()

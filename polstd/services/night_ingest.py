@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from polstd.catalog.matching import HONIR_MATCH_RADIUS_ARCSEC, MatchRecord
-from polstd.errors import InputError, NotFoundError
+from polstd.errors import ConflictError, InputError, NotFoundError
 from polstd.honir.constants import read_constants_table, validate_constants
 from polstd.honir.night_files import (
     INSTRUMENT,
@@ -32,6 +32,7 @@ from polstd.honir.night_files import (
 from polstd.honir.reduction import InstrumentConstants
 from polstd.polarimetry.star_fits import FitSettings, make_design_factory
 from polstd.progress import StageProgress
+from polstd.services.ingest_conflicts import already_ingested_after_conflict
 from polstd.services.refits import RefitSummary, refit_in
 from polstd.services.star_assignment import assign_stars
 from polstd.times import iso_utc
@@ -57,6 +58,8 @@ class NightReport:
     combined: list[CombinedRow] = field(default_factory=list)
     new_stars: list[str] = field(default_factory=list)
     refits: list[RefitSummary] = field(default_factory=list)
+    #: The SHA-256 of each file (what makes a re-ingest "already ingested").
+    sha256s: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -177,17 +180,47 @@ def ingest_night(
 ) -> NightReport:
     """Ingest a HONIR night (a file or a directory) and refit its stars, in one transaction."""
     factory = make_design_factory(settings.spectra_dir)
-    with uow:
+    report = NightReport(night="", source="", files=[])
+    try:
+        return _store_night(
+            uow,
+            path,
+            report,
+            create_unknown=create_unknown,
+            replace=replace,
+            constants_version=constants_version,
+            settings=settings,
+            factory=factory,
+            progress=progress,
+        )
+    except ConflictError as conflict:
+        return already_ingested_after_conflict(uow, report.sha256s, report, conflict)
+
+
+def _store_night(
+    uow,
+    path,
+    report: NightReport,
+    *,
+    create_unknown: bool,
+    replace: bool,
+    constants_version: str | None,
+    settings: FitSettings,
+    factory,
+    progress,
+) -> NightReport:
+    """The writes of a night: one transaction, as a writer (``report`` is filled in place)."""
+    with uow.writes():
         constants, version, note = constants_by_band(uow, constants_version)
         night = read_night(path, constants)
         name = f"HONIR night {night.date.isoformat()}"
-        report = NightReport(
-            night=night.date.isoformat(),
-            source=name,
-            files=[t.path for t in night.tables],
-            constants_version=version,
-            constants_note=note,
+        report.night, report.source, report.files = (
+            night.date.isoformat(),
+            name,
+            [t.path for t in night.tables],
         )
+        report.constants_version, report.constants_note = version, note
+        report.sha256s = [t.sha256 for t in night.tables]
         source_id = _night_source(uow, night, name, replace, report)
         if source_id is None:
             return report
@@ -243,7 +276,7 @@ def set_constants(
     row = validate_constants(
         version, band, efficiency=efficiency, q_inst=q_inst, u_inst=u_inst, pa_zero_deg=pa_zero_deg, note=note
     )
-    with uow:
+    with uow.writes():
         _add_constants(uow, row, {})
         uow.commit()
 
@@ -251,7 +284,7 @@ def set_constants(
 def import_constants(uow, path: str | Path) -> int:
     """Import a constants table, all rows or none."""
     rows = read_constants_table(path)
-    with uow:
+    with uow.writes():
         for line, row in rows:
             _add_constants(uow, row, {"file": str(path), "line": line})
         uow.commit()

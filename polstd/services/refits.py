@@ -169,7 +169,7 @@ def refit_stars(
     progress: StageProgress | None = None,
 ) -> list[RefitSummary]:
     """``polstd fit``: refit the named stars (or all) in one transaction."""
-    with uow:
+    with uow.writes():
         if all_stars:
             star_ids = uow.stars.all_ids()
         elif names:

@@ -116,7 +116,7 @@ def create_set(
 ) -> SetCreation:
     """Validate and store a set: one weak and two polarized stars, the scenario's brightness, and a
     prediction in the band for every member (``force`` turns brightness problems into warnings)."""
-    with uow:
+    with uow.writes():
         created = create_in(
             uow,
             name,
@@ -133,7 +133,7 @@ def create_set(
 
 def delete_set(uow, name: str) -> None:
     """Delete a user set; the built-in ones stay."""
-    with uow:
+    with uow.writes():
         calibrator_set = uow.sets.get(name)
         if calibrator_set.builtin:
             raise InputError(f"{calibrator_set.name} is a built-in set and cannot be deleted", field="name")

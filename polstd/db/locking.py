@@ -1,0 +1,141 @@
+"""Transactions that wait for other writers instead of failing, and conflicts named instead of tracebacks.
+
+* A *writing* unit of work on SQLite begins with ``BEGIN IMMEDIATE``: it takes the write lock before it
+  reads, so what it read cannot change before it writes (a deferred transaction that read and then finds
+  another writer committed fails at once with "database is locked", however long the busy timeout).  When
+  another writer holds the lock it first says so (``on_wait``), then waits up to the lock timeout.
+* On PostgreSQL the same timeout bounds the wait for row locks (``lock_timeout``).
+* A unique key that a concurrent writer committed first becomes a :class:`~polstd.errors.ConflictError`
+  naming the constraint, which the use cases turn into their ordinary message ("already ingested").
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+from sqlalchemy import Connection, Engine, text
+from sqlalchemy.exc import IntegrityError, OperationalError
+
+from polstd.db.engine import SQLITE_BEGIN, SQLITE_BUSY_TIMEOUT_MS
+from polstd.errors import ConflictError, LockTimeoutError
+
+#: How long a writer waits for another (seconds) unless ``POLSTD_LOCK_TIMEOUT`` says otherwise.
+DEFAULT_LOCK_TIMEOUT_S = 600.0
+
+
+def lock_timeout_s() -> float:
+    """The writer's wait: ``POLSTD_LOCK_TIMEOUT`` (seconds) when set, else :data:`DEFAULT_LOCK_TIMEOUT_S`."""
+    value = os.environ.get("POLSTD_LOCK_TIMEOUT")
+    if not value:
+        return DEFAULT_LOCK_TIMEOUT_S
+    try:
+        seconds = float(value)
+    except ValueError:
+        raise ValueError(f"POLSTD_LOCK_TIMEOUT={value!r}: not a number of seconds") from None
+    if not seconds >= 0 or seconds == float("inf"):
+        raise ValueError(f"POLSTD_LOCK_TIMEOUT={value!r}: must be a finite number of seconds >= 0")
+    return seconds
+
+
+def _locked(exc: OperationalError) -> bool:
+    text_ = str(exc.orig).lower() if exc.orig is not None else str(exc).lower()
+    return (
+        "database is locked" in text_
+        or "database table is locked" in text_
+        or "lock timeout" in text_
+        or "canceling statement due to lock timeout" in text_
+    )
+
+
+def _busy_timeout(connection: Connection, milliseconds: int) -> None:
+    # On the driver's connection: through SQLAlchemy the PRAGMA would begin the transaction it prepares.
+    driver = connection.connection.driver_connection
+    assert driver is not None
+    driver.execute(f"PRAGMA busy_timeout={milliseconds}")
+
+
+def _begin_sqlite_writer(
+    connection: Connection, timeout_s: float, on_wait: Callable[[str], None] | None
+) -> None:
+    connection.info[SQLITE_BEGIN] = "BEGIN IMMEDIATE"
+    _busy_timeout(connection, 0)
+    try:
+        connection.begin()
+        return
+    except OperationalError as exc:
+        if not _locked(exc):
+            raise
+    if on_wait is not None:
+        on_wait(
+            f"another polstd is writing to the catalog: waiting (up to {timeout_s:g} s; POLSTD_LOCK_TIMEOUT)"
+        )
+    _busy_timeout(connection, int(timeout_s * 1000))
+    try:
+        connection.begin()
+    except OperationalError as exc:
+        if _locked(exc):
+            raise LockTimeoutError(
+                f"another polstd held the catalog for more than {timeout_s:g} s; try again "
+                f"later, or raise POLSTD_LOCK_TIMEOUT"
+            ) from None
+        raise
+    finally:
+        _busy_timeout(connection, SQLITE_BUSY_TIMEOUT_MS)
+
+
+def begin_connection(
+    engine: Engine,
+    *,
+    write: bool,
+    timeout_s: float | None = None,
+    on_wait: Callable[[str], None] | None = None,
+) -> Connection:
+    """A connection in a transaction, begun as a writer (see the module docstring) when ``write``."""
+    timeout_s = lock_timeout_s() if timeout_s is None else timeout_s
+    connection = engine.connect()
+    try:
+        if connection.dialect.name == "sqlite" and write:
+            _begin_sqlite_writer(connection, timeout_s, on_wait)
+        else:
+            connection.begin()
+            if connection.dialect.name == "postgresql":
+                connection.execute(text(f"SET LOCAL lock_timeout = '{int(timeout_s * 1000)}ms'"))
+    except BaseException:
+        connection.close()
+        raise
+    return connection
+
+
+def constraint_of(exc: IntegrityError) -> str | None:
+    """The name of the violated constraint, when the driver says it."""
+    diag = getattr(exc.orig, "diag", None)
+    name = getattr(diag, "constraint_name", None)
+    if name:
+        return name
+    message = str(exc.orig)
+    if "UNIQUE constraint failed:" in message:  # SQLite names the columns
+        return message.split("UNIQUE constraint failed:", 1)[1].strip()
+    return None
+
+
+@contextmanager
+def translated_conflicts() -> Iterator[None]:
+    """Turn a unique-key conflict (a concurrent writer's row) into a ConflictError; a lock timeout into a
+    LockTimeoutError."""
+    try:
+        yield
+    except IntegrityError as exc:
+        if "unique" not in str(exc.orig).lower() and "duplicate key" not in str(exc.orig).lower():
+            raise
+        raise ConflictError(
+            f"a concurrent writer stored the same thing first ({constraint_of(exc)})", constraint_of(exc)
+        ) from None
+    except OperationalError as exc:
+        if _locked(exc):
+            raise LockTimeoutError(
+                "another polstd held the rows this command writes for longer than the lock "
+                "timeout; try again later, or raise POLSTD_LOCK_TIMEOUT"
+            ) from None
+        raise
