@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import sys
 from pathlib import Path
@@ -10,6 +11,7 @@ from typing import Annotated, Any
 
 import typer
 from rich.table import Table
+from rich.text import Text
 
 from polstd.errors import InputError
 from polstd_cli.support import (
@@ -126,7 +128,7 @@ def render_report(report: dict[str, Any]) -> None:
     for line in lines:
         console.print(line)
     for warning in report.get("warnings", []):
-        stderr_console().print(f"[yellow]warning:[/yellow] {warning}")
+        stderr_console().print(Text.assemble(("warning:", "yellow"), f" {warning}"))
 
 
 def write_csv(report: dict[str, Any], path: str) -> None:
@@ -146,15 +148,15 @@ def write_csv(report: dict[str, Any], path: str) -> None:
         "p84_pp",
         "fraction_beyond_5pp",
     ]
-    try:
-        with open(path, "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=fields, extrasaction="ignore")
-            writer.writeheader()
-            for term in report["terms"]:
-                writer.writerow(term)
-            writer.writerow({"term": "total", **report["total"]})
-    except OSError as exc:
-        raise InputError(f"cannot write: {exc.strerror or exc}", file=path) from None
+    from polstd.io.atomic import write_text
+
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=fields, extrasaction="ignore")
+    writer.writeheader()
+    for term in report["terms"]:
+        writer.writerow(term)
+    writer.writerow({"term": "total", **report["total"]})
+    write_text(path, buffer.getvalue(), overwrite=True)
 
 
 def _member_dates(date: str | None, dates: str | None) -> tuple[str, ...] | None:

@@ -6,8 +6,8 @@ import json
 from typing import Annotated
 
 import typer
-from rich.markup import escape
 from rich.table import Table
+from rich.text import Text
 
 from polstd_cli.resolve import ResolveOption, finish_ingest
 from polstd_cli.support import PolstdGroup, api_catalog, catalog_uow, stage_progress, stdout_console
@@ -80,7 +80,7 @@ def star_command(
         typer.echo(json.dumps(details))
         return
     console = stdout_console()
-    console.print(f"[bold]{escape(details['star'])}[/bold]  ({escape(', '.join(details['identifiers']))})")
+    console.print(Text.assemble((details["star"], "bold"), f"  ({', '.join(details['identifiers'])})"))
     console.print(
         f"RA {details['ra']:.5f}°, Dec {details['dec']:.5f}° (ICRS{_position_note(details)}), "
         f"β {details['ecl_lat']:.2f}°"
@@ -129,7 +129,7 @@ def star_command(
                 console.print(
                     f"  flags: {', '.join(fit['flags'])}"
                     + (
-                        f" ({escape(fit['provenance']['variable'])})"
+                        f" ({(fit['provenance']['variable'])})"
                         if (fit.get("provenance") or {}).get("variable")
                         else ""
                     )

@@ -6,7 +6,6 @@ import json
 from typing import Annotated
 
 import typer
-from rich.markup import escape
 
 from polstd_cli.support import PolstdGroup, catalog_uow, stage_progress, stdout_console
 
@@ -37,13 +36,13 @@ def _print(report, as_json: bool) -> None:
     for method, count in sorted(report.methods.items()):
         console.print(f"  {count:,} by {method}")
     for note in report.notes:
-        console.print(f"not matched: {escape(note)}")
+        console.print(f"not matched: {(note)}")
     for conflict in report.conflicts:
-        console.print(f"conflict: {escape(conflict)}")
+        console.print(f"conflict: {(conflict)}")
     if report.refitted:
         console.print(
             f"refitted {len(report.refitted):,} star(s) whose Teff now comes from Gaia BP-RP: "
-            f"{escape(', '.join(report.refitted[:10]))}{' ...' if len(report.refitted) > 10 else ''}"
+            f"{(', '.join(report.refitted[:10]))}{' ...' if len(report.refitted) > 10 else ''}"
         )
 
 

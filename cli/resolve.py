@@ -6,7 +6,6 @@ import json
 from typing import Annotated
 
 import typer
-from rich.markup import escape
 from rich.table import Table
 
 from polstd.errors import PolstdError
@@ -40,12 +39,12 @@ def render_resolution(report) -> None:
     for entry in report.names[:200]:
         obj = entry.simbad
         table.add_row(
-            escape(entry.name),
-            escape(entry.star or "(not in the catalog)"),
-            escape(obj.main_id or "not found"),
+            (entry.name),
+            (entry.star or "(not in the catalog)"),
+            (obj.main_id or "not found"),
             _fmt(obj.v_mag),
-            escape(obj.spectral_type or ""),
-            escape(obj.object_type or ""),
+            (obj.spectral_type or ""),
+            (obj.object_type or ""),
             str(len(obj.identifiers)) if obj.found else "",
         )
     console.print(table)
@@ -56,13 +55,13 @@ def render_resolution(report) -> None:
         f"{report.positions_adopted:,} SIMBAD position(s) adopted"
     )
     if report.not_found:
-        console.print(f"not found in SIMBAD: {escape(', '.join(report.not_found))}")
+        console.print(f"not found in SIMBAD: {(', '.join(report.not_found))}")
     for problem in report.problems:
-        console.print(f"problem: {escape(problem)}")
+        console.print(f"problem: {(problem)}")
     if report.refitted:
         console.print(
             f"refitted {len(report.refitted):,} star(s) whose Teff source or object type changed: "
-            f"{escape(', '.join(report.refitted[:10]))}{' ...' if len(report.refitted) > 10 else ''}"
+            f"{(', '.join(report.refitted[:10]))}{' ...' if len(report.refitted) > 10 else ''}"
         )
 
 

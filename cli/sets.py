@@ -6,8 +6,8 @@ import json
 from typing import Annotated
 
 import typer
-from rich.markup import escape
 from rich.table import Table
+from rich.text import Text
 
 from polstd_cli.support import (
     FormatOption,
@@ -102,7 +102,7 @@ def _set_table(s) -> Table:
                 f"{v.calibrator.pa_deg:.1f} ± {v.calibrator.pa_err_deg:.1f}",
             ]
             origin = v.origin
-        table.add_row(role, escape(name), ", ".join(s.flags.get(name, [])), *cells, escape(origin))
+        table.add_row(role, (name), ", ".join(s.flags.get(name, [])), *cells, (origin))
     return table
 
 
@@ -117,8 +117,7 @@ def render_sets(summaries, as_json: bool) -> None:
         change = s.changes_since_budget
         if change and change["changed"]:
             console.print(
-                f"changed since budget run {change['run']} (Band {change['band']}): "
-                f"{escape(change['summary'])}"
+                f"changed since budget run {change['run']} (Band {change['band']}): {(change['summary'])}"
             )
 
 
@@ -166,7 +165,7 @@ def set_create(
             description=description,
         )
     for warning in created.warnings:
-        stderr_console().print(f"[yellow]warning:[/yellow] {warning}")
+        stderr_console().print(Text.assemble(("warning:", "yellow"), f" {warning}"))
     stdout_console().print(f"created set {created.name}")
 
 

@@ -178,7 +178,9 @@ def catalog_uow(ctx: typer.Context) -> Iterator[UnitOfWork]:
 
 def stdout_console() -> Console:
     """Console for results (stdout); 120 columns when stdout is not a terminal (files, pipes)."""
-    return Console(highlight=False, width=None if sys.stdout.isatty() else 120)
+    # markup=False: names, files and messages are data — a star called "Evil[/bold]" or "[link=...]" is printed
+    # as typed, never interpreted.  Styles are given as rich Text, not as markup in strings.
+    return Console(highlight=False, markup=False, emoji=False, width=None if sys.stdout.isatty() else 120)
 
 
 #: The formats of every listing: a rich table on the terminal, CSV or ECSV on stdout (typed, with units), or the
@@ -224,7 +226,7 @@ def stage_progress(enabled: bool = True):
 
     tasks: dict[str, Any] = {}
     with Progress(
-        TextColumn("{task.description}"),
+        TextColumn("{task.description}", markup=False),
         BarColumn(),
         MofNCompleteColumn(),
         TimeRemainingColumn(),
@@ -242,4 +244,4 @@ def stage_progress(enabled: bool = True):
 
 def stderr_console() -> Console:
     """Console for progress and warnings (stderr)."""
-    return Console(stderr=True, highlight=False)
+    return Console(stderr=True, highlight=False, markup=False, emoji=False)

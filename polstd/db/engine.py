@@ -103,19 +103,24 @@ def backup_sqlite(engine: Engine, destination: str | Path) -> Path:
             f"db backup uses SQLite's online backup; for {engine.dialect.name} use the "
             f"server's tools (e.g. pg_dump)"
         )
-    destination = Path(destination)
-    if destination.exists():
-        raise InputError("already exists; refusing to overwrite", file=str(destination))
+    from polstd.io.atomic import atomic_path
+
+    destination = Path(destination).expanduser()
     destination.parent.mkdir(parents=True, exist_ok=True)
-    raw = engine.raw_connection()
-    try:
-        target = sqlite3.connect(destination)
+    # Written to a temporary file beside the destination and renamed when complete: a full disk or a
+    # crash leaves no partial backup, and the command can simply be run again.
+    with atomic_path(destination, overwrite=False) as temporary:
+        raw = engine.raw_connection()
         try:
-            driver = raw.driver_connection
-            assert driver is not None  # an open SQLite connection
-            driver.backup(target)
+            target = sqlite3.connect(temporary)
+            try:
+                driver = raw.driver_connection
+                assert driver is not None  # an open SQLite connection
+                driver.backup(target)
+            except sqlite3.Error as exc:
+                raise InputError(f"cannot write the backup: {exc}", file=str(destination)) from None
+            finally:
+                target.close()
         finally:
-            target.close()
-    finally:
-        raw.close()
+            raw.close()
     return destination

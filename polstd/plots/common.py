@@ -28,17 +28,23 @@ def figure_and_axes(ax, *, figsize: tuple[float, float], nrows: int = 1, sharex:
 
 
 def save_figure(figure, path: str | Path, dpi: int = 120) -> Path:
-    """Write a figure; a path without a suffix gets ``.png``.  Returns the path written."""
-    path = Path(path)
+    """Write a figure whole or not at all; a path without a suffix gets ``.png``.  An existing regular file
+    is replaced (a plot is a view, made again at will); anything else at the path is refused.  Returns the
+    path written."""
+    from polstd.io.atomic import write_with
+
+    path = Path(path).expanduser()
     if not path.suffix:
         path = path.with_suffix(".png")
-    try:
-        figure.savefig(path, dpi=dpi)
-    except (OSError, ValueError) as exc:
-        raise InputError(
-            f"cannot write the plot: {getattr(exc, 'strerror', None) or exc}", file=str(path)
-        ) from None
-    return path
+    fmt = path.suffix[1:].lower()
+
+    def write(temporary: Path) -> None:
+        try:
+            figure.savefig(temporary, dpi=dpi, format=fmt)
+        except ValueError as exc:  # an unknown format
+            raise InputError(str(exc), file=str(path)) from None
+
+    return write_with(path, write, overwrite=True)
 
 
 def place_legend(axes, n_series: int, **kwargs) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -184,10 +183,12 @@ def export_candidates(result: SelectionResult, path: str, fmt: str) -> None:
         qtable=False,
         meta={"criteria": [{"name": c.name, **c.options} for c in result.cuts]},
     )
-    try:
-        table.write(Path(path), format="ascii.ecsv" if fmt == "ecsv" else "ascii.csv", overwrite=True)
-    except OSError as exc:
-        raise InputError(f"cannot write: {exc.strerror or exc}", file=path) from None
+    from polstd.io.atomic import write_with
+
+    fmt_name = "ascii.ecsv" if fmt == "ecsv" else "ascii.csv"
+    write_with(
+        path, lambda temporary: table.write(temporary, format=fmt_name, overwrite=True), overwrite=True
+    )
 
 
 def save_selection(uow, name: str, result: SelectionResult) -> int:

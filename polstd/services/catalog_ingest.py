@@ -9,6 +9,7 @@ with bulk inserts; the touched stars are refitted in one batch.
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -110,14 +111,22 @@ def _known_bands(
     return kept
 
 
-def _write_rejected(rejected: list[RejectedRow], path: str | None, label: str) -> str:
-    target = Path(path) if path else Path(f"{Path(label).stem}.rejected.csv")
-    with open(target, "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["where", "reason"])
-        for row in rejected:
-            writer.writerow([row.where, row.reason])
-    return str(target)
+def _write_rejected(rejected: list[RejectedRow], path: str | None, label: str, *, vizier: bool) -> str:
+    """The rejected rows as CSV: at ``path``, else beside the input (``NAME.rejected.csv``; in the working
+    folder for a VizieR download).  Written whole or not at all; an existing regular file is replaced."""
+    from polstd.io.atomic import write_text
+
+    if path:
+        target = Path(path)
+    else:
+        name = f"{Path(label).stem if not vizier else label.replace('/', '_')}.rejected.csv"
+        target = Path(name) if vizier else Path(label).with_name(name)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(["where", "reason"])
+    for row in rejected:
+        writer.writerow([row.where, row.reason])
+    return str(write_text(target, buffer.getvalue(), overwrite=True))
 
 
 def _assign(uow, records: list[CatalogRecord], report: CatalogReport) -> list[int]:
@@ -260,6 +269,19 @@ def _store_catalog(
     uow, command: IngestCatalog, records, report: CatalogReport, *, label: str, digest: str, factory
 ) -> CatalogReport:
     """The writes of a catalog ingest: one transaction, as a writer."""
+    try:
+        return _store_catalog_rows(uow, command, records, report, label=label, digest=digest, factory=factory)
+    except BaseException:
+        # The ingest did not happen: the list of its rejected rows must not stay behind.
+        if report.rejected_file:
+            Path(report.rejected_file).unlink(missing_ok=True)
+            report.rejected_file = None
+        raise
+
+
+def _store_catalog_rows(
+    uow, command: IngestCatalog, records, report: CatalogReport, *, label: str, digest: str, factory
+) -> CatalogReport:
     spec = catalog_spec(command.name)
     source_label = report.source
     with uow.writes():
@@ -289,7 +311,9 @@ def _store_catalog(
         touched = _add_measurements(uow, records, star_of, source_id, library=factory.library, report=report)
         uow.flush()
         if report.rejected:
-            report.rejected_file = _write_rejected(report.rejected, command.rejected_file, label)
+            report.rejected_file = _write_rejected(
+                report.rejected, command.rejected_file, label, vizier=command.vizier
+            )
         report.refits = refit_in(uow, touched, command.settings, factory, command.progress)
         uow.commit()
     return report

@@ -126,15 +126,14 @@ def write_query(uow, path: str | Path, radius_arcsec: float = MATCH_RADIUS_ARCSE
     stars = _stars_without_gaia(uow)
     if not stars:
         raise InputError("every star already has Gaia data; nothing to query")
-    upload = path.with_suffix(".upload.vot")
-    try:
-        path.write_text(
-            f"-- polstd Gaia DR3 cross-match: upload {upload.name} as table {UPLOAD_TABLE}\n"
-            f"{crossmatch_adql()}\n"
-        )
-        upload_table(stars, radius_arcsec).write(upload, format="votable", overwrite=True)
-    except OSError as exc:
-        raise InputError(f"cannot write: {exc.strerror or exc}", file=str(path)) from None
+    from polstd.io.offline_queries import write_query_files
+
+    path, upload = write_query_files(
+        path,
+        f"polstd Gaia DR3 cross-match: upload {{upload}} as table {UPLOAD_TABLE}",
+        crossmatch_adql(),
+        upload_table(stars, radius_arcsec),
+    )
     return path, upload, len(stars)
 
 

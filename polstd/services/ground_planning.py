@@ -5,7 +5,6 @@ from __future__ import annotations
 import datetime as dt
 from typing import Any
 
-from polstd.errors import InputError
 from polstd.observing.ground import GroundConstraints, ground_visibility, site
 from polstd.observing.honir_plan import PlanCandidate, candidate, schedule_night
 from polstd.observing.periods import date_range
@@ -77,7 +76,9 @@ def save_plan(plan: dict[str, Any], path: str) -> None:
         else Table(names=columns)
     )
     table.meta.update({"night": plan["night"], "observatory": plan["observatory"], "time_scale": "UTC"})
-    try:
-        table.write(path, format="ascii.ecsv" if str(path).endswith(".ecsv") else "ascii.csv", overwrite=True)
-    except OSError as exc:
-        raise InputError(f"cannot write: {exc.strerror or exc}", file=path) from None
+    from polstd.io.atomic import write_with
+
+    fmt_name = "ascii.ecsv" if str(path).endswith(".ecsv") else "ascii.csv"
+    write_with(
+        path, lambda temporary: table.write(temporary, format=fmt_name, overwrite=True), overwrite=True
+    )

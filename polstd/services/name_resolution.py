@@ -253,15 +253,15 @@ def write_query(
     missing = _missing(targets, _cached(uow, {normalize_identifier(n) for n in wanted}, refresh))
     if not missing:
         raise InputError("every name is already resolved (cached); give --refresh to ask SIMBAD again")
-    upload = path.with_suffix(".upload.vot")
-    try:
-        path.write_text(
-            f"-- polstd SIMBAD resolution: upload {upload.name} as table {UPLOAD_TABLE} "
-            f"(SIMBAD TAP, https://simbad.cds.unistra.fr/simbad/sim-tap)\n{resolve_adql()}\n"
-        )
-        names_table(missing).write(upload, format="votable", overwrite=True)
-    except OSError as exc:
-        raise InputError(f"cannot write: {exc.strerror or exc}", file=str(path)) from None
+    from polstd.io.offline_queries import write_query_files
+
+    path, upload = write_query_files(
+        path,
+        f"polstd SIMBAD resolution: upload {{upload}} as table {UPLOAD_TABLE} "
+        "(SIMBAD TAP, https://simbad.cds.unistra.fr/simbad/sim-tap)",
+        resolve_adql(),
+        names_table(missing),
+    )
     return path, upload, len(missing)
 
 
