@@ -194,6 +194,34 @@ def _insert(connection, table, values) -> int:
     return connection.execute(table.insert().values(**values).returning(table.c.id)).scalar_one()
 
 
+def _insert_published_fit(connection, star_id, source_id, now, *, b1, b4, evpa) -> None:
+    """The published Band 1/4 prediction of a built-in star: current unless the star has a current fit."""
+    current = connection.execute(
+        sa.select(sa.func.count()).select_from(fits).where(fits.c.star_id == star_id, fits.c.is_current)
+    ).scalar_one()
+    fit_id = _insert(
+        connection,
+        fits,
+        {
+            "star_id": star_id,
+            "source_id": source_id,
+            "method": "published",
+            "is_current": current == 0,
+            "created_at": now,
+            "status": "published",
+            "reason": "published Band 1/4 prediction (Mizuki et al. 2026, Table 1)",
+            "pa": evpa[0],
+            "pa_err": evpa[1],
+        },
+    )
+    for band, (p, p_err) in (("1", b1), ("4", b4)):
+        connection.execute(
+            predictions.insert().values(
+                fit_id=fit_id, band=band, p=p, p_err=p_err, pa=evpa[0], pa_err=evpa[1]
+            )
+        )
+
+
 def upgrade() -> None:
     connection = op.get_bind()
     now = datetime.now(UTC)
@@ -208,8 +236,11 @@ def upgrade() -> None:
         existing = connection.execute(
             sa.select(identifiers.c.star_id).where(identifiers.c.normalized == normalize_identifier(name))
         ).scalar_one_or_none()
-        if existing is not None:  # a user loaded this star before upgrading: keep theirs
+        if existing is not None:
+            # A user loaded this star before upgrading, or it stayed through a downgrade because it was
+            # observed: keep the star and its current fit, and give it back its published prediction.
             star_ids[name] = existing
+            _insert_published_fit(connection, existing, source_id, now, b1=b1, b4=b4, evpa=evpa)
             continue
         star_id = _insert(
             connection,
@@ -231,30 +262,7 @@ def upgrade() -> None:
             identifiers.insert().values(star_id=star_id, name=name, normalized=normalize_identifier(name))
         )
         star_ids[name] = star_id
-        current = connection.execute(
-            sa.select(sa.func.count()).select_from(fits).where(fits.c.star_id == star_id, fits.c.is_current)
-        ).scalar_one()
-        fit_id = _insert(
-            connection,
-            fits,
-            {
-                "star_id": star_id,
-                "source_id": source_id,
-                "method": "published",
-                "is_current": current == 0,
-                "created_at": now,
-                "status": "published",
-                "reason": "published Band 1/4 prediction (Mizuki et al. 2026, Table 1)",
-                "pa": evpa[0],
-                "pa_err": evpa[1],
-            },
-        )
-        for band, (p, p_err) in (("1", b1), ("4", b4)):
-            connection.execute(
-                predictions.insert().values(
-                    fit_id=fit_id, band=band, p=p, p_err=p_err, pa=evpa[0], pa_err=evpa[1]
-                )
-            )
+        _insert_published_fit(connection, star_id, source_id, now, b1=b1, b4=b4, evpa=evpa)
     for set_name, scenario, description, noise, dither, names in SETS:
         set_id = _insert(
             connection,

@@ -7,6 +7,7 @@ journaling (for file databases) and a busy timeout.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -35,17 +36,24 @@ def resolve_database_url(url: str | None = None) -> str:
     return url or os.environ.get(ENV_VAR) or default_database_url()
 
 
-def _configure_sqlite(dbapi_connection, _record) -> None:
+def _configure_sqlite(dbapi_connection, _record, *, writable: bool) -> None:
     # SQLAlchemy, not the driver, begins the transactions (see _begin_sqlite): pysqlite's own transaction
     # handling does not put DDL in a transaction, and the first migration must be all or nothing.
     dbapi_connection.isolation_level = None
     cursor = dbapi_connection.cursor()
     cursor.execute("PRAGMA foreign_keys=ON")
     cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
-    mode = cursor.execute("PRAGMA journal_mode").fetchone()[0]
-    if mode != "memory":
-        cursor.execute("PRAGMA journal_mode=WAL")
+    if writable and _is_new_or_polstd(cursor):
+        # WAL only on polstd's own files: a foreign database is refused as it is, never converted.
+        mode = cursor.execute("PRAGMA journal_mode").fetchone()[0]
+        if mode not in ("memory", "wal"):
+            cursor.execute("PRAGMA journal_mode=WAL")
     cursor.close()
+
+
+def _is_new_or_polstd(cursor) -> bool:
+    names = {row[0] for row in cursor.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    return not names or "alembic_version" in names
 
 
 #: ``connection.info`` key naming how a SQLite transaction begins (``BEGIN IMMEDIATE`` / ``EXCLUSIVE`` take
@@ -60,7 +68,14 @@ def _begin_sqlite(connection) -> None:
 
 
 def make_engine(url: str | None = None) -> Engine:
-    """An engine for ``url`` (see :func:`resolve_database_url`), creating a SQLite file's folder."""
+    """An engine for ``url`` (see :func:`resolve_database_url`).
+
+    A SQLite file is checked first (:func:`polstd.db.conditions.sqlite_target`: ``~`` expanded, in-memory
+    and foreign files refused, read-only files opened read-only); every driver failure a user can fix (a
+    full disk, an unreachable server...) is raised as one line naming the database.
+    """
+    from polstd.db.conditions import sqlite_target
+
     resolved = resolve_database_url(url)
     try:
         parsed = make_url(resolved)
@@ -70,20 +85,28 @@ def make_engine(url: str | None = None) -> Engine:
             field="db_url",
         ) from None
     if parsed.get_backend_name() == "sqlite":
-        if parsed.database and parsed.database != ":memory:":
-            Path(parsed.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(parsed)
-        event.listen(engine, "connect", _configure_sqlite)
+        target = sqlite_target(parsed)
+        engine = create_engine(target.connect_url())
+        event.listen(engine, "connect", functools.partial(_configure_sqlite, writable=target.access == "rw"))
         event.listen(engine, "begin", _begin_sqlite)
-        return engine
-    try:
-        return create_engine(parsed, pool_pre_ping=True)
-    except ModuleNotFoundError as exc:
-        raise InputError(
-            f"the database driver for {parsed.drivername!r} is not installed ({exc.name}); "
-            f"for PostgreSQL: pip install 'polstd[postgres]'",
-            field="db_url",
-        ) from None
+    else:
+        try:
+            engine = create_engine(parsed, pool_pre_ping=True)
+        except ModuleNotFoundError as exc:
+            raise InputError(
+                f"the database driver for {parsed.drivername!r} is not installed ({exc.name}); "
+                f"for PostgreSQL: pip install 'polstd[postgres]'",
+                field="db_url",
+            ) from None
+    event.listen(engine, "handle_error", functools.partial(_user_failure, url=parsed))
+    return engine
+
+
+def _user_failure(context, *, url):
+    from polstd.db.conditions import database_failure
+
+    original = context.original_exception
+    return database_failure(original, url) if original is not None else None
 
 
 @contextmanager

@@ -34,8 +34,8 @@ def alembic_config(engine: Engine):
     return config
 
 
-def shipped_head() -> str:
-    """The newest revision shipped with this polstd: the one no other migration revises."""
+def shipped_revisions() -> tuple[set[str], set[str]]:
+    """The revisions shipped with this polstd, and those another migration revises."""
     revisions, revised = set(), set()
     for path in files("polstd_migrations").joinpath("versions").iterdir():
         if not path.name.endswith(".py") or path.name.startswith("_"):
@@ -46,6 +46,12 @@ def shipped_head() -> str:
             down = _DOWN_REVISION.search(source)
             if down is not None and down.group(1):
                 revised.add(down.group(1))
+    return revisions, revised
+
+
+def shipped_head() -> str:
+    """The newest revision shipped with this polstd: the one no other migration revises."""
+    revisions, revised = shipped_revisions()
     heads = revisions - revised
     if len(heads) != 1:
         raise DatabaseStateError(f"the shipped migrations have {len(heads)} heads: {sorted(heads)}")
@@ -65,10 +71,20 @@ def current_revision(engine: Engine) -> str | None:
         return connection.execute(text("SELECT version_num FROM alembic_version")).scalar_one_or_none()
 
 
+def refuse_newer(engine: Engine, current: str | None) -> None:
+    """Refuse a database whose revision this polstd does not ship: a newer polstd made it."""
+    if current is not None and current not in shipped_revisions()[0]:
+        raise DatabaseStateError(
+            f"the database was made by a newer polstd (revision {current}, this one knows up to "
+            f"{shipped_head()}): upgrade polstd (pip install -U polstd), or use another --db"
+        )
+
+
 def _run(name: str, engine: Engine, *args) -> None:
     from alembic import command
     from alembic.util.exc import CommandError
 
+    refuse_newer(engine, current_revision(engine))
     try:
         getattr(command, name)(alembic_config(engine), *args)
     except CommandError as exc:
@@ -111,6 +127,7 @@ def ensure_ready(engine: Engine) -> bool:
             )
         upgrade(engine, "head")
         return True
+    refuse_newer(engine, current)
     raise DatabaseStateError(
         f"the database is at revision {current}, this polstd needs {head}: "
         f"run 'polstd db upgrade' (after 'polstd db backup FILE')"

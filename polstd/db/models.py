@@ -30,10 +30,13 @@ from sqlalchemy import (
     MetaData,
     String,
     Text,
+    TypeDecorator,
     UniqueConstraint,
     text,
 )
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship, validates
+
+from polstd.names import MAX_NAME_LENGTH, check_name
 
 NAMING_CONVENTION = {
     "ix": "ix_%(column_0_label)s",
@@ -49,6 +52,30 @@ def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.UTC)
 
 
+class UTCDateTime(TypeDecorator):
+    """A time stored in UTC on every backend and read back as an aware UTC datetime.
+
+    SQLite has no time zones: without this an aware time with an offset (``+09:00``) would be stored as its
+    local clock reading, 9 h wrong.  A naive time is taken as UTC (polstd's convention, :mod:`polstd.times`).
+    """
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value, dialect):
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            value = value.replace(tzinfo=dt.UTC)
+        value = value.astimezone(dt.UTC)
+        return value.replace(tzinfo=None) if dialect.name == "sqlite" else value
+
+    def process_result_value(self, value, dialect):
+        if value is None:
+            return None
+        return value.replace(tzinfo=dt.UTC) if value.tzinfo is None else value.astimezone(dt.UTC)
+
+
 class Base(DeclarativeBase):
     """Declarative base with the naming convention Alembic relies on."""
 
@@ -56,13 +83,26 @@ class Base(DeclarativeBase):
     type_annotation_map = {dict[str, Any]: JSON, list[Any]: JSON}
 
 
-class Star(Base):
+class NamedRow:
+    """A row whose ``name`` follows :func:`polstd.names.check_name` (the same limits on both backends)."""
+
+    #: What the name is the name of, in messages ("star name: longer than 128 characters").
+    name_kind = "row"
+
+    @validates("name")
+    def _check_name(self, key: str, value: str) -> str:
+        return check_name(value, field=f"{self.name_kind} name")
+
+
+class Star(NamedRow, Base):
     """A candidate or adopted polarimetric standard star."""
+
+    name_kind = "star"
 
     __tablename__ = "stars"
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    name: Mapped[str] = mapped_column(String(128), unique=True, comment="canonical name")
+    name: Mapped[str] = mapped_column(String(MAX_NAME_LENGTH), unique=True, comment="canonical name")
     ra_deg: Mapped[float] = mapped_column(Float, comment="ICRS right ascension, deg")
     dec_deg: Mapped[float] = mapped_column(Float, comment="ICRS declination, deg")
     ecl_lat_deg: Mapped[float | None] = mapped_column(Float, comment="ecliptic latitude, deg")
@@ -86,8 +126,8 @@ class Star(Base):
     flags: Mapped[str] = mapped_column(
         String(256), default="", server_default="", comment="comma-separated flags (e.g. variable)"
     )
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    updated_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow, onupdate=utcnow)
 
     identifiers: Mapped[list[Identifier]] = relationship(
         back_populates="star", cascade="all, delete-orphan", passive_deletes=True
@@ -96,28 +136,32 @@ class Star(Base):
     fits: Mapped[list[SerkowskiFit]] = relationship(back_populates="star", passive_deletes=True)
 
 
-class Identifier(Base):
+class Identifier(NamedRow, Base):
     """One of a star's names; ``normalized`` (case-folded, whitespace collapsed) is unique."""
+
+    name_kind = "identifier"
 
     __tablename__ = "identifiers"
 
     id: Mapped[int] = mapped_column(primary_key=True)
     star_id: Mapped[int] = mapped_column(ForeignKey("stars.id", ondelete="CASCADE"), index=True)
-    name: Mapped[str] = mapped_column(String(128), comment="as written by the source")
+    name: Mapped[str] = mapped_column(String(MAX_NAME_LENGTH), comment="as written by the source")
     normalized: Mapped[str] = mapped_column(String(128), unique=True)
 
     star: Mapped[Star] = relationship(back_populates="identifiers")
 
 
-class Source(Base):
+class Source(NamedRow, Base):
     """Provenance of measurements: a literature catalog, an observing night, built-in data, a user file."""
+
+    name_kind = "source"
 
     __tablename__ = "sources"
     __table_args__ = (CheckConstraint("kind IN ('literature', 'night', 'builtin', 'user')", name="kind"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     kind: Mapped[str] = mapped_column(String(16))
-    name: Mapped[str] = mapped_column(String(128), unique=True)
+    name: Mapped[str] = mapped_column(String(MAX_NAME_LENGTH), unique=True)
     reference: Mapped[str | None] = mapped_column(Text, comment="citation")
     bibcode: Mapped[str | None] = mapped_column(String(32))
     instrument: Mapped[str | None] = mapped_column(String(64))
@@ -126,7 +170,7 @@ class Source(Base):
     night_date: Mapped[dt.date | None] = mapped_column(Date, comment="local date at the start of the night")
     constants_version: Mapped[str | None] = mapped_column(String(32))
     meta: Mapped[dict[str, Any] | None] = mapped_column(JSON)
-    ingested_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    ingested_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     files: Mapped[list[SourceFile]] = relationship(
         back_populates="source", cascade="all, delete-orphan", passive_deletes=True
@@ -134,15 +178,15 @@ class Source(Base):
 
 
 class SourceFile(Base):
-    """A file a source was ingested from, with its SHA-256 (re-ingest detection)."""
+    """A file a source was ingested from, with its SHA-256: a content is ingested once, whatever its file
+    name (the unique key makes two concurrent ingests of one content a conflict, not two copies)."""
 
     __tablename__ = "source_files"
-    __table_args__ = (UniqueConstraint("source_id", "sha256"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     source_id: Mapped[int] = mapped_column(ForeignKey("sources.id", ondelete="CASCADE"), index=True)
     file_name: Mapped[str] = mapped_column(String(512))
-    sha256: Mapped[str] = mapped_column(String(64), index=True)
+    sha256: Mapped[str] = mapped_column(String(64), unique=True)
 
     source: Mapped[Source] = relationship(back_populates="files")
 
@@ -176,7 +220,7 @@ class Measurement(Base):
     p_err: Mapped[float | None] = mapped_column(Float)
     pa: Mapped[float | None] = mapped_column(Float, comment="deg east of north, [0, 180)")
     pa_err: Mapped[float | None] = mapped_column(Float)
-    epoch: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True))
+    epoch: Mapped[dt.datetime | None] = mapped_column(UTCDateTime())
     set_number: Mapped[int | None] = mapped_column(Integer)
     kind: Mapped[str] = mapped_column(String(16), default="single")
     original_reference: Mapped[str | None] = mapped_column(String(128), comment="paper the value comes from")
@@ -211,7 +255,7 @@ class SerkowskiFit(Base):
     source_id: Mapped[int | None] = mapped_column(ForeignKey("sources.id", ondelete="SET NULL"), index=True)
     method: Mapped[str] = mapped_column(String(16), default="serkowski")
     is_current: Mapped[bool] = mapped_column(Boolean, default=False)
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
     status: Mapped[str] = mapped_column(
         String(24), comment="ok | lambda_max_fixed | underdetermined | failed | published"
     )
@@ -287,24 +331,26 @@ class HonirConstants(Base):
     u_inst: Mapped[float] = mapped_column(Float, comment="instrumental u, percent")
     pa_zero_deg: Mapped[float] = mapped_column(Float, comment="position-angle zero point, deg")
     note: Mapped[str | None] = mapped_column(Text)
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
 
-class CalibratorSet(Base):
+class CalibratorSet(NamedRow, Base):
     """A set of three calibrators (one weak, two polarized) for one scenario."""
+
+    name_kind = "set"
 
     __tablename__ = "calibrator_sets"
     __table_args__ = (CheckConstraint("scenario IN ('fpm', 'nd', 'reference')", name="scenario"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    name: Mapped[str] = mapped_column(String(64), unique=True)
+    name: Mapped[str] = mapped_column(String(MAX_NAME_LENGTH), unique=True)
     scenario: Mapped[str] = mapped_column(String(16))
     band: Mapped[str | None] = mapped_column(String(16), comment="band the set was chosen for; NULL = any")
     description: Mapped[str | None] = mapped_column(Text)
     builtin: Mapped[bool] = mapped_column(Boolean, default=False)
     calibrator_noise_pct: Mapped[float | None] = mapped_column(Float, comment="default photometric noise, %")
     dither: Mapped[bool] = mapped_column(Boolean, default=True, comment="dithered observations by default")
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     members: Mapped[list[CalibratorSetMember]] = relationship(
         back_populates="calibrator_set",
@@ -343,15 +389,17 @@ class CalibratorSetMember(Base):
     star: Mapped[Star | None] = relationship()
 
 
-class Selection(Base):
+class Selection(NamedRow, Base):
     """A saved candidate selection (the criteria used and its members)."""
+
+    name_kind = "selection"
 
     __tablename__ = "selections"
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    name: Mapped[str] = mapped_column(String(64), unique=True)
+    name: Mapped[str] = mapped_column(String(MAX_NAME_LENGTH), unique=True)
     criteria: Mapped[dict[str, Any]] = mapped_column(JSON)
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     members: Mapped[list[SelectionMember]] = relationship(
         back_populates="selection", cascade="all, delete-orphan", passive_deletes=True
@@ -392,7 +440,7 @@ class BudgetRun(Base):
     __tablename__ = "budget_runs"
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
     set_name: Mapped[str] = mapped_column(String(64), index=True)
     band: Mapped[str] = mapped_column(String(16))
     seed: Mapped[int] = mapped_column(BigInteger)
@@ -421,4 +469,4 @@ class SimbadObject(Base):
     spectral_type: Mapped[str | None] = mapped_column(String(64))
     object_type: Mapped[str | None] = mapped_column(String(64))
     identifiers: Mapped[list[Any] | None] = mapped_column(JSON, comment="every SIMBAD identifier")
-    fetched_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    fetched_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)

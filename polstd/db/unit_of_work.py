@@ -19,7 +19,7 @@ from collections.abc import Callable
 from importlib import import_module
 from typing import TYPE_CHECKING
 
-from sqlalchemy import Engine
+from sqlalchemy import Connection, Engine
 from sqlalchemy.orm import Session
 
 from polstd.db.locking import begin_connection, translated_conflicts
@@ -102,7 +102,7 @@ class UnitOfWork:
             ),
             expire_on_commit=False,
             autoflush=True,
-            join_transaction_mode="create_savepoint",
+            join_transaction_mode="rollback_only",
         )
         self._committed = False
         self._repositories = {}
@@ -127,7 +127,8 @@ class UnitOfWork:
         session, self.session = self.session, None
         if session is None:
             return
-        connection = session.connection()
+        connection = session.bind  # the connection begun in __enter__ (usable even after a failed flush)
+        assert isinstance(connection, Connection)
         try:
             if exc_type is None and self._committed:
                 with translated_conflicts():
