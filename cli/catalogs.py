@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tomllib
 from typing import Annotated
 
 import typer
@@ -12,27 +11,6 @@ from polstd.errors import InputError
 from polstd_cli.fitting import JsonOption, KOption, SpectraOption, ingest_app
 from polstd_cli.resolve import ResolveOption, finish_ingest
 from polstd_cli.support import catalog_uow, stage_progress, stdout_console
-
-
-def parse_mapping(pairs: list[str] | None, toml_path: str | None) -> dict[str, str]:
-    """``--map p=Pol`` options and/or a TOML file with a [columns] table (field = "column")."""
-    mapping: dict[str, str] = {}
-    if toml_path:
-        try:
-            with open(toml_path, "rb") as handle:
-                document = tomllib.load(handle)
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise InputError(f"cannot read the mapping: {exc}", file=toml_path) from None
-        columns = document.get("columns", document)
-        if not isinstance(columns, dict) or not all(isinstance(v, str) for v in columns.values()):
-            raise InputError('expected a [columns] table of field = "column" pairs', file=toml_path)
-        mapping.update(columns)
-    for pair in pairs or []:
-        field_name, sep, column = pair.partition("=")
-        if not sep or not field_name.strip() or not column.strip():
-            raise InputError(f"expected FIELD=COLUMN, got {pair!r}", field="--map")
-        mapping[field_name.strip()] = column.strip()
-    return mapping
 
 
 @ingest_app.command("catalog")
@@ -67,7 +45,9 @@ def ingest_catalog_command(
         raise InputError(f"--p-unit must be percent or fraction, got {p_unit!r}")
     if path is None and not vizier:
         raise InputError(f"give the catalog FILE or --vizier (catalog {name!r})")
-    mapping = parse_mapping(column_map, mapping_file)
+    from polstd.catalog.readers import column_mapping
+
+    mapping = column_mapping(column_map, mapping_file)
     with catalog_uow(ctx) as uow, stage_progress(not as_json) as progress:
         report = ingest_catalog(
             uow,

@@ -58,6 +58,7 @@ PARAMETER_FLAGS = {
     "polarized": "--polarized",
     "save": "--save",
     "db_url": "--db",
+    "map": "--map",
     "values": "--values",
     "allow_uncalibrated": "--allow-uncalibrated",
     "set_names": "--set",

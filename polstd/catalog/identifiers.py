@@ -23,6 +23,8 @@ import difflib
 import re
 from dataclasses import dataclass
 
+from polstd.errors import InputError
+
 _WHITESPACE = re.compile(r"\s+")
 #: SIMBAD's object-kind prefixes, which are not part of the name ("V* RY Tau" is "RY Tau").
 _KIND_PREFIX = re.compile(r"^(?:v\*|\*\*|\*|name|em\*|v\?\*)\s+")
@@ -164,3 +166,28 @@ def closest_identifiers(name: str, known: list[str], n: int = 3) -> list[str]:
             m for m in difflib.get_close_matches(key, list(by_key), n=n, cutoff=0.6) if m not in matches
         ]
     return [by_key[m] for m in matches[:n]]
+
+
+#: Gaia DR3 source ids are positive 64-bit integers (HEALPix index × 2**35 + a running number).
+GAIA_SOURCE_ID_MAX = 2**63 - 1
+_GAIA_PREFIX = re.compile(r"^\s*(?:gaia\s*)?(?:dr3\s*)?", re.IGNORECASE)
+
+
+def parse_gaia_source_id(
+    text: str | None, *, file: str, line: int | None, field: str = "gaia_source_id"
+) -> int | None:
+    """A Gaia DR3 source id (a positive 64-bit integer, optionally written ``Gaia DR3 N``), or None."""
+    if text is None:
+        return None
+    digits = _GAIA_PREFIX.sub("", str(text)).strip()
+    if not digits:
+        return None
+    try:
+        value = int(digits)
+    except ValueError:
+        raise InputError(f"not an integer: {text!r}", file=file, line=line, field=field) from None
+    if not 0 < value <= GAIA_SOURCE_ID_MAX:
+        raise InputError(
+            f"not a Gaia source id (a positive 64-bit integer): {text!r}", file=file, line=line, field=field
+        )
+    return value

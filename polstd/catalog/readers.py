@@ -23,7 +23,6 @@ Catalogs (``CATALOGS``):
 from __future__ import annotations
 
 import hashlib
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,11 +31,12 @@ from astropy import units as u
 from astropy.coordinates import Angle
 from astropy.table import Table
 
-from polstd.catalog.identifiers import SuspectIdentifier, survey_identifier
+from polstd.catalog.identifiers import SuspectIdentifier, parse_gaia_source_id, survey_identifier
 from polstd.catalog.whittet import MISSING, read_whittet1992
 from polstd.errors import InputError
 from polstd.io.polarization_units import PERCENT_MAX, above_percent_max, check_guessed_unit, p_scale
-from polstd.io.text_tables import file_sha256
+from polstd.io.text_tables import file_sha256, read_cells
+from polstd.names import check_name
 from polstd.polarimetry.stokes import normalize_pa
 
 FIELDS = (
@@ -57,6 +57,38 @@ FIELDS = (
     "spectral_type",
     "object_type",
 )
+
+
+def column_mapping(pairs: list[str] | None = None, toml_path: str | None = None) -> dict[str, str]:
+    """The column mapping of a ``table`` catalog: ``FIELD=COLUMN`` pairs and/or a TOML file with a
+    ``[columns]`` table (``field = "column"``).  Every field must be one of :data:`FIELDS`."""
+    from polstd.io.text_files import read_toml
+
+    mapping: dict[str, str] = {}
+    if toml_path:
+        document = read_toml(toml_path, "the column mapping")
+        columns = document.get("columns", document)
+        if not isinstance(columns, dict) or not all(isinstance(v, str) for v in columns.values()):
+            raise InputError('expected a [columns] table of field = "column" pairs', file=toml_path)
+        _known_fields(columns, file=toml_path)
+        mapping.update(columns)
+    for pair in pairs or []:
+        field_name, sep, column = pair.partition("=")
+        if not sep or not field_name.strip() or not column.strip():
+            raise InputError(f"expected FIELD=COLUMN, got {pair!r}", field="map")
+        _known_fields({field_name.strip(): column}, file=None)
+        mapping[field_name.strip()] = column.strip()
+    return mapping
+
+
+def _known_fields(columns: dict, *, file: str | None) -> None:
+    unknown = sorted(set(columns) - set(FIELDS))
+    if unknown:
+        raise InputError(
+            f"unknown field(s) {', '.join(map(repr, unknown))}; the fields are {', '.join(FIELDS)}",
+            file=file,
+            field="map" if file is None else None,
+        )
 
 
 @dataclass(frozen=True)
@@ -201,21 +233,26 @@ def _text(value) -> str | None:
     return None if text in MISSING or text.lower() in ("nan", "--", "none") else text
 
 
-def row_locations(path: str, n: int, text_file: bool) -> list[str]:
-    """``FILE:LINE`` of each data row of a text table (``#`` comments skipped), else ``FILE:row N``."""
-    if not text_file:
-        return [f"{path}:row {i + 1}" for i in range(n)]
-    lines = Path(path).read_text().splitlines()
-    data = [i for i, line in enumerate(lines, start=1) if line.strip() and not line.lstrip().startswith("#")]
-    return [f"{path}:{line}" for line in data[1 : n + 1]]
+#: Files read as CSV proper (with each row's physical line); the others through astropy (ECSV keeps its
+#: units and types that way, its lines found by the CSV reader).
+TEXT_SUFFIXES = (".csv", ".txt", "")
 
 
-def read_any_table(path: str | Path) -> tuple[Table, bool]:
-    """An astropy Table from CSV, ECSV, FITS or VOTable; and whether it is a text file (line numbers)."""
+def read_any_table(path: str | Path) -> tuple[Table, list[str]]:
+    """An astropy Table from CSV, ECSV, TSV, FITS or VOTable, and where each row is: ``FILE:LINE`` for a text
+    table (its physical line), ``FILE:row N`` otherwise."""
     path = Path(path)
     suffix = path.suffix.lower()
+    if not path.exists():
+        raise InputError("no such file", file=str(path))
+    if suffix in TEXT_SUFFIXES:
+        columns, numbered = read_cells(path)
+        table = Table(
+            [typed_column(column) for column in zip(*(row for _, row in numbered), strict=True)],
+            names=columns,
+        )
+        return table, [f"{path}:{line}" for line, _ in numbered]
     formats = {
-        ".csv": "ascii.csv",
         ".ecsv": "ascii.ecsv",
         ".fits": "fits",
         ".fit": "fits",
@@ -224,13 +261,31 @@ def read_any_table(path: str | Path) -> tuple[Table, bool]:
         ".votable": "votable",
         ".tsv": "ascii.tab",
     }
-    if not path.exists():
-        raise InputError("no such file", file=str(path))
     try:
         table = Table.read(path, format=formats.get(suffix, "ascii.csv"))
     except Exception as exc:  # astropy raises many exception types for malformed files
         raise InputError(f"cannot read the table: {exc}", file=str(path)) from None
-    return table, suffix in (".csv", ".ecsv", ".tsv", ".txt", "")
+    if len(table) == 0:
+        raise InputError("has no data rows", file=str(path))
+    if suffix == ".ecsv":
+        return table, [f"{path}:{line}" for line, _ in read_cells(path)[1]]
+    return table, [f"{path}:row {i + 1}" for i in range(len(table))]
+
+
+def typed_column(cells: tuple[str | None, ...]) -> np.ma.MaskedArray:
+    """A column of text cells as integers, else floats, else text (astropy's order); blank cells masked."""
+    stripped = [(c or "").strip() for c in cells]
+    mask = np.array([not c for c in stripped], dtype=bool)
+    present = [c for c in stripped if c]
+    for kind in (int, float):
+        try:
+            values = [kind(c) for c in present]
+        except ValueError:
+            continue
+        out = np.ma.masked_all(len(cells), dtype=kind)
+        out[~mask] = values
+        return out
+    return np.ma.masked_array([c if c is not None else "" for c in cells], mask=mask, dtype=str)
 
 
 def _column(table: Table, candidates: tuple[str, ...], mapping: dict[str, str], field_name: str):
@@ -258,9 +313,8 @@ def _floats(column, n: int) -> np.ndarray:
         return np.full(n, np.nan)
     out = np.full(n, np.nan)
     mask = np.ma.getmaskarray(column)
-    data = np.asarray(
-        column.filled(np.nan) if hasattr(column, "filled") and column.dtype.kind in "fiu" else column
-    )
+    numeric = column.dtype.kind in "fiu"
+    data = np.ma.filled(np.ma.asarray(column).astype(float), np.nan) if numeric else np.asarray(column)
     if data.dtype.kind in "fiu":
         out = data.astype(float)
         out[mask] = np.nan
@@ -386,20 +440,20 @@ def _raise_first(reasons: list[str | None], where: list[str]) -> None:
     for i, reason in enumerate(reasons):
         if reason is not None:
             field_name, message = reason.split(": ", 1)
-            location, _, line = where[i].rpartition(":")
-            raise InputError(
-                message,
-                file=location if line.isdigit() else where[i],
-                line=int(line) if line.isdigit() else None,
-                field=field_name,
-            )
+            file, line = split_where(where[i])
+            raise InputError(message, file=file, line=line, field=field_name)
 
 
-def _gaia_id(column, i: int) -> int | None:
+def split_where(where: str) -> tuple[str, int | None]:
+    """``FILE:LINE`` as (file, line); a place without a line number (``FILE:row 3``) as (place, None)."""
+    location, _, line = where.rpartition(":")
+    return (location, int(line)) if line.isdigit() else (where, None)
+
+
+def _gaia_id(column, i: int, *, file: str, line: int | None) -> int | None:
     if column is None:
         return None
-    digits = re.sub(r"\D", "", _text(column[i]) or "")
-    return int(digits) if digits else None
+    return parse_gaia_source_id(_text(column[i]), file=file, line=line)
 
 
 def _cell(column, i: int) -> str | None:
@@ -409,10 +463,12 @@ def _cell(column, i: int) -> str | None:
 def _record(
     i: int, cols: dict, values: _RowValues, extra: dict[str, np.ndarray], *, spec: CatalogSpec, where: str
 ) -> CatalogRecord:
-    gaia_id = _gaia_id(cols["gaia_source_id"], i)
-    names = [n for n in [_cell(cols["name"], i)] if n]
+    file, line = split_where(where)
+    gaia_id = _gaia_id(cols["gaia_source_id"], i, file=file, line=line)
+    names = [check_name(n, file=file, line=line) for n in [_cell(cols["name"], i)] if n]
     if gaia_id is not None:
         names.append(f"Gaia DR3 {gaia_id}")
+
     p_err = values.p_err[i]
     error = float(p_err) if np.isfinite(p_err) and p_err > 0 else None
     flags = "" if error is not None else ("zero_error" if p_err == 0 else "no_error")
@@ -451,10 +507,19 @@ def records_from_table(
     mapping: dict[str, str] | None = None,
     p_unit: str | None = None,
     skip_bad: bool = False,
+    named: bool = True,
 ) -> tuple[list[CatalogRecord], list[RejectedRow]]:
-    """Records of a catalog table (one per row); bad rows raise, or are returned as rejected with ``skip_bad``."""
+    """Records of a catalog table (one per row); bad rows raise, or are returned as rejected with ``skip_bad``.
+
+    ``named``: every row must have a name or a Gaia DR3 id (False for a reader that names the rows itself)."""
     n = len(table)
     cols = _table_columns(table, spec, mapping or {}, path)
+    if named and cols["name"] is None and cols["gaia_source_id"] is None:
+        raise InputError(
+            f"no column for name (tried {', '.join(spec.columns.get('name', ()))}) nor gaia_source_id: "
+            f"a star needs a name; map it with --map name=COLUMN",
+            file=path,
+        )
     scale, known = p_scale(getattr(cols["p"], "unit", None), p_unit, spec.p_unit)
     if not known:
         check_guessed_unit(_floats(cols["p"], n), _floats(cols["p_err"], n), scale, file=path)
@@ -468,7 +533,13 @@ def records_from_table(
         if reason is not None:
             rejected.append(RejectedRow(where[i], reason))
         else:
-            records.append(_record(i, cols, values, extra, spec=spec, where=where[i]))
+            record = _record(i, cols, values, extra, spec=spec, where=where[i])
+            if named and not record.names:
+                file, line = split_where(where[i])
+                raise InputError(
+                    "missing star name (and no gaia_source_id)", file=file, line=line, field="name"
+                )
+            records.append(record)
     return records, rejected
 
 
@@ -527,7 +598,7 @@ def heiles_records(
             sexagesimal_step_arcsec(table["RA (J2000)"], u.hourangle),
             sexagesimal_step_arcsec(table["Dec (J2000)"], u.deg),
         )
-    records, rejected = records_from_table(table, spec, path, where, skip_bad=skip_bad)
+    records, rejected = records_from_table(table, spec, path, where, skip_bad=skip_bad, named=False)
     rejected_at = {r.where for r in rejected}
     good = [i for i in range(len(table)) if where[i] not in rejected_at]
     for record, i in zip(records, good, strict=True):
@@ -548,10 +619,8 @@ def read_heiles2000(
     path: str | Path, skip_bad: bool = False
 ) -> tuple[list[CatalogRecord], list[RejectedRow]]:
     """Heiles (2000) from a file (see :func:`heiles_records`)."""
-    table, text_file = read_any_table(path)
-    return heiles_records(
-        table, str(path), row_locations(str(path), len(table), text_file), skip_bad=skip_bad
-    )
+    table, where = read_any_table(path)
+    return heiles_records(table, str(path), where, skip_bad=skip_bad)
 
 
 def read_whittet1992_records(path: str | Path) -> tuple[list[CatalogRecord], list[RejectedRow]]:
@@ -611,12 +680,12 @@ def load_catalog(
     elif spec.key == "whittet1992" and Path(path).suffix.lower() == ".csv":
         records, rejected = read_whittet1992_records(path)
     else:
-        table, text_file = read_any_table(path)
+        table, where = read_any_table(path)
         records, rejected = records_from_table(
             table,
             spec,
             str(path),
-            row_locations(str(path), len(table), text_file),
+            where,
             mapping=mapping,
             p_unit=p_unit,
             skip_bad=skip_bad,

@@ -16,7 +16,6 @@ how many there were at each step, so they are never silently dropped either.
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -204,13 +203,9 @@ def _option_value(cut: str, key: str, value, path: str):
 
 
 def _read_toml(path: str) -> dict:
-    try:
-        with open(path, "rb") as handle:
-            return tomllib.load(handle)
-    except OSError as exc:
-        raise InputError(f"cannot read the criteria: {exc.strerror or exc}", file=path) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not valid TOML (UTF-8): {exc}", file=path) from None
+    from polstd.io.text_files import read_toml
+
+    return read_toml(path, "the criteria")
 
 
 def _cut_of(entry, i: int, path: str) -> Cut:

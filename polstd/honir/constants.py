@@ -14,8 +14,9 @@ from polstd.io.text_tables import parse_float, read_table
 CONSTANT_COLUMNS = ["version", "band", "efficiency", "q_inst", "u_inst", "pa_zero_deg"]
 #: Version names that mean something else: no constants, and values already calibrated.
 RESERVED_VERSIONS = ("identity", REDUCED_CONSTANTS)
-#: A plausible polarization efficiency (fraction).
-EFFICIENCY_RANGE = (0.0, 1.5)
+#: A plausible polarization efficiency (fraction): below 5 % an instrument does not measure polarization
+#: (and dividing by 1e-300 gives numbers no polarimeter measures).
+EFFICIENCY_RANGE = (0.05, 1.5)
 
 
 @dataclass(frozen=True)

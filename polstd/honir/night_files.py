@@ -34,6 +34,7 @@ from polstd.honir.reduction import (
     ratio_stokes,
 )
 from polstd.io.measurement_files import parse_coordinates
+from polstd.io.polarization_units import PERCENT_MAX
 from polstd.io.text_tables import RawTable, parse_float, read_table
 from polstd.polarimetry.stokes import p_pa_from_qu, pa_error_from_p
 from polstd.times import parse_utc
@@ -174,13 +175,15 @@ def reduce_photometry(table: RawTable, constants: dict[str, InstrumentConstants]
             )
         ordered = [by_angle[a] for a in HWP_ANGLES]
         flux = np.array([f[1] for f in ordered])  # (4, [o, o_err, e, e_err])
-        q, u, q_err, u_err = ratio_stokes(
-            flux[None, :, 0], flux[None, :, 2], flux[None, :, 1], flux[None, :, 3]
-        )
+        with np.errstate(all="ignore"):  # absurd fluxes overflow: check_stokes below names the set
+            q, u, q_err, u_err = ratio_stokes(
+                flux[None, :, 0], flux[None, :, 2], flux[None, :, 1], flux[None, :, 3]
+            )
         rotators = [f[5] for f in ordered if f[5] is not None]
         rotator = float(np.mean(rotators)) if rotators else None
         band_constants = constants.get(key[1], InstrumentConstants.identity(key[1]))
         q, u, q_err, u_err = apply_constants(q, u, q_err, u_err, band_constants, rotator_deg=rotator)
+        check_stokes(q[0], u[0], q_err[0], u_err[0], file=path, line=first_line[key], field="flux")
         times = [f[2] for f in ordered]
         epoch = min(times) + (max(times) - min(times)) / 2
         positions = [(f[3], f[4]) for f in ordered if f[3] is not None]
@@ -205,6 +208,28 @@ def reduce_photometry(table: RawTable, constants: dict[str, InstrumentConstants]
     return sets
 
 
+def check_stokes(q, u, q_err, u_err, *, file: str, line: int | None, field: str) -> None:
+    """Refuse a set whose q, u (percent) or their errors are not finite, or beyond 100 %: fluxes of 1e308 or
+    1e-308, or an efficiency of 1e-300, give numbers no polarimeter measures, and must not be stored."""
+    values = np.array([q, u, q_err, u_err], dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise InputError(
+            "gives a non-finite q, u or error (check the fluxes and the constants' efficiency)",
+            file=file,
+            line=line,
+            field=field,
+        )
+    p = float(np.hypot(values[0], values[1]))
+    if not p < PERCENT_MAX or not (min(values[2:]) > 0 and max(values[2:]) <= PERCENT_MAX):
+        raise InputError(
+            f"gives p = {p:.6g} % (q = {values[0]:.3g} %, u = {values[1]:.3g} %, errors {values[2]:.3g}, "
+            f"{values[3]:.3g} %): no star is {PERCENT_MAX:g} % polarized (check the fluxes)",
+            file=file,
+            line=line,
+            field=field,
+        )
+
+
 def read_reduced(table: RawTable) -> list[SetValue]:
     """Validate reduced rows (one per set, already instrument-calibrated)."""
     path = table.path
@@ -226,6 +251,7 @@ def read_reduced(table: RawTable) -> list[SetValue]:
         q_err = parse_float(row, "q_err", path, required=True, positive=True)
         u_err = parse_float(row, "u_err", path, required=True, positive=True)
         ra, dec = parse_coordinates(row, path)
+        check_stokes(q, u, q_err, u_err, file=path, line=row.line, field="q")
         sets.append(
             SetValue(
                 path,

@@ -15,9 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from polstd.catalog.identifiers import parse_gaia_source_id
 from polstd.errors import InputError
 from polstd.io.polarization_units import PERCENT_MAX, check_guessed_unit, p_scale
 from polstd.io.text_tables import RawTable, TableRow, parse_float, require_columns
+from polstd.names import check_name
 from polstd.polarimetry.passbands import canonical_filter_name
 from polstd.polarimetry.stokes import normalize_pa, pa_error_from_p
 from polstd.times import parse_utc
@@ -81,8 +83,6 @@ def parse_coordinates(row: TableRow, path: str) -> tuple[float | None, float | N
     return ra, dec
 
 
-#: Gaia DR3 source ids are positive 64-bit integers.
-GAIA_SOURCE_ID_MAX = 2**63 - 1
 #: Uncertainties this large are not measurements (and overflow the fits): refused.
 MAX_UNCERTAINTY = 1e6
 
@@ -104,23 +104,6 @@ def _filter_and_wavelength(row: TableRow, path: str, library) -> tuple[str, floa
     return canonical_filter_name(filter_text), (
         wavelength if wavelength is not None else library.get(filter_text).effective_wavelength_nm
     )
-
-
-def parse_gaia_source_id(
-    text: str | None, *, file: str, line: int, field: str = "gaia_source_id"
-) -> int | None:
-    """A Gaia DR3 source id (a positive 64-bit integer), or None."""
-    if text is None:
-        return None
-    try:
-        value = int(str(text).strip())
-    except ValueError:
-        raise InputError(f"not an integer: {text!r}", file=file, line=line, field=field) from None
-    if not 0 < value <= GAIA_SOURCE_ID_MAX:
-        raise InputError(
-            f"not a Gaia source id (a positive 64-bit integer): {text!r}", file=file, line=line, field=field
-        )
-    return value
 
 
 def _uncertainty(
@@ -146,6 +129,7 @@ def _row(row: TableRow, path: str, library, scale: float) -> MeasurementRow:
     star = row.get("star")
     if star is None:
         raise InputError("missing star name", file=path, line=row.line, field="star")
+    check_name(star, field="star", file=path, line=row.line)
     filter_name, wavelength = _filter_and_wavelength(row, path, library)
     p = parse_float(row, "p", path, required=True, minimum=0.0) * scale
     if p > PERCENT_MAX:

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import io
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, overload
 
 from polstd.errors import InputError
+from polstd.io.text_files import decoding_error, open_text
 
 
 @dataclass(frozen=True)
@@ -43,44 +43,148 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-def read_table(path: str | Path) -> RawTable:
-    """Read a CSV (``#`` comment lines allowed) or ECSV table; column names are case-insensitive.
+#: The largest cell read (bytes of text): anything bigger is not a measurement but a damaged file.
+MAX_CELL = 128 * 1024
+
+
+def read_cells(path: str | Path) -> tuple[list[str], list[tuple[int, list[str | None]]]]:
+    """The header (as written) and each data row with the physical line it starts on.
+
+    The file is decoded by :func:`polstd.io.text_files.open_text` (UTF-8, a byte-order mark dropped) and
+    parsed as CSV proper: a quoted cell may hold commas, line breaks or U+2028.  ECSV is read by astropy.
 
     Raises
     ------
     InputError
-        When the file cannot be read or parsed, naming the file (and line).
+        When the file cannot be read or parsed, naming the file and line; a file with no data row (empty,
+        or a header only) is refused; so is a row whose number of cells is not the header's.
     """
-    path = Path(path)
     name = str(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror or exc}", file=name) from None
-    except UnicodeDecodeError:
-        raise InputError("not a text file", file=name) from None
-    lines = text.splitlines()
-    data_lines = [
-        i for i, line in enumerate(lines, start=1) if line.strip() and not line.lstrip().startswith("#")
-    ]
-    if not data_lines:
-        raise InputError("no header line and no data", file=name)
-    if text.lstrip().startswith("# %ECSV"):
-        columns, cells = _ecsv_cells(text, name)
-    else:
-        reader = csv.reader(io.StringIO("\n".join(lines[i - 1] for i in data_lines)), skipinitialspace=True)
-        parsed: list[list[str]] = list(reader)
-        columns = parsed[0]
-        cells = [list[str | None](row) for row in parsed[1:]]
-    columns = [c.strip().lower() for c in columns]
-    if len(set(columns)) != len(columns):
-        raise InputError(f"duplicate column names in the header: {columns}", file=name, line=data_lines[0])
-    rows = []
-    for line, row in zip(data_lines[1:], cells, strict=True):
+    with open_text(path) as handle:
+        try:
+            first = _first_content(handle)
+            if first.startswith("# %ECSV"):
+                columns, numbered = _ecsv_rows(first + handle.read(), name)
+            else:
+                handle.seek(0)
+                columns, numbered = _csv_rows(handle, name)
+        except UnicodeDecodeError as exc:
+            raise decoding_error(path, exc) from None
+    if not columns:
+        raise InputError("empty file: no header line and no data", file=name)
+    lowered = [c.strip().lower() for c in columns]
+    if len(set(lowered)) != len(lowered):
+        raise InputError(f"duplicate column names in the header: {columns}", file=name)
+    for line, row in numbered:
         if len(row) != len(columns):
             raise InputError(f"expected {len(columns)} columns, found {len(row)}", file=name, line=line)
-        rows.append(TableRow(line, dict(zip(columns, row, strict=True))))
-    return RawTable(name, columns, rows, file_sha256(path))
+    if not numbered:
+        raise InputError("has a header but no data rows", file=name)
+    return [c.strip() for c in columns], numbered
+
+
+def read_table(path: str | Path) -> RawTable:
+    """Read a CSV (``#`` comment lines allowed) or ECSV table (see :func:`read_cells`); column names are
+    case-insensitive."""
+    columns, numbered = read_cells(path)
+    columns = [c.lower() for c in columns]
+    rows = [TableRow(line, dict(zip(columns, row, strict=True))) for line, row in numbered]
+    return RawTable(str(path), columns, rows, file_sha256(path))
+
+
+def _first_content(handle) -> str:
+    # Enough of the start to tell ECSV from CSV (ECSV's first line is "# %ECSV <version>").
+    return handle.read(16)
+
+
+class _PhysicalLines:
+    """The file's lines without comment and blank lines between records, remembering where each one was:
+    ``start_of(k)`` is the physical line of the k-th line given to the CSV reader."""
+
+    def __init__(self, handle, name: str):
+        self.name = name
+        self._lines = enumerate(handle, start=1)
+        self._given = 0
+        self._physical: dict[int, int] = {}
+        self._inside_quotes = False
+
+    @property
+    def inside_quotes(self) -> bool:
+        """Whether the lines given so far end inside a quoted cell."""
+        return self._inside_quotes
+
+    def __iter__(self):
+        return self
+
+    def __next__(self) -> str:
+        while True:
+            number, line = next(self._lines)
+            if "\x00" in line:
+                raise InputError(_NUL, file=self.name, line=number)
+            if not self._inside_quotes and (not line.strip() or line.lstrip().startswith("#")):
+                continue
+            if line.count('"') % 2:
+                self._inside_quotes = not self._inside_quotes
+            self._given += 1
+            self._physical[self._given] = number
+            return line
+
+    def start_of(self, given: int) -> int:
+        """The physical line of given line ``given`` (forgetting the earlier ones: memory stays bounded)."""
+        line = self._physical.get(given, given)
+        for k in [k for k in self._physical if k <= given]:
+            del self._physical[k]
+        return line
+
+
+def _csv_rows(handle, name: str) -> tuple[list[str], list[tuple[int, list[str | None]]]]:
+    lines = _PhysicalLines(handle, name)
+    reader = csv.reader(lines, skipinitialspace=True)
+    columns: list[str] = []
+    rows: list[tuple[int, list[str | None]]] = []
+    consumed = 0
+    while True:
+        start = consumed + 1
+        try:
+            row = next(reader)
+        except StopIteration:
+            if lines.inside_quotes and rows:
+                raise InputError(
+                    "a quote opened on this line is never closed", file=name, line=rows[-1][0]
+                ) from None
+            break
+        except csv.Error as exc:
+            raise InputError(_csv_problem(exc), file=name, line=lines.start_of(reader.line_num)) from None
+        consumed = reader.line_num
+        line = lines.start_of(start)
+        if not columns:
+            columns = row
+        elif row:
+            rows.append((line, list[str | None](row)))
+    return columns, rows
+
+
+_NUL = (
+    "contains NUL bytes: a binary file, or UTF-16 without a byte-order mark (convert it, e.g. "
+    "'iconv -f utf-16 -t utf-8')"
+)
+
+
+def _csv_problem(exc: csv.Error) -> str:
+    text_ = str(exc)
+    if "field larger than field limit" in text_:
+        return f"a cell longer than {MAX_CELL // 1024} KiB (a damaged file, or an unclosed quote)"
+    return f"not valid CSV: {text_}"
+
+
+def _ecsv_rows(text: str, name: str) -> tuple[list[str], list[tuple[int, list[str | None]]]]:
+    columns, cells = _ecsv_cells(text, name)
+    # ECSV rows are one line each after the header block and the column-names line.
+    header_lines = 0
+    for header_lines, line in enumerate(text.splitlines(), start=1):  # noqa: B007 (counted)
+        if line.strip() and not line.lstrip().startswith("#"):
+            break
+    return columns, [(header_lines + i, row) for i, row in enumerate(cells, start=1)]
 
 
 def _ecsv_cells(text: str, name: str) -> tuple[list[str], list[list[str | None]]]:

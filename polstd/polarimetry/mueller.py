@@ -87,27 +87,23 @@ def load_mueller_table(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         or its arrays have the wrong shape, non-finite values, or wavelengths
         that are not strictly increasing.
     """
+    from polstd.io.text_files import read_text
+
     path = Path(path)
     name = str(path)
     try:
-        document = json.loads(path.read_text())
-    except OSError as exc:
-        raise InputError(f"cannot read Mueller file: {exc.strerror or exc}", file=name) from None
+        document = json.loads(read_text(path))
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON: {exc.msg}", file=name, line=exc.lineno) from None
+    except RecursionError:
+        raise InputError("not valid JSON here: nested too deeply", file=name) from None
     if not isinstance(document, dict):
         raise InputError("expected a JSON object with 'wavelength_nm' and 'matrices'", file=name)
     for key in ("wavelength_nm", "matrices"):
         if key not in document:
             raise InputError("missing", file=name, field=key)
-    try:
-        wavelength = np.asarray(document["wavelength_nm"], dtype=float)
-    except (TypeError, ValueError):
-        raise InputError("must be a list of numbers", file=name, field="wavelength_nm") from None
-    try:
-        matrices = np.asarray(document["matrices"], dtype=float)
-    except (TypeError, ValueError):
-        raise InputError("must be a list of 4x4 numeric matrices", file=name, field="matrices") from None
+    wavelength = _numbers(document["wavelength_nm"], name, "wavelength_nm", "a list of numbers")
+    matrices = _numbers(document["matrices"], name, "matrices", "a list of 4x4 numeric matrices")
     if wavelength.ndim != 1 or wavelength.size < 2:
         raise InputError("must be a list of at least two wavelengths", file=name, field="wavelength_nm")
     if matrices.shape != (wavelength.size, 4, 4):
@@ -120,7 +116,44 @@ def load_mueller_table(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise InputError("must be finite and strictly increasing", file=name, field="wavelength_nm")
     if not np.all(np.isfinite(matrices)):
         raise InputError("contains non-finite values", file=name, field="matrices")
+    _physical(matrices, wavelength, name)
     return wavelength, matrices
+
+
+def _numbers(value, name: str, key: str, expected: str) -> np.ndarray:
+    """JSON numbers as a float array: a string (even "1.0"), a boolean or a null is refused, not converted."""
+    cells = np.asarray(value, dtype=object)
+    bad = next((v for v in cells.ravel() if isinstance(v, bool) or not isinstance(v, int | float)), None)
+    if bad is not None or cells.size == 0:
+        found = f" (found {bad!r})" if bad is not None else ""
+        raise InputError(f"must be {expected}{found}", file=name, field=key)
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"must be {expected}", file=name, field=key) from None
+
+
+#: A Mueller element may exceed M00 by rounding only: |Mij| <= M00 for any physical (passive) system.
+MUELLER_ROUNDING = 1e-6
+
+
+def _physical(matrices: np.ndarray, wavelength: np.ndarray, name: str) -> None:
+    m00 = matrices[:, 0, 0]
+    if not np.all(m00 > 0):
+        at = wavelength[np.argmax(~(m00 > 0))]
+        raise InputError(f"M00 must be positive (at {at:g} nm)", file=name, field="matrices")
+    excess = np.max(np.abs(matrices), axis=(1, 2)) / m00
+    if np.any(excess > 1 + MUELLER_ROUNDING):
+        at = wavelength[np.argmax(excess)]
+        raise InputError(
+            f"not a physical Mueller matrix at {at:g} nm: an element exceeds M00 ({excess.max():.3g} x M00)",
+            file=name,
+            field="matrices",
+        )
+
+
+#: Above this condition number the (I, Q, U) matrix cannot be inverted to calibrate anything.
+MAX_MUELLER_CONDITION = 1e8
 
 
 def resolve_mueller(spec: str, band: int | str) -> MuellerChoice:
@@ -159,6 +192,13 @@ def resolve_mueller(spec: str, band: int | str) -> MuellerChoice:
     m4 = band_average_mueller(wavelength, matrices, top_hat)
     if not m4[0, 0] > 0:
         raise InputError("M00 of the band-averaged matrix is not positive", file=str(spec), field="matrices")
+    m3 = reduce_to_iqu(m4)
+    if not np.linalg.cond(m3) < MAX_MUELLER_CONDITION:
+        raise InputError(
+            f"the band-averaged (I, Q, U) matrix of Band {top_hat.name} is singular: it cannot be calibrated",
+            file=str(spec),
+            field="matrices",
+        )
     return MuellerChoice(
-        reduce_to_iqu(m4), f"{Path(spec).name} averaged over {top_hat.lower_nm:.1f}-{top_hat.upper_nm:.1f} nm"
+        m3, f"{Path(spec).name} averaged over {top_hat.lower_nm:.1f}-{top_hat.upper_nm:.1f} nm"
     )

@@ -19,7 +19,7 @@ import numpy as np
 from polstd.catalog.identifiers import normalize_identifier
 from polstd.catalog.listings import band_name, listings_agree
 from polstd.catalog.matching import MatchRecord
-from polstd.catalog.readers import CatalogRecord, RejectedRow, catalog_spec, load_catalog
+from polstd.catalog.readers import CatalogRecord, RejectedRow, catalog_spec, load_catalog, split_where
 from polstd.errors import ConflictError, InputError
 from polstd.polarimetry.star_fits import FitSettings, make_design_factory
 from polstd.polarimetry.stokes import pa_error_from_p
@@ -106,8 +106,8 @@ def _known_bands(
         elif skip_bad:
             report.rejected.append(RejectedRow(record.where, f"band: {bad}"))
         else:
-            location, _, line = record.where.rpartition(":")
-            raise InputError(bad, file=location, line=int(line) if line.isdigit() else None, field="band")
+            file, line = split_where(record.where)
+            raise InputError(bad, file=file, line=line, field="band")
     return kept
 
 

@@ -198,9 +198,9 @@ def test_table_loader_mapping_fits_and_fraction_units(ready_engine, tmp_path):
     mapping.write_text(
         '[columns]\nname = "id"\nra = "alpha"\ndec = "delta"\np = "frac"\np_err = "frac_err"\n'
     )
-    from polstd_cli.catalogs import parse_mapping
+    from polstd.catalog.readers import column_mapping
 
-    columns = parse_mapping(["pa=angle"], str(mapping))
+    columns = column_mapping(["pa=angle"], str(mapping))
     report = ingest_catalog(
         UnitOfWork(ready_engine), "table", str(path), mapping=columns, p_unit="fraction", source_name="mine"
     )

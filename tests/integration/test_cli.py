@@ -158,7 +158,7 @@ def _polarized_pair_at_same_pa(url):
         (("budget", "fpm", "--band", "1", "--noise-cal", "0.3", "--snr-cal", "100"), "not both"),
         (
             ("budget", "fpm", "--band", "1", "--mueller", "/nonexistent/m.json"),
-            "/nonexistent/m.json: cannot read",
+            "/nonexistent/m.json: no such file",
         ),
         (("budget", "fpm", "--band", "1", "-n", "many"), "Invalid value"),
         (("budget", "show", "99"), "no saved budget run with id 99"),

@@ -178,7 +178,7 @@ def test_cli_errors_are_one_line(cli, tmp_path):
         (("fit", "nobody"), "no star called 'nobody'"),
         (("fit", "--all", "--k", "2"), "unknown K prescription"),
         (("star", "nobody"), "no star called"),
-        (("ingest", "measurements", str(tmp_path / "none.csv")), "cannot read"),
+        (("ingest", "measurements", str(tmp_path / "none.csv")), "no such file"),
     ]:
         result = cli(*args)
         assert result.exit_code == 1 and message in result.stderr and len(result.stderr.splitlines()) == 1

@@ -96,7 +96,7 @@ def test_malformed_mueller_files_name_file_and_field(tmp_path, content, field):
 
 
 def test_missing_mueller_file(tmp_path):
-    with pytest.raises(InputError, match="cannot read"):
+    with pytest.raises(InputError, match="no such file"):
         load_mueller_table(tmp_path / "absent.json")
 
 
