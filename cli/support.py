@@ -152,12 +152,17 @@ def state(ctx: typer.Context) -> State:
     return root.obj
 
 
+def say_waiting(message: str) -> None:
+    """Tell the user (stderr) that the command waits for another writer."""
+    stderr_console().print(message)
+
+
 @contextmanager
 def api_catalog(ctx: typer.Context):
     """The Python API's :class:`~polstd.api.catalog.Catalog` on the command's database (closed afterwards)."""
     from polstd.api.catalog import Catalog
 
-    catalog = Catalog(state(ctx).db_url)
+    catalog = Catalog(state(ctx).db_url, on_wait=say_waiting)
     try:
         yield catalog
     finally:
@@ -172,7 +177,7 @@ def catalog_uow(ctx: typer.Context) -> Iterator[UnitOfWork]:
 
     engine, _ = open_catalog(state(ctx).db_url)
     try:
-        yield UnitOfWork(engine)
+        yield UnitOfWork(engine, on_wait=say_waiting)
     finally:
         engine.dispose()
 

@@ -3,6 +3,7 @@ are clients of the same use cases and serializers)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from polstd.api.results import BudgetResult, StarView, VisibilityResult, candidates_table
@@ -34,10 +35,12 @@ class Catalog:
     >>> cat.budget("fpm", band=1, n=100_000, seed=2026).to_table()  # doctest: +SKIP
     """
 
-    def __init__(self, url: str | None = None):
+    def __init__(self, url: str | None = None, *, on_wait: Callable[[str], None] | None = None):
         from polstd.services.database import open_catalog
 
         self._engine, self.created = open_catalog(url)
+        #: Told, once, when a write must wait for another polstd writing to the same catalog.
+        self.on_wait = on_wait
 
     @property
     def url(self) -> str:
@@ -47,7 +50,7 @@ class Catalog:
     def _uow(self):
         from polstd.db import UnitOfWork
 
-        return UnitOfWork(self._engine)
+        return UnitOfWork(self._engine, on_wait=self.on_wait)
 
     def close(self) -> None:
         """Release the database connections."""

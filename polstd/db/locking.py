@@ -19,7 +19,7 @@ from sqlalchemy import Connection, Engine, text
 from sqlalchemy.exc import IntegrityError, OperationalError
 
 from polstd.db.engine import SQLITE_BEGIN, SQLITE_BUSY_TIMEOUT_MS
-from polstd.errors import ConflictError, LockTimeoutError
+from polstd.errors import ConflictError, DatabaseStateError, LockTimeoutError
 
 #: How long a writer waits for another (seconds) unless ``POLSTD_LOCK_TIMEOUT`` says otherwise.
 DEFAULT_LOCK_TIMEOUT_S = 600.0
@@ -120,22 +120,38 @@ def constraint_of(exc: IntegrityError) -> str | None:
     return None
 
 
-@contextmanager
-def translated_conflicts() -> Iterator[None]:
-    """Turn a unique-key conflict (a concurrent writer's row) into a ConflictError; a lock timeout into a
-    LockTimeoutError."""
-    try:
-        yield
-    except IntegrityError as exc:
-        if "unique" not in str(exc.orig).lower() and "duplicate key" not in str(exc.orig).lower():
-            raise
-        raise ConflictError(
-            f"a concurrent writer stored the same thing first ({constraint_of(exc)})", constraint_of(exc)
-        ) from None
-    except OperationalError as exc:
+#: PostgreSQL's "try again" states: a deadlock between two writers' row locks, a serialization failure.
+RETRYABLE_SQLSTATES = {"40P01": "a deadlock with a concurrent writer", "40001": "a serialization conflict"}
+
+
+def as_conflict(exc: BaseException) -> DatabaseStateError | None:
+    """The ConflictError (a concurrent writer's unique key, deadlock or serialization failure) or
+    LockTimeoutError that a driver error means, or None for any other error."""
+    if isinstance(exc, IntegrityError):
+        text_ = str(exc.orig).lower()
+        if "unique" not in text_ and "duplicate key" not in text_:
+            return None
+        constraint = constraint_of(exc)
+        return ConflictError(f"a concurrent writer stored the same thing first ({constraint})", constraint)
+    if isinstance(exc, OperationalError):
+        state = getattr(exc.orig, "sqlstate", None)
+        if state in RETRYABLE_SQLSTATES:
+            return ConflictError(RETRYABLE_SQLSTATES[state], state)
         if _locked(exc):
-            raise LockTimeoutError(
+            return LockTimeoutError(
                 "another polstd held the rows this command writes for longer than the lock "
                 "timeout; try again later, or raise POLSTD_LOCK_TIMEOUT"
-            ) from None
-        raise
+            )
+    return None
+
+
+@contextmanager
+def translated_conflicts() -> Iterator[None]:
+    """Raise :func:`as_conflict`'s error in place of the driver's, when there is one."""
+    try:
+        yield
+    except (IntegrityError, OperationalError) as exc:
+        translated = as_conflict(exc)
+        if translated is None:
+            raise
+        raise translated from None

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 from sqlalchemy import Connection, Engine
 from sqlalchemy.orm import Session
 
-from polstd.db.locking import begin_connection, translated_conflicts
+from polstd.db.locking import as_conflict, begin_connection, translated_conflicts
 
 if TYPE_CHECKING:
     from polstd.db.repositories.budget_runs import BudgetRunRepository
@@ -141,6 +141,9 @@ class UnitOfWork:
             if connection.in_transaction():
                 connection.rollback()
             connection.close()
+        if exc is not None and (translated := as_conflict(exc)) is not None:
+            # A write inside the block met a concurrent writer: rolled back above, said as a conflict.
+            raise translated from None
 
     def commit(self) -> None:
         """Commit when the outermost block ends (an inner block's commit is the outer block's)."""

@@ -20,11 +20,11 @@ from polstd.catalog.identifiers import normalize_identifier
 from polstd.catalog.listings import band_name, listings_agree
 from polstd.catalog.matching import MatchRecord
 from polstd.catalog.readers import CatalogRecord, RejectedRow, catalog_spec, load_catalog, split_where
-from polstd.errors import ConflictError, InputError
+from polstd.errors import InputError
 from polstd.polarimetry.star_fits import FitSettings, make_design_factory
 from polstd.polarimetry.stokes import pa_error_from_p
 from polstd.progress import StageProgress
-from polstd.services.ingest_conflicts import already_ingested_after_conflict
+from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import RefitSummary, refit_in
 from polstd.services.star_assignment import assign_stars
 
@@ -259,10 +259,14 @@ def run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
         rejected=rejected,
     )
     factory = make_design_factory(command.settings.spectra_dir)
-    try:
-        return _store_catalog(uow, command, records, report, label=label, digest=digest, factory=factory)
-    except ConflictError as conflict:
-        return already_ingested_after_conflict(uow, [digest], report, conflict)
+    return store_or_report_conflict(
+        uow,
+        lambda fresh: _store_catalog(
+            uow, command, records, fresh, label=label, digest=digest, factory=factory
+        ),
+        report,
+        lambda _: [digest],
+    )
 
 
 def _store_catalog(

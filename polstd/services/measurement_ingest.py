@@ -15,13 +15,13 @@ from pathlib import Path
 from typing import Any
 
 from polstd.catalog.matching import MatchRecord
-from polstd.errors import ConflictError, InputError
+from polstd.errors import InputError
 from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_measurement_rows
 from polstd.io.text_tables import read_table
 from polstd.polarimetry.star_fits import FitSettings, make_design_factory
 from polstd.polarimetry.stokes import qu_from_p_pa
 from polstd.progress import StageProgress
-from polstd.services.ingest_conflicts import already_ingested_after_conflict
+from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import RefitSummary, refit_in
 from polstd.services.star_assignment import assign_stars
 
@@ -123,20 +123,22 @@ def ingest_measurements(
         rows=len(rows),
         ignored_columns=sorted(set(table.columns) - KNOWN_COLUMNS),
     )
-    try:
-        return _store_file(
+    return store_or_report_conflict(
+        uow,
+        lambda fresh: _store_file(
             uow,
             table,
             rows,
-            report,
+            fresh,
             name=name,
             reference=reference,
             settings=settings,
             factory=factory,
             progress=progress,
-        )
-    except ConflictError as conflict:
-        return already_ingested_after_conflict(uow, [table.sha256], report, conflict)
+        ),
+        report,
+        lambda _: [table.sha256],
+    )
 
 
 def _store_file(uow, table, rows, report, *, name, reference, settings, factory, progress) -> IngestReport:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from polstd.catalog.matching import HONIR_MATCH_RADIUS_ARCSEC, MatchRecord
-from polstd.errors import ConflictError, InputError, NotFoundError
+from polstd.errors import InputError, NotFoundError
 from polstd.honir.constants import read_constants_table, validate_constants
 from polstd.honir.night_files import (
     INSTRUMENT,
@@ -32,7 +32,7 @@ from polstd.honir.night_files import (
 from polstd.honir.reduction import InstrumentConstants
 from polstd.polarimetry.star_fits import FitSettings, make_design_factory
 from polstd.progress import StageProgress
-from polstd.services.ingest_conflicts import already_ingested_after_conflict
+from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import RefitSummary, refit_in
 from polstd.services.star_assignment import assign_stars
 from polstd.times import iso_utc
@@ -181,20 +181,22 @@ def ingest_night(
     """Ingest a HONIR night (a file or a directory) and refit its stars, in one transaction."""
     factory = make_design_factory(settings.spectra_dir)
     report = NightReport(night="", source="", files=[])
-    try:
-        return _store_night(
+    return store_or_report_conflict(
+        uow,
+        lambda fresh: _store_night(
             uow,
             path,
-            report,
+            fresh,
             create_unknown=create_unknown,
             replace=replace,
             constants_version=constants_version,
             settings=settings,
             factory=factory,
             progress=progress,
-        )
-    except ConflictError as conflict:
-        return already_ingested_after_conflict(uow, report.sha256s, report, conflict)
+        ),
+        report,
+        lambda fresh: fresh.sha256s,
+    )
 
 
 def _store_night(

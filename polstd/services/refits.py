@@ -127,6 +127,7 @@ def refit_in(
     from polstd.budget.report import code_version
 
     star_ids = sorted({int(i) for i in star_ids})
+    uow.stars.lock_for_refit(star_ids)  # then read: what a concurrent refit of these stars committed is seen
     inputs = uow.measurements.fit_inputs(uow.fits.star_inputs(star_ids))
     before = uow.fits.band_values(star_ids, SUMMARY_BANDS)
     fitted = fit_stars(inputs, settings, code_version(), factory, progress)

@@ -118,6 +118,20 @@ class StarRepository:
             )
         return out
 
+    def lock_for_refit(self, star_ids: list[int]) -> None:
+        """On PostgreSQL, take the stars' rows (``FOR NO KEY UPDATE``, in id order: two refits never wait
+        for each other in a circle) until the transaction ends, so that a concurrent refit of the same stars
+        waits and then reads every measurement this one committed.  SQLite writers already take turns."""
+        if self.session.get_bind().dialect.name != "postgresql":
+            return
+        for chunk in chunks(sorted(star_ids)):
+            self.session.execute(
+                select(Star.id)
+                .where(Star.id.in_(chunk))
+                .order_by(Star.id)
+                .with_for_update(key_share=True)  # FOR NO KEY UPDATE
+            ).all()
+
     def all_ids(self) -> list[int]:
         return list(self.session.scalars(select(Star.id).order_by(Star.id)))
 
