@@ -48,7 +48,8 @@ def write_panopoulou_like(path, heiles_path, seed: int = 2025):
     counts[rng.choice(n_new, remaining - n_new, replace=False)] += 1  # some stars have two measurements
     ra = rng.uniform(0, 360, n_new)
     dec = np.rad2deg(np.arcsin(rng.uniform(-1, 1, n_new)))
-    gaia = rng.choice(np.arange(10**15, 10**15 + 10**9), n_new, replace=False)
+    # Drawn from the range without building it (np.arange of 10**9 ids would be an 8 GB array).
+    gaia = 10**15 + rng.choice(10**9, n_new, replace=False)
     for j in range(n_new):
         p0, pa0 = rng.uniform(0.05, 6.0), rng.uniform(0, 180)
         for n in range(counts[j]):

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any
@@ -199,6 +201,36 @@ def fit_values(star: FitInput, k_mode: str, factory: DesignFactory, code_version
     return StarFit(star.star_id, row, _with_excess(prediction_rows, excess))
 
 
+#: How often a fit worker checks that the process that started it is still alive (seconds).
+PARENT_CHECK_S = 0.5
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Worker initializer: stop when the parent dies (kill -9 included), instead of fitting for nobody.
+
+    On Linux the kernel sends SIGKILL at once (``PR_SET_PDEATHSIG``); everywhere, a thread checks the
+    parent's pid every :data:`PARENT_CHECK_S`."""
+    import threading
+
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        try:
+            ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_S)
+        os._exit(1)
+
+    if os.getppid() != parent_pid:  # the parent died before the worker started
+        os._exit(1)
+    threading.Thread(target=watch, name="polstd-parent-watch", daemon=True).start()
+
+
 def _fit_chunk(task: tuple) -> list[StarFit]:
     """Worker: fit a chunk of stars with a design factory of its own."""
     stars, k_mode, spectra_dir, code_version = task
@@ -230,7 +262,12 @@ def fit_stars(
     # "spawn": a forked child would share the parent's database connections.
     chunks = [stars[i :: 4 * workers] for i in range(4 * workers)]
     by_star: dict[int, StarFit] = {}
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_die_with_parent,
+        initargs=(os.getpid(),),
+    ) as pool:
         tasks = [
             pool.submit(_fit_chunk, (chunk, k_mode, settings.spectra_dir, code_version)) for chunk in chunks
         ]

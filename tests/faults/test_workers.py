@@ -1,0 +1,47 @@
+"""Fit worker processes stop when the command that started them is killed (kill -9): no orphan keeps fitting
+and writing nowhere for a minute."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+PARENT = textwrap.dedent("""\
+    import multiprocessing, os, sys, time
+    from concurrent.futures import ProcessPoolExecutor
+    from polstd.polarimetry.star_fits import _die_with_parent
+
+    if __name__ == "__main__":
+        pool = ProcessPoolExecutor(
+            max_workers=2, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_die_with_parent, initargs=(os.getpid(),),
+        )
+        futures = [pool.submit(time.sleep, 120) for _ in range(2)]
+        time.sleep(3)
+        print(" ".join(str(pid) for pid in pool._processes), flush=True)
+        time.sleep(120)
+    """)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_fit_workers_die_with_their_parent(tmp_path):
+    script = tmp_path / "parent.py"
+    script.write_text(PARENT)
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    workers = [int(pid) for pid in parent.stdout.readline().split()]
+    assert len(workers) == 2 and all(_alive(pid) for pid in workers)
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait(timeout=10)
+    deadline = time.monotonic() + 5
+    while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(pid) for pid in workers)
