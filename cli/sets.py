@@ -191,6 +191,9 @@ def set_suggest(
     confirm: Annotated[int, typer.Option(help="best screened triplets run through the Monte Carlo")] = 50,
     realizations: Annotated[int, typer.Option("-n", help="Monte Carlo realizations per run")] = 20_000,
     seed: Annotated[int, typer.Option(help="random seed")] = 2026,
+    max_triplets: Annotated[
+        int | None, typer.Option(help="refuse a pool with more triplets than this (screening time) [2×10⁷]")
+    ] = None,
     save: Annotated[str | None, typer.Option(help="store the best triplet as a set")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
 ) -> None:
@@ -213,6 +216,7 @@ def set_suggest(
             confirm=confirm,
             realizations=realizations,
             seed=seed,
+            **({} if max_triplets is None else {"max_triplets": max_triplets}),
         )
         if save:
             best = result["suggestions"][0]

@@ -59,6 +59,8 @@ PARAMETER_FLAGS = {
     "save": "--save",
     "db_url": "--db",
     "map": "--map",
+    "max_triplets": "--max-triplets",
+    "selection": "--select",
     "values": "--values",
     "allow_uncalibrated": "--allow-uncalibrated",
     "set_names": "--set",

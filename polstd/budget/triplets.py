@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import datetime as dt
 import time
-from dataclasses import dataclass, replace
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,7 @@ from polstd.budget.engine import run_budget
 from polstd.budget.geometry import calibration_matrix, choose_nominal_roll, condition_number
 from polstd.budget.inputs import ROLES, BudgetInputs, Calibrator, reconstruction_p_frac
 from polstd.budget.screening import alignment_roll_deg, batch_inputs, screen
+from polstd.errors import InputError
 from polstd.observing.periods import day_of
 from polstd.polarimetry.mueller import resolve_mueller
 from polstd.progress import StageProgress, report
@@ -60,17 +62,60 @@ def default_template(band: str) -> BudgetInputs:
     return BudgetInputs(placeholder, resolve_mueller("model", band).matrix, (0.0, 30.0))
 
 
-def common_visibility_triplets(
-    n_weak: int, n_polarized: int, visible: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Indices (weak, polarized a, polarized b) into ``visible`` (members × days, weak first) of the triplets
-    observable on a common day, and how many triplets there were before that requirement."""
+#: The most triplets a suggestion screens unless told otherwise (``max_triplets``): about ten minutes of
+#: screening on a 2-core machine (docs/performance.md); memory does not depend on it (blocks).
+DEFAULT_MAX_TRIPLETS = 20_000_000
+
+
+def pair_members(pair: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (a, b), a < b, of pair numbers ``pair`` in the row-major order of ``np.triu_indices(n, k=1)``,
+    computed (the table of all pairs of 40,000 stars would take 13 GB)."""
+    pair = np.asarray(pair, dtype=np.int64)
+    a = n - 2 - np.floor(np.sqrt(-8.0 * pair + 4.0 * n * (n - 1) - 7) / 2.0 - 0.5).astype(np.int64)
+    b = pair + a + 1 - n * (n - 1) // 2 + (n - a) * (n - a - 1) // 2
+    return a, b
+
+
+def count_triplets(n_weak: int, n_polarized: int) -> int:
+    """Triplets of a pool: one weak star and a pair of polarized ones."""
+    return n_weak * (n_polarized * (n_polarized - 1) // 2)
+
+
+def visible_triplet_blocks(
+    n_weak: int, n_polarized: int, visible: np.ndarray, block: int
+) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    """Blocks of (first triplet number, weak, polarized a, polarized b) member indices into ``visible``
+    (members × days, weak first) of the triplets observable on a common day; at most ``block`` triplets are
+    generated at once, so memory is bounded whatever the pool."""
     bits = np.packbits(visible, axis=1)
-    a_index, b_index = np.triu_indices(n_polarized, k=1)
-    tw = np.repeat(np.arange(n_weak), a_index.size)
-    ta, tb = np.tile(a_index, n_weak) + n_weak, np.tile(b_index, n_weak) + n_weak
-    common = np.any(bits[tw] & bits[ta] & bits[tb], axis=1)
-    return tw[common], ta[common], tb[common], int(common.size)
+    pairs = n_polarized * (n_polarized - 1) // 2
+    total = n_weak * pairs
+    for start in range(0, total, block):
+        number = np.arange(start, min(start + block, total), dtype=np.int64)
+        tw, pair = np.divmod(number, pairs)
+        ta, tb = pair_members(pair, n_polarized)
+        ta, tb = ta + n_weak, tb + n_weak
+        common = np.any(bits[tw] & bits[ta] & bits[tb], axis=1)
+        yield start, tw[common], ta[common], tb[common]
+
+
+@dataclass
+class BestTriplets:
+    """The ``keep`` triplets of lowest screening total seen so far (ties: the earlier triplet first)."""
+
+    keep: int
+    totals: np.ndarray = field(default_factory=lambda: np.empty(0))
+    order: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    members: np.ndarray = field(default_factory=lambda: np.empty((3, 0), dtype=np.int64))
+    dominant: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=object))
+
+    def merge(self, totals, order, members, dominant) -> None:
+        all_totals = np.concatenate([self.totals, totals])
+        all_order = np.concatenate([self.order, order])
+        chosen = np.lexsort((all_order, all_totals))[: self.keep]
+        self.totals, self.order = all_totals[chosen], all_order[chosen]
+        self.members = np.concatenate([self.members, members], axis=1)[:, chosen]
+        self.dominant = np.concatenate([self.dominant, dominant])[chosen]
 
 
 def screen_triplets(
@@ -187,32 +232,48 @@ def rank_triplets(
     realizations: int,
     seed: int,
     progress: StageProgress | None = None,
+    max_triplets: int = DEFAULT_MAX_TRIPLETS,
 ) -> dict[str, Any]:
-    """Screen every triplet observable on a common day, confirm the best by Monte Carlo, rank them.
+    """Screen every triplet observable on a common day (in blocks: memory bounded whatever the pool),
+    confirm the best by Monte Carlo, rank them.  More than ``max_triplets`` is refused before any work.
 
     ``visible`` is (members × days) for ``weak + polarized`` on the daily grid starting at ``first``.
     """
     clock = time.perf_counter()
     members = weak + polarized
-    tw, ta, tb, before = common_visibility_triplets(len(weak), len(polarized), visible)
+    before = count_triplets(len(weak), len(polarized))
+    if before > max_triplets:
+        raise InputError(
+            f"the pool makes {before:.3g} triplets ({len(weak)} weak × {len(polarized)} polarized pairs), more "
+            f"than the {max_triplets:.3g} screened at most: narrow the pool with a saved selection "
+            f"(--select), or raise --max-triplets (about 10 min per 2×10⁷ triplets on 2 cores)",
+            field="max_triplets",
+        )
     values = np.array([[m.p_pct, m.p_err_pct, m.pa_deg, m.pa_err_deg] for m in members])
-    totals, dominant = screen_triplets(values, np.stack([tw, ta, tb]), template)
+    best = BestTriplets(confirm)
+    screened = 0
+    for start, tw, ta, tb in visible_triplet_blocks(len(weak), len(polarized), visible, SCREEN_CHUNK):
+        triplets = np.stack([tw, ta, tb])
+        totals, dominant = screen_triplets(values, triplets, template)
+        best.merge(totals, start + np.arange(tw.size), triplets, dominant)
+        screened += tw.size
+        report(progress, "screening", min(start + SCREEN_CHUNK, before), before)
     screening_seconds = time.perf_counter() - clock
     confirmed = []
-    best = np.argsort(totals)[:confirm]
-    for k, i in enumerate(best, start=1):
-        chosen = (members[tw[i]], members[ta[i]], members[tb[i]])
+    for k in range(best.totals.size):
+        w, a, b = best.members[:, k]
+        chosen = (members[w], members[a], members[b])
         result, cond = confirm_triplet(template, chosen, realizations, seed)
-        days = np.flatnonzero(visible[tw[i]] & visible[ta[i]] & visible[tb[i]])
+        days = np.flatnonzero(visible[w] & visible[a] & visible[b])
         line = suggestion_line(
-            chosen, result, cond, float(totals[i]), [day_of(first, d).isoformat() for d in days[[0, -1]]]
+            chosen, result, cond, float(best.totals[k]), [day_of(first, d).isoformat() for d in days[[0, -1]]]
         )
-        line["screening_dominant_term"] = str(dominant[i])
+        line["screening_dominant_term"] = str(best.dominant[k])
         confirmed.append(line)
-        report(progress, "confirming", k, len(best))
+        report(progress, "confirming", k + 1, best.totals.size)
     confirmed = rank_with_ties(confirmed)
     return {
-        "triplets": int(tw.size),
+        "triplets": screened,
         "triplets_before_visibility": before,
         "confirmed": confirmed,
         "screening_seconds": screening_seconds,

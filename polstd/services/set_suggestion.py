@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 from polstd import criteria
 from polstd.budget.triplets import (
+    DEFAULT_MAX_TRIPLETS,
     PoolMember,
     confirm_triplet,
     default_template,
@@ -107,6 +108,8 @@ class SuggestionRequest:
     confirm: int = 50
     realizations: int = 20_000
     seed: int = 2026
+    #: Pools with more triplets are refused before any work (see :data:`polstd.budget.triplets.DEFAULT_MAX_TRIPLETS`).
+    max_triplets: int = DEFAULT_MAX_TRIPLETS
 
 
 def suggest_sets(
@@ -159,6 +162,7 @@ def run_suggestion(uow, request: SuggestionRequest, progress: StageProgress | No
         progress=progress,
         realizations=realizations,
         seed=seed,
+        max_triplets=request.max_triplets,
     )
     if ranked["triplets"] == 0:
         raise InputError(

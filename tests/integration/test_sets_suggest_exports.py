@@ -282,3 +282,9 @@ def test_table_budget_and_catalog_exports(cli, tmp_path):
     assert (
         "unknown catalog format" in cli("export", "catalog", str(tmp_path / "c.x"), "--format", "xls").stderr
     )
+
+
+def test_suggest_refuses_a_pool_beyond_max_triplets_before_any_work(cli):
+    result = cli("set", "suggest", "--scenario", "fpm", "--band", "1", "--max-triplets", "0")
+    assert result.exit_code == 1 and len(result.stderr.splitlines()) == 1
+    assert "--max-triplets" in result.stderr and "--select" in result.stderr and "triplets" in result.stderr
