@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import subprocess
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -32,3 +35,19 @@ def table_contents(engine) -> dict[str, list[tuple]]:
             rows = connection.execute(text(f'SELECT * FROM "{table}"')).all()
             contents[table] = sorted(tuple(map(repr, row)) for row in rows)
     return contents
+
+
+@contextmanager
+def tmpfs(folder: Path, size: str = "16m") -> Iterator[Path]:
+    """A small tmpfs mounted on ``folder`` (a full disk, a read-only file system), unmounted afterwards; the
+    test is skipped with the reason where mounting is not allowed."""
+    folder.mkdir()
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)], capture_output=True
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({mounted.stderr.decode().strip() or 'not allowed'})")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], check=False)

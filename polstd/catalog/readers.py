@@ -335,7 +335,7 @@ def sexagesimal_step_arcsec(values, unit) -> np.ndarray:
     (RA in seconds of time, × 15; multiply by cos δ for the distance on the sky); NaN where unknown."""
     scale = 15.0 if unit == u.hourangle else 1.0
     out = np.full(len(values), np.nan)
-    for i, value in enumerate(values):
+    for i, value in enumerate(python_cells(values) or []):
         text = _text(value)
         if text is None:
             continue
@@ -351,6 +351,7 @@ def sexagesimal_degrees(values, unit) -> np.ndarray:
     scale = 15.0 if unit == u.hourangle else 1.0
     out = np.full(len(values), np.nan)
     fallback = []
+    values = python_cells(values) or []
     for i, value in enumerate(values):  # "d:m:s" / "d m s" split by hand: astropy's parser is 40x slower
         text = _text(value)
         if text is None:
@@ -460,6 +461,16 @@ def _cell(column, i: int) -> str | None:
     return _text(column[i]) if column is not None else None
 
 
+def python_cells(column) -> list | None:
+    """A column as a list of Python values, None where masked: indexing a masked column row by row costs a
+    masked-array view per cell (seconds for a catalog); a list costs nothing."""
+    if column is None:
+        return None
+    data = np.ma.getdata(column).tolist()
+    mask = np.ma.getmaskarray(column).tolist()
+    return [None if masked else value for value, masked in zip(data, mask, strict=True)]
+
+
 def _record(
     i: int, cols: dict, values: _RowValues, extra: dict[str, np.ndarray], *, spec: CatalogSpec, where: str
 ) -> CatalogRecord:
@@ -527,6 +538,8 @@ def records_from_table(
     if not skip_bad:
         _raise_first(values.reasons, where)
     extra = {f: _floats(cols[f], n) for f in ("v_mag", "g_mag", "distance_pc", "wavelength_nm")}
+    text_fields = ("name", "gaia_source_id", "reference", "band", "spectral_type", "object_type")
+    cols = {**cols, **{f: python_cells(cols[f]) for f in text_fields}}
     records, rejected = [], []
     for i in range(n):
         reason = values.reasons[i]
@@ -553,13 +566,11 @@ HEILES_EPOCH = 2000.0
 HEILES_IDENTIFIER_COLUMNS = ("HD", "HIP", "BD", "CD", "CPD")
 
 
-def _heiles_names(table: Table, i: int, record: CatalogRecord) -> None:
+def _heiles_names(identifiers: dict[str, list], i: int, record: CatalogRecord) -> None:
     """The identifiers of a Heiles row (HD, HIP, BD, CD, CPD); unreadable numbers are kept as suspects."""
     names = []
-    for prefix in HEILES_IDENTIFIER_COLUMNS:
-        if prefix not in table.colnames:
-            continue
-        name, suspect = survey_identifier(prefix, _text(table[prefix][i]))
+    for prefix, cells in identifiers.items():
+        name, suspect = survey_identifier(prefix, _text(cells[i]))
         if name:
             names.append(name)
         if suspect:
@@ -601,11 +612,13 @@ def heiles_records(
     records, rejected = records_from_table(table, spec, path, where, skip_bad=skip_bad, named=False)
     rejected_at = {r.where for r in rejected}
     good = [i for i in range(len(table)) if where[i] not in rejected_at]
+    identifiers = {c: python_cells(table[c]) or [] for c in HEILES_IDENTIFIER_COLUMNS if c in table.colnames}
+    doubles = python_cells(table["WDSC"]) if "WDSC" in table.colnames else None
     for record, i in zip(records, good, strict=True):
-        _heiles_names(table, i, record)
+        _heiles_names(identifiers, i, record)
         if record.suspect_identifiers:
             _flag_measurements(record, "suspect_identifier")
-        if "WDSC" in table.colnames and str(table["WDSC"][i]).strip().lower() == "yes":
+        if doubles is not None and str(doubles[i]).strip().lower() == "yes":
             _flag_measurements(record, "double")
         record.position_epoch = HEILES_EPOCH
         if steps is not None:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -102,8 +103,8 @@ def validate_k_mode(k_mode: str) -> str:
     return mode
 
 
-def k_of_lambda(k_mode: str, lambda_max_nm: float) -> tuple[float, float]:
-    """K and dK/dλmax (per nm) of a fixed prescription."""
+def k_of_lambda(k_mode: str, lambda_max_nm: Any) -> tuple[Any, float]:
+    """K and dK/dλmax (per nm) of a fixed prescription (``lambda_max_nm`` a number or an array)."""
     lam_um = lambda_max_nm / 1000.0
     if k_mode == "wilking":
         return -0.10 + 1.86 * lam_um, 1.86e-3
@@ -348,6 +349,11 @@ class _NonlinearModel:
             data, k_mode, free_lambda or with_prior, free_k or with_prior, np.log(nodes), weights, prior
         )
 
+    def single_design(self) -> bool:
+        """Whether every measurement has the same band shape (the same quadrature nodes and weights)."""
+        nodes, weights = self.log_nodes, self.weights
+        return bool(np.all(nodes == nodes[0]) and np.all(weights == weights[0]))
+
     @property
     def prescription(self) -> str:
         return "1.15" if self.k_mode == "free" else self.k_mode
@@ -473,6 +479,13 @@ def _solve(
     if not (free_lambda or free_k or prior is not None):
         return _solve_linear(data, k_mode)
     model = _NonlinearModel.of(data, k_mode, free_lambda, free_k, prior)
+    if prior is not None and model.single_design():
+        # One band shape for every measurement: λmax and K only rescale it, which q_max and u_max absorb, so
+        # the data's χ² does not depend on them and the maximum a posteriori is the prior's centre with the
+        # linear (q_max, u_max) there — exactly the start point (its gradient vanishes).  No iterations.
+        x = model.start(lambda_start)
+        q_max, u_max, lam, k, _ = model.unpack(x)
+        return np.array([q_max, u_max, lam, k]), model.covariance(model.jacobian(x), lam), model.data_chi2(x)
     # Levenberg-Marquardt (MINPACK) from a good start; a λmax that runs off to implausible values is caught
     # by the caller's bound check and refitted with the prior.
     with np.errstate(over="ignore", invalid="ignore"):
@@ -658,29 +671,33 @@ def predict_band_polarization(fit: SerkowskiResult, design: BandDesign, band: st
     :func:`polarization_error` (which does not vanish at p = 0).  polstd adopts the larger as ``p_err``.
     """
     lam, k = fit.lambda_max_nm, fit.k
-
-    def s_of(lam_, k_):
-        if not fit.k_free:
-            k_ = k_of_lambda(fit.k_mode, lam_)[0]
-        return band_average_serkowski(design, lam_, k_)
-
-    s = s_of(lam, k)
+    # Every (λmax, K) the prediction needs — the fit, the ±1σ excursions, the finite-difference steps — in one
+    # array evaluation of the band average (a catalog's predictions call this a hundred thousand times).
+    lams, ks = [lam], [k]
+    e_lam, h_lam = fit.lambda_max_err_nm, max(1e-3 * lam, 1e-6)
+    e_k, h_k = fit.k_err, 1e-4
+    if fit.lambda_max_free:
+        lams += [lam + e_lam, max(lam - e_lam, 1.0), lam + h_lam, lam - h_lam]
+        ks += [k] * 4
+    if fit.k_free:
+        lams += [lam] * 4
+        ks += [k + e_k, max(k - e_k, 1e-6), k + h_k, k - h_k]
+    values = iter(_band_averages(fit, design, np.array(lams), np.array(ks)).tolist())
+    s = next(values)
     p_max = fit.p_max
     contributions = [s * fit.p_max_err]
     # d(q_band, u_band)/d(q_max, u_max, λmax, K)
     jac = np.zeros((2, 4))
     jac[0, 0] = jac[1, 1] = s
     if fit.lambda_max_free:
-        e = fit.lambda_max_err_nm
-        contributions.append(p_max * (s_of(lam + e, k) - s_of(max(lam - e, 1.0), k)) / 2)
-        h = max(1e-3 * lam, 1e-6)
-        ds = (s_of(lam + h, k) - s_of(lam - h, k)) / (2 * h)
+        up, down, step_up, step_down = (next(values) for _ in range(4))
+        contributions.append(p_max * (up - down) / 2)
+        ds = (step_up - step_down) / (2 * h_lam)
         jac[:, 2] = [fit.q_max * ds, fit.u_max * ds]
     if fit.k_free:
-        e = fit.k_err
-        contributions.append(p_max * (s_of(lam, k + e) - s_of(lam, max(k - e, 1e-6))) / 2)
-        h = 1e-4
-        ds = (s_of(lam, k + h) - s_of(lam, k - h)) / (2 * h)
+        up, down, step_up, step_down = (next(values) for _ in range(4))
+        contributions.append(p_max * (up - down) / 2)
+        ds = (step_up - step_down) / (2 * h_k)
         jac[:, 3] = [fit.q_max * ds, fit.u_max * ds]
     q, u = fit.q_max * s, fit.u_max * s
     covariance_qu = jac @ fit.covariance @ jac.T
@@ -696,6 +713,13 @@ def predict_band_polarization(fit: SerkowskiResult, design: BandDesign, band: st
         q=q,
         u=u,
     )
+
+
+def _band_averages(fit: SerkowskiResult, design: BandDesign, lams: np.ndarray, ks: np.ndarray) -> np.ndarray:
+    """⟨S⟩ over the band at each (λmax, K); K from the fit's prescription when it was not fitted."""
+    if not fit.k_free:
+        ks = np.broadcast_to(k_of_lambda(fit.k_mode, lams)[0], lams.shape)
+    return design.average(serkowski_shape(design.nodes_nm[None, :], lams[:, None], np.asarray(ks)[:, None]))
 
 
 def serkowski_curve(

@@ -34,9 +34,10 @@ from polstd.polarimetry.spectra import KuruczGrid, estimate_teff
 from polstd.polarimetry.variability import EpochMeasurement, epoch_tests, object_type_varies
 from polstd.progress import StageProgress, report
 
-#: Batches with at least this many non-linear fits (stars measured at two or more wavelengths) are fitted
-#: in worker processes, one per core; below it the workers' start-up costs more than it saves.
-PARALLEL_MIN_NONLINEAR = 3000
+#: Batches of at least this much work are fitted in worker processes, one per core; below it the workers'
+#: start-up (about a second) costs more than it saves.  Work: a star measured at two or more wavelengths
+#: (an iterated fit) counts one, a star measured in one band (a closed-form fit) a half.
+PARALLEL_MIN_WORK = 3000
 
 
 @dataclass(frozen=True)
@@ -251,7 +252,8 @@ def fit_stars(
     workers = os.cpu_count() or 1
     nonlinear = sum(len({(m.filter_name, m.wavelength_nm) for m in s.measurements}) >= 2 for s in stars)
     total = len(stars)
-    if nonlinear < PARALLEL_MIN_NONLINEAR or workers < 2:
+    work = nonlinear + (total - nonlinear) / 2
+    if work < PARALLEL_MIN_WORK or workers < 2:
         factory = factory or make_design_factory(settings.spectra_dir)
         fits = []
         for k, star in enumerate(stars, start=1):

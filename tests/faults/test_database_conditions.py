@@ -5,11 +5,10 @@ import datetime as dt
 import socket
 import subprocess
 import textwrap
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
-from helpers import table_contents
+from helpers import table_contents, tmpfs
 from sqlalchemy import select, text
 
 from polstd.db import UnitOfWork, downgrade, make_engine, session_scope, upgrade
@@ -30,20 +29,6 @@ def _one_line_error(result) -> str:
     lines = [line for line in result.output.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: "), result.output
     return lines[0]
-
-
-@contextmanager
-def _tmpfs(folder: Path, size: str = "16m"):
-    folder.mkdir()
-    mounted = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)], capture_output=True
-    )
-    if mounted.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({mounted.stderr.decode().strip() or 'not allowed'})")
-    try:
-        yield folder
-    finally:
-        subprocess.run(["umount", "-l", str(folder)], check=False)
 
 
 def test_a_file_that_is_not_a_database_is_refused_untouched(new_cli, tmp_path):
@@ -103,7 +88,7 @@ def test_an_unreachable_postgresql_server_is_one_line(new_cli):
 
 
 def test_a_read_only_file_system_reads_and_refuses_writes_in_one_line(new_cli, tmp_path):
-    with _tmpfs(tmp_path / "ro") as folder:
+    with tmpfs(tmp_path / "ro") as folder:
         url = f"sqlite:///{folder / 'catalog.sqlite'}"
         assert new_cli("--db", url, "sets", "--json").exit_code == 0
         subprocess.run(["mount", "-o", "remount,ro", str(folder)], check=True)
@@ -120,7 +105,7 @@ def test_a_read_only_file_system_reads_and_refuses_writes_in_one_line(new_cli, t
 
 
 def test_a_full_disk_fails_the_ingest_in_one_line_and_loses_nothing(new_cli, tmp_path):
-    with _tmpfs(tmp_path / "small", size="3m") as folder:
+    with tmpfs(tmp_path / "small", size="3m") as folder:
         url = f"sqlite:///{folder / 'catalog.sqlite'}"
         assert new_cli("--db", url, "sets", "--json").exit_code == 0
         big = tmp_path / "many.csv"

@@ -2,12 +2,10 @@
 beside the input and gone when the ingest fails, names printed as data (never as terminal markup)."""
 
 import os
-import subprocess
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
-from helpers import table_contents
+from helpers import table_contents, tmpfs
 
 from polstd.db import UnitOfWork
 from polstd.services.catalog_ingest import ingest_catalog
@@ -47,20 +45,6 @@ def test_an_existing_export_needs_overwrite_and_is_replaced_whole(cli, tmp_path)
     assert target.read_bytes()[:4] == b"PAR1" and _leftovers(tmp_path) == []
 
 
-@contextmanager
-def small_filesystem(folder: Path, size: str = "8m"):
-    folder.mkdir()
-    mounted = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)], capture_output=True
-    )
-    if mounted.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({mounted.stderr.decode().strip() or 'not allowed'})")
-    try:
-        yield folder
-    finally:
-        subprocess.run(["umount", str(folder)], check=False)
-
-
 def _fill(path: Path) -> None:
     with open(path, "wb", buffering=0) as handle:  # unbuffered: nothing left to flush at close
         try:
@@ -71,7 +55,7 @@ def _fill(path: Path) -> None:
 
 
 def test_a_full_disk_leaves_the_previous_file_and_no_partial_one(cli, tmp_path):
-    with small_filesystem(tmp_path / "small") as small:
+    with tmpfs(tmp_path / "small", size="8m") as small:
         target = small / "catalog.ecsv"
         target.write_text("previous export\n")
         _fill(small / "filler")

@@ -134,3 +134,25 @@ def test_k_prescriptions():
     assert k_of_lambda("wilking", 550)[0] == pytest.approx(-0.10 + 1.86 * 0.55)
     assert k_of_lambda("whittet", 550)[0] == pytest.approx(0.01 + 1.66 * 0.55)
     assert k_of_lambda("1.15", 900)[0] == 1.15
+
+
+@pytest.mark.parametrize("k_mode", ["1.15", "wilking", "free"])
+@pytest.mark.parametrize("filters", [("V",), ("R", "R", "R"), ("I", "I")])
+def test_one_band_prior_fits_in_closed_form_equal_the_iterated_solution(factory, k_mode, filters):
+    from scipy.optimize import least_squares
+
+    from polstd.polarimetry.serkowski import ADOPTED_PRIOR, _NonlinearModel, _solve
+
+    rng = np.random.default_rng(17)
+    star = synthetic_star(factory, filters, p_max=3.0, lambda_max_nm=600, pa_deg=20, sigma=0.07, rng=rng)
+    params, cov, chi2 = _solve(
+        star.data, k_mode, True, True, ADOPTED_PRIOR.lambda_max_nm, prior=ADOPTED_PRIOR
+    )
+    model = _NonlinearModel.of(star.data, k_mode, True, True, ADOPTED_PRIOR)
+    assert model.single_design()
+    start = model.start(ADOPTED_PRIOR.lambda_max_nm) * np.array([1.3, 0.7, 1.02, 1.2])  # away from it
+    iterated = least_squares(model.residuals, start, jac=model.jacobian, method="lm", xtol=1e-14, ftol=1e-14)
+    q_max, u_max, lam, k, _ = model.unpack(iterated.x)
+    assert params == pytest.approx([q_max, u_max, lam, k], rel=1e-6, abs=1e-9)
+    assert cov == pytest.approx(model.covariance(model.jacobian(iterated.x), lam), rel=1e-5, abs=1e-12)
+    assert chi2 == pytest.approx(model.data_chi2(iterated.x), rel=1e-6, abs=1e-12)
