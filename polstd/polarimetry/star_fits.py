@@ -14,6 +14,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -253,14 +254,50 @@ def fit_stars(
     nonlinear = sum(len({(m.filter_name, m.wavelength_nm) for m in s.measurements}) >= 2 for s in stars)
     total = len(stars)
     work = nonlinear + (total - nonlinear) / 2
-    if work < PARALLEL_MIN_WORK or workers < 2:
-        factory = factory or make_design_factory(settings.spectra_dir)
-        fits = []
-        for k, star in enumerate(stars, start=1):
-            fits.append(fit_values(star, k_mode, factory, code_version))
-            if k % 200 == 0 or k == total:
-                report(progress, "fitting", k, total)
-        return fits
+    if work < PARALLEL_MIN_WORK or workers < 2 or not _workers_can_start():
+        return _fit_here(
+            stars, k_mode, factory or make_design_factory(settings.spectra_dir), code_version, progress
+        )
+    try:
+        return _fit_on_workers(stars, k_mode, settings, code_version, workers=workers, progress=progress)
+    except BrokenProcessPool:
+        # The workers could not start: a script run without ``if __name__ == "__main__":`` re-runs itself in
+        # each spawned worker.  The same fits, here, one core.
+        return _fit_here(
+            stars, k_mode, factory or make_design_factory(settings.spectra_dir), code_version, progress
+        )
+
+
+def _workers_can_start() -> bool:
+    """Whether spawned workers can start: each one imports the ``__main__`` script, so a script without an
+    ``if __name__ == "__main__":`` guard would run itself again in every worker (and wait there for the
+    catalog its parent holds).  polstd's own command, an interactive session or a notebook are safe."""
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if path is None:
+        return True
+    spec = getattr(main, "__spec__", None)
+    if spec is not None and spec.name.split(".")[0] in ("polstd", "polstd_cli"):
+        return True
+    try:
+        with open(path, encoding="utf-8", errors="replace") as script:
+            source = script.read(1 << 20)
+    except OSError:
+        return False
+    return "__main__" in source or "polstd_cli" in source  # the guard, or polstd's console-script wrapper
+
+
+def _fit_here(stars, k_mode, factory, code_version, progress) -> list[StarFit]:
+    fits = []
+    total = len(stars)
+    for k, star in enumerate(stars, start=1):
+        fits.append(fit_values(star, k_mode, factory, code_version))
+        if k % 200 == 0 or k == total:
+            report(progress, "fitting", k, total)
+    return fits
+
+
+def _fit_on_workers(stars, k_mode, settings, code_version, *, workers, progress) -> list[StarFit]:
     # "spawn": a forked child would share the parent's database connections.
     chunks = [stars[i :: 4 * workers] for i in range(4 * workers)]
     by_star: dict[int, StarFit] = {}
@@ -275,7 +312,7 @@ def fit_stars(
         ]
         for task in as_completed(tasks):
             by_star.update((fit.star_id, fit) for fit in task.result())
-            report(progress, "fitting", len(by_star), total)
+            report(progress, "fitting", len(by_star), len(stars))
     return [by_star[star.star_id] for star in stars]
 
 

@@ -45,3 +45,25 @@ def test_fit_workers_die_with_their_parent(tmp_path):
     while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not any(_alive(pid) for pid in workers)
+
+
+UNGUARDED = textwrap.dedent("""\
+    # A user's script without `if __name__ == "__main__":` (spawned workers would run it again)
+    from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement
+    from polstd.polarimetry.star_fits import FitSettings, _workers_can_start, fit_stars
+
+    stars = [
+        FitInput(i, f"S{i}", 0.8, None, (FitMeasurement("V", None, None, None, None, None, 2.0, 0.05, 30.0),))
+        for i in range(7000)
+    ]
+    fits = fit_stars(stars, FitSettings(), "test")
+    print(len(fits), _workers_can_start(), flush=True)
+    """)
+
+
+def test_a_script_without_a_main_guard_fits_here_instead_of_hanging(tmp_path):
+    script = tmp_path / "unguarded.py"
+    script.write_text(UNGUARDED.replace("__main__", "main guard"))
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["7000", "False"]
