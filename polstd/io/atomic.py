@@ -9,6 +9,7 @@ file.  An existing destination is refused unless ``overwrite``; a destination th
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import tempfile
 from collections.abc import Callable, Iterator
@@ -33,7 +34,10 @@ def check_destination(path: str | Path, *, overwrite: bool) -> Path:
 def atomic_path(path: str | Path, *, overwrite: bool = False) -> Iterator[Path]:
     """A temporary path beside ``path`` to write to; renamed over ``path`` when the block succeeds."""
     target = check_destination(path, overwrite=overwrite)
-    handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
+    _remove_abandoned(target)
+    handle, temporary = tempfile.mkstemp(
+        prefix=f".{target.name}.{os.getpid()}.", suffix=".partial", dir=target.parent
+    )
     os.close(handle)
     temporary_path = Path(temporary)
     try:
@@ -45,6 +49,25 @@ def atomic_path(path: str | Path, *, overwrite: bool = False) -> Iterator[Path]:
         raise InputError(f"cannot write: {exc.strerror or exc}", file=str(target)) from None
     finally:
         temporary_path.unlink(missing_ok=True)
+
+
+def _remove_abandoned(target: Path) -> None:
+    """Remove the temporary files of earlier writes of ``target`` whose process is gone (killed mid-write):
+    their name carries the writer's pid, and only a dead writer's file is removed."""
+    for leftover in target.parent.glob(f".{glob.escape(target.name)}.*.partial"):
+        pid_text = leftover.name[len(target.name) + 2 :].split(".", 1)[0]
+        if pid_text.isdigit() and not _alive(int(pid_text)):
+            leftover.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's process
+    return True
 
 
 def write_text(path: str | Path, text: str, *, overwrite: bool = False) -> Path:

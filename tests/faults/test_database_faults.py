@@ -227,3 +227,4 @@ def test_kill_9_during_a_backup_leaves_no_backup_or_a_whole_one(ready_sqlite_url
     _, err = finished.communicate(timeout=120)
     assert finished.returncode == 0, err
     assert target.stat().st_size > 0
+    assert not list(tmp_path.glob(".backup.sqlite.*.partial"))  # the killed writers' files are gone too

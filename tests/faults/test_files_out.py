@@ -2,6 +2,7 @@
 beside the input and gone when the ingest fails, names printed as data (never as terminal markup)."""
 
 import os
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -70,6 +71,18 @@ def test_a_full_disk_leaves_the_previous_file_and_no_partial_one(cli, tmp_path):
         target.unlink()
         assert cli("db", "backup", str(backup)).exit_code == 0  # the same command, once there is room
         assert backup.stat().st_size > 0
+
+
+def test_a_killed_writer_s_temporary_file_is_removed_by_the_next_write(cli, tmp_path):
+    dead = subprocess.Popen(["true"])  # a pid that is no longer running
+    dead.wait()
+    target = tmp_path / "catalog.ecsv"
+    abandoned = tmp_path / f".catalog.ecsv.{dead.pid}.x1y2.partial"
+    in_use = tmp_path / f".catalog.ecsv.{os.getpid()}.z3.partial"  # a live writer's: left alone
+    abandoned.write_text("half an export")
+    in_use.write_text("being written")
+    assert cli("export", "catalog", str(target), "--format", "ecsv").exit_code == 0
+    assert not abandoned.exists() and in_use.exists() and target.is_file()
 
 
 def test_plot_without_a_suffix_writes_png_and_says_so(cli, tmp_path):
