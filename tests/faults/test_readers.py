@@ -276,3 +276,16 @@ def test_fuzzed_bytes_to_every_reader(cli, tmp_path, content):
         assert "Traceback" not in result.output
         if result.exit_code == 1:
             assert len(result.stderr.splitlines()) == 1, (command, result.stderr)
+
+
+@pytest.mark.parametrize("q", ["1e308", "150", "nan"])
+def test_reduced_honir_values_beyond_a_polarization_are_refused(cli, tmp_path, q):
+    reduced = tmp_path / "reduced.csv"
+    reduced.write_text(
+        "object,date_obs,band,set,q,q_err,u,u_err\n"
+        f"Glass C,2026-12-02T12:01:00,V,1,{q},0.05,-6.6,0.05\n"
+        "Glass C,2026-12-02T12:02:00,V,2,-1.9,0.05,-6.6,0.05\n"
+    )
+    result = cli("ingest", "honir", str(reduced))
+    assert result.exit_code == 1 and len(result.stderr.splitlines()) == 1
+    assert result.stderr.startswith(f"error: {reduced}:2: q: ")
