@@ -315,8 +315,10 @@ def simulate(
     *,
     chunk_size: int = DEFAULT_CHUNK,
     progress: ProgressCallback | None = None,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Δp (fraction) for n realizations of one run, simulated in chunks.
+    """Δp (fraction) for n realizations of one run, simulated in chunks (into ``out`` when given: the runs of
+    a budget share one buffer, so N = 10⁷ allocates 80 MB once, not once per run).
 
     Chunk c of run ``stream`` draws from ``SeedSequence(entropy, spawn_key=(stream, c))``,
     so the numbers depend only on the seed, the run and N.  Memory is bounded
@@ -324,7 +326,7 @@ def simulate(
     """
     n = validate_realizations(n)
     entropy = as_seed_sequence(seed).entropy
-    out = np.empty(n)
+    out = np.empty(n) if out is None else out[:n]
     for chunk, start in enumerate(range(0, n, chunk_size)):
         size = min(chunk_size, n - start)
         rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy, spawn_key=(stream, chunk))))
@@ -400,6 +402,7 @@ def run_budget(
         Called with the number of realizations finished after each chunk.
     """
     realizations = validate_realizations(realizations)
+    buffer = np.empty(realizations)  # each run's Δp, reduced to its statistics before the next run
     lines = []
     if per_term:
         for term in budget_terms():
@@ -411,6 +414,7 @@ def run_budget(
                 term.stream,
                 chunk_size=chunk_size,
                 progress=progress,
+                out=buffer,
             )
             star = None if term.star_index is None else inputs.calibrators[term.star_index].name
             lines.append(
@@ -421,7 +425,6 @@ def run_budget(
                     ErrorStatistics.from_samples(dp, overwrite=True),
                 )
             )
-            del dp
     joint = simulate(
         inputs,
         ErrorSwitches.all_on(),
@@ -430,9 +433,10 @@ def run_budget(
         JOINT_STREAM,
         chunk_size=chunk_size,
         progress=progress,
+        out=buffer,
     )
     total = ErrorStatistics.from_samples(joint, overwrite=True)
-    del joint
+    del joint, buffer
     diagnostics = diagnose(inputs)
     quadrature = float(np.sqrt(sum(line.stats.rmse_pp**2 for line in lines))) if lines else float("nan")
     return BudgetResult(
