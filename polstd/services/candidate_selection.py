@@ -56,7 +56,7 @@ def _columns(inputs) -> StarColumns:
             bright[i] += 1
     references: list[set] = [set() for _ in range(n)]
     weight_sum, weighted_p = np.zeros(n), np.zeros(n)
-    plain: list[list[float]] = [[] for _ in range(n)]
+    plain_sum, plain_count = np.zeros(n), np.zeros(n)
     for m in inputs.measurements:
         i = index[m.star_id]
         references[i].add(m.original_reference or f"source {m.source_id}")
@@ -65,12 +65,11 @@ def _columns(inputs) -> StarColumns:
         if m.p_err is not None and m.p_err > 0:
             weight_sum[i] += 1 / m.p_err**2
             weighted_p[i] += m.p / m.p_err**2
-        plain[i].append(m.p)
-    measured = np.where(
-        weight_sum > 0,
-        weighted_p / np.where(weight_sum > 0, weight_sum, 1),
-        np.array([np.mean(x) if x else np.nan for x in plain]),
-    )
+        plain_sum[i] += m.p
+        plain_count[i] += 1
+    with np.errstate(invalid="ignore", divide="ignore"):  # no measurement: NaN, as intended
+        plain_mean = np.where(plain_count > 0, plain_sum / plain_count, np.nan)
+    measured = np.where(weight_sum > 0, weighted_p / np.where(weight_sum > 0, weight_sum, 1), plain_mean)
     predicted = np.array([inputs.band1_predictions.get(s.id, np.nan) for s in stars], dtype=float)
     p = np.where(np.isnan(predicted), measured, predicted)
     origin = np.where(~np.isnan(predicted), "B1 prediction", np.where(np.isnan(measured), "", "measured"))
