@@ -86,31 +86,7 @@ def fit_record_dict(fit: FitRecord | None, star_name: str) -> dict[str, Any] | N
     """The JSON form of a stored fit."""
     if fit is None:
         return None
-    values = {
-        c: getattr(fit, c)
-        for c in (
-            "method",
-            "status",
-            "reason",
-            "k_mode",
-            "p_max",
-            "p_max_err",
-            "lambda_max_nm",
-            "lambda_max_err_nm",
-            "k",
-            "k_err",
-            "pa",
-            "pa_err",
-            "chi2_red",
-            "inflation",
-            "n_meas",
-            "spectrum",
-            "teff_k",
-            "flags",
-            "provenance",
-            "code_version",
-        )
-    }
+    values = vars(fit)  # fit_dict reads the columns it shows by name
     predictions = [p.__dict__ for p in fit.predictions]
     return fit_dict(values, predictions, star_name, fit.id, fit.is_current)
 
