@@ -88,8 +88,8 @@ def visible_triplet_blocks(
     (members × days, weak first) of the triplets observable on a common day; at most ``block`` triplets are
     generated at once, so memory is bounded whatever the pool."""
     bits = np.packbits(visible, axis=1)
-    pairs = n_polarized * (n_polarized - 1) // 2
-    total = n_weak * pairs
+    pairs = count_triplets(1, n_polarized)
+    total = count_triplets(n_weak, n_polarized)
     for start in range(0, total, block):
         number = np.arange(start, min(start + block, total), dtype=np.int64)
         tw, pair = np.divmod(number, pairs)

@@ -35,7 +35,7 @@ from polstd.catalog.identifiers import SuspectIdentifier, parse_gaia_source_id, 
 from polstd.catalog.whittet import MISSING, read_whittet1992
 from polstd.errors import InputError
 from polstd.io.polarization_units import PERCENT_MAX, above_percent_max, check_guessed_unit, p_scale
-from polstd.io.text_tables import file_sha256, read_cells
+from polstd.io.text_tables import ecsv_data_lines, file_sha256, read_cells
 from polstd.names import check_name
 from polstd.polarimetry.stokes import normalize_pa
 
@@ -268,7 +268,7 @@ def read_any_table(path: str | Path) -> tuple[Table, list[str]]:
     if len(table) == 0:
         raise InputError("has no data rows", file=str(path))
     if suffix == ".ecsv":
-        return table, [f"{path}:{line}" for line, _ in read_cells(path)[1]]
+        return table, [f"{path}:{line}" for line in ecsv_data_lines(path, len(table))]
     return table, [f"{path}:row {i + 1}" for i in range(len(table))]
 
 

@@ -44,8 +44,7 @@ def _locked(exc: OperationalError) -> bool:
     return (
         "database is locked" in text_
         or "database table is locked" in text_
-        or "lock timeout" in text_
-        or "canceling statement due to lock timeout" in text_
+        or "lock timeout" in text_  # PostgreSQL: "canceling statement due to lock timeout"
     )
 
 

@@ -150,12 +150,10 @@ class UnitOfWork:
         if self.session is None:
             raise RuntimeError("commit() outside 'with uow:'")
         if self._depth == 1:
-            with translated_conflicts():
-                self.session.flush()
+            self.session.flush()  # a conflict raised here is translated by __exit__
             self._committed = True
         # Inside a nested block: the outer block decides.
 
     def flush(self) -> None:
         if self.session is not None:
-            with translated_conflicts():
-                self.session.flush()
+            self.session.flush()

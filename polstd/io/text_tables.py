@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, overload
@@ -179,12 +180,28 @@ def _csv_problem(exc: csv.Error) -> str:
 
 def _ecsv_rows(text: str, name: str) -> tuple[list[str], list[tuple[int, list[str | None]]]]:
     columns, cells = _ecsv_cells(text, name)
-    # ECSV rows are one line each after the header block and the column-names line.
-    header_lines = 0
-    for header_lines, line in enumerate(text.splitlines(), start=1):  # noqa: B007 (counted)
+    names_line = ecsv_names_line(text.split("\n"))
+    return columns, [(names_line + i, row) for i, row in enumerate(cells, start=1)]
+
+
+def ecsv_names_line(lines: Iterable[str]) -> int:
+    """The physical line of an ECSV file's column names (after the ``#`` header block): data row k is on
+    the line that follows by k (ECSV writes one row per line)."""
+    number = 0
+    for number, line in enumerate(lines, start=1):  # noqa: B007 (counted)
         if line.strip() and not line.lstrip().startswith("#"):
             break
-    return columns, [(header_lines + i, row) for i, row in enumerate(cells, start=1)]
+    return number
+
+
+def ecsv_data_lines(path: str | Path, n_rows: int) -> list[int]:
+    """The physical lines of an ECSV file's ``n_rows`` data rows, reading only its header."""
+    with open_text(path) as handle:
+        try:
+            names_line = ecsv_names_line(handle)
+        except UnicodeDecodeError as exc:
+            raise decoding_error(path, exc) from None
+    return [names_line + k for k in range(1, n_rows + 1)]
 
 
 def _ecsv_cells(text: str, name: str) -> tuple[list[str], list[list[str | None]]]:
