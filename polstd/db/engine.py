@@ -56,15 +56,16 @@ def _is_new_or_polstd(cursor) -> bool:
     return not names or "alembic_version" in names
 
 
-#: ``connection.info`` key naming how a SQLite transaction begins (``BEGIN IMMEDIATE`` / ``EXCLUSIVE`` take
-#: the write lock at once: the migrations use it to run one at a time).
+#: ``connection.info`` key naming how the next SQLite transaction begins (``BEGIN IMMEDIATE`` / ``EXCLUSIVE``
+#: take the write lock at once: writers and the migrations use it).  It applies to one ``BEGIN`` only: the
+#: pool hands the same driver connection to the next unit of work, which may be a reader.
 SQLITE_BEGIN = "polstd_sqlite_begin"
 
 
 def _begin_sqlite(connection) -> None:
     if connection.get_execution_options().get("isolation_level") == "AUTOCOMMIT":
         return  # e.g. a checkpoint or a VACUUM: no transaction
-    connection.exec_driver_sql(connection.info.get(SQLITE_BEGIN, "BEGIN"))
+    connection.exec_driver_sql(connection.info.pop(SQLITE_BEGIN, "BEGIN"))
 
 
 def make_engine(url: str | None = None) -> Engine:

@@ -71,6 +71,7 @@ def _begin_sqlite_writer(
             f"another polstd is writing to the catalog: waiting (up to {timeout_s:g} s; POLSTD_LOCK_TIMEOUT)"
         )
     _busy_timeout(connection, int(timeout_s * 1000))
+    connection.info[SQLITE_BEGIN] = "BEGIN IMMEDIATE"  # the failed attempt used it up
     try:
         connection.begin()
     except OperationalError as exc:

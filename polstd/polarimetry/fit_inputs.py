@@ -4,6 +4,7 @@ Percent, degrees, nm."""
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 from dataclasses import dataclass
 
@@ -43,6 +44,26 @@ class FitMeasurement:
     source: str | None = None
     constants_version: str | None = None
 
+    @classmethod
+    def from_row(cls, row: dict, source: str | None) -> FitMeasurement:
+        """A measurement about to be stored (its column values; ``source`` the name of its source)."""
+        return cls(
+            row["filter_name"],
+            row.get("wavelength_nm"),
+            row.get("q"),
+            row.get("u"),
+            row.get("q_err"),
+            row.get("u_err"),
+            row.get("p"),
+            row.get("p_err"),
+            row.get("pa"),
+            None,
+            row.get("epoch"),
+            row.get("original_reference"),
+            source,
+            row.get("constants_version"),
+        )
+
     def stokes(self) -> tuple[float, float, float]:
         """(q, u, σ) in percent; σq = σu = σp (the mean of σq and σu when both are given)."""
         if self.q is not None and self.u is not None:
@@ -64,3 +85,13 @@ class FitInput:
     spectral_type: str | None
     measurements: tuple[FitMeasurement, ...] = ()
     object_type: str | None = None
+
+    def content_key(self) -> tuple:
+        """Everything a fit is computed from, without the ids that the database gives (a fit computed from
+        equal keys is the same fit: :class:`polstd.polarimetry.star_fits.PrecomputedFits`)."""
+        return (
+            self.bp_rp,
+            self.spectral_type,
+            self.object_type,
+            tuple(dataclasses.replace(m, id=None) for m in self.measurements),
+        )

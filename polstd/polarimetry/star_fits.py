@@ -240,16 +240,61 @@ def _fit_chunk(task: tuple) -> list[StarFit]:
     return [fit_values(star, k_mode, factory, code_version) for star in stars]
 
 
+@dataclass(frozen=True)
+class PrecomputedFits:
+    """Fits computed ahead (before a write transaction, from the inputs a writer expects), keyed by what each
+    was computed from (:meth:`FitInput.content_key`).  A star whose inputs, read again inside the
+    transaction, have the same key gets its fit from here; any other is fitted there."""
+
+    k_mode: str
+    code_version: str
+    fits: dict[tuple, StarFit] = field(default_factory=dict)
+
+    @classmethod
+    def of(
+        cls,
+        stars: list[FitInput],
+        settings: FitSettings,
+        code_version: str,
+        factory: DesignFactory | None = None,
+        progress: StageProgress | None = None,
+    ) -> PrecomputedFits:
+        fitted = fit_stars(stars, settings, code_version, factory, progress)
+        keys = [star.content_key() for star in stars]
+        return cls(validate_k_mode(settings.k_mode), code_version, dict(zip(keys, fitted, strict=True)))
+
+    def fit_for(self, star: FitInput) -> StarFit | None:
+        """The fit of ``star`` if it was computed ahead from the same inputs, with the star's own ids."""
+        try:
+            ahead = self.fits.get(star.content_key())
+        except TypeError:  # an unhashable value in the inputs: no match
+            return None
+        if ahead is None:
+            return None
+        provenance = dict(ahead.values["provenance"])
+        provenance["measurements"] = sorted(m.id for m, _ in _usable(star) if m.id is not None)
+        values = {**ahead.values, "star_id": star.star_id, "provenance": provenance}
+        return StarFit(star.star_id, values, ahead.predictions)
+
+
 def fit_stars(
     stars: list[FitInput],
     settings: FitSettings,
     code_version: str,
     factory: DesignFactory | None = None,
     progress: StageProgress | None = None,
+    *,
+    precomputed: PrecomputedFits | None = None,
 ) -> list[StarFit]:
     """Fit every star (in order); large batches on every core.  One bad star never stops the batch.
-    ``progress`` is told ("fitting", stars done, stars)."""
+    ``progress`` is told ("fitting", stars done, stars).  Stars found in ``precomputed`` (same inputs,
+    settings and code version) take their fit from it."""
     k_mode = validate_k_mode(settings.k_mode)
+    if precomputed is not None and (precomputed.k_mode, precomputed.code_version) == (k_mode, code_version):
+        ahead = [precomputed.fit_for(star) for star in stars]
+        missing = [star for star, fit in zip(stars, ahead, strict=True) if fit is None]
+        fitted = iter(fit_stars(missing, settings, code_version, factory, progress) if missing else [])
+        return [fit if fit is not None else next(fitted) for fit in ahead]
     workers = os.cpu_count() or 1
     nonlinear = sum(len({(m.filter_name, m.wavelength_nm) for m in s.measurements}) >= 2 for s in stars)
     total = len(stars)

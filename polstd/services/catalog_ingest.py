@@ -21,12 +21,13 @@ from polstd.catalog.listings import band_name, listings_agree
 from polstd.catalog.matching import MatchRecord
 from polstd.catalog.readers import CatalogRecord, RejectedRow, catalog_spec, load_catalog, split_where
 from polstd.errors import InputError
-from polstd.polarimetry.star_fits import FitSettings, make_design_factory
+from polstd.polarimetry.fit_inputs import FitMeasurement
+from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, make_design_factory
 from polstd.polarimetry.stokes import pa_error_from_p
 from polstd.progress import StageProgress
 from polstd.services.ingest_conflicts import store_or_report_conflict
-from polstd.services.refits import RefitSummary, refit_in
-from polstd.services.star_assignment import assign_stars
+from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
+from polstd.services.star_assignment import assign_stars, plan_assignment
 
 
 @dataclass(frozen=True)
@@ -129,9 +130,12 @@ def _write_rejected(rejected: list[RejectedRow], path: str | None, label: str, *
     return str(write_text(target, buffer.getvalue(), overwrite=True))
 
 
-def _assign(uow, records: list[CatalogRecord], report: CatalogReport) -> list[int]:
-    match_records = [MatchRecord(tuple(r.names), r.gaia_source_id, r.ra, r.dec) for r in records]
-    attributes = [
+def _match_records(records: list[CatalogRecord]) -> list[MatchRecord]:
+    return [MatchRecord(tuple(r.names), r.gaia_source_id, r.ra, r.dec) for r in records]
+
+
+def _record_attributes(records: list[CatalogRecord], source: str) -> list[dict[str, Any]]:
+    return [
         {
             "v_mag": r.v_mag,
             "gaia_g": r.g_mag,
@@ -140,11 +144,16 @@ def _assign(uow, records: list[CatalogRecord], report: CatalogReport) -> list[in
             "object_type": r.object_type,
             "position_epoch": r.position_epoch,
             "position_precision_arcsec": r.position_precision_arcsec,
-            "position_source": f"catalog: {report.source}",
+            "position_source": f"catalog: {source}",
         }
         for r in records
     ]
-    assignment = assign_stars(uow, match_records, attributes=attributes)
+
+
+def _assign(uow, records: list[CatalogRecord], report: CatalogReport) -> list[int]:
+    assignment = assign_stars(
+        uow, _match_records(records), attributes=_record_attributes(records, report.source)
+    )
     report.matched_stars, report.new_stars = assignment.matched_stars, len(assignment.created)
     return assignment.assigned()  # every record has a position: all assigned
 
@@ -173,9 +182,27 @@ def _measurement_row(m, star_id: int, source_id: int, *, filter_name: str, wavel
 
 def _add_measurements(uow, records, star_of, source_id: int, *, library, report: CatalogReport) -> set[int]:
     star_ids = sorted(set(star_of))
-    existing = uow.measurements.keys(star_ids)
-    names = uow.stars.name_map(star_ids)
-    rows, touched = [], set()
+    rows = _measurement_rows(
+        records,
+        star_of,
+        source_id,
+        existing=uow.measurements.keys(star_ids),
+        names=uow.stars.name_map(star_ids),
+        library=library,
+        report=report,
+    )
+    uow.measurements.insert(rows)
+    report.measurements = len(rows)
+    return {row["star_id"] for row in rows}
+
+
+def _measurement_rows(
+    records, star_of, source_id: int, *, existing: dict, names: dict, library, report: CatalogReport
+) -> list[dict]:
+    """The measurement rows of the records (``star_of``: each record's star): a listing already stored
+    (same star, filter and original reference) with the same values is a duplicate, with other values a
+    conflict (stored, flagged).  Counts them in ``report``."""
+    rows = []
     for record, star_id in zip(records, star_of, strict=True):
         for m in record.measurements:
             band = band_name(m.band, library)
@@ -205,10 +232,36 @@ def _add_measurements(uow, records, star_of, source_id: int, *, library, report:
                     m, star_id, source_id, filter_name=filter_name, wavelength=wavelength, flags=flags
                 )
             )
-            touched.add(star_id)
-    uow.measurements.insert(rows)
-    report.measurements = len(rows)
-    return touched
+    return rows
+
+
+def _fits_ahead(
+    uow, command: IngestCatalog, records, *, digest: str, source: str, factory
+) -> PrecomputedFits | None:
+    """The fits of the stars the catalog touches, from a read of the catalog before the write transaction
+    (None: the file was ingested before)."""
+    if uow.sources.by_file_sha(digest) is not None:
+        return None
+    scratch = CatalogReport(catalog="", source=source, file="", rows=0)
+    records = _known_bands(records, factory.library, True, scratch)
+    plan = plan_assignment(uow, _match_records(records), attributes=_record_attributes(records, source))
+    targets = plan.targets()
+    existing_ids = sorted({t for t in targets if t is not None and t >= 0})
+    rows = _measurement_rows(
+        records,
+        targets,
+        0,
+        existing=uow.measurements.keys(existing_ids),
+        names={},
+        library=factory.library,
+        report=scratch,
+    )
+    added: dict[int, list[FitMeasurement]] = {}
+    for row in rows:
+        added.setdefault(row["star_id"], []).append(FitMeasurement.from_row(row, source))
+    return precompute_planned_fits(
+        uow, plan, added, settings=command.settings, factory=factory, progress=command.progress
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -259,10 +312,12 @@ def run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
         rejected=rejected,
     )
     factory = make_design_factory(command.settings.spectra_dir)
+    with uow:  # the fits, computed before the write transaction (other writers do not wait for them)
+        ahead = _fits_ahead(uow, command, records, digest=digest, source=source_label, factory=factory)
     return store_or_report_conflict(
         uow,
         lambda fresh: _store_catalog(
-            uow, command, records, fresh, label=label, digest=digest, factory=factory
+            uow, command, records, fresh, label=label, digest=digest, factory=factory, ahead=ahead
         ),
         report,
         lambda _: [digest],
@@ -270,11 +325,13 @@ def run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
 
 
 def _store_catalog(
-    uow, command: IngestCatalog, records, report: CatalogReport, *, label: str, digest: str, factory
+    uow, command: IngestCatalog, records, report: CatalogReport, *, label: str, digest: str, factory, ahead
 ) -> CatalogReport:
     """The writes of a catalog ingest: one transaction, as a writer."""
     try:
-        return _store_catalog_rows(uow, command, records, report, label=label, digest=digest, factory=factory)
+        return _store_catalog_rows(
+            uow, command, records, report, label=label, digest=digest, factory=factory, ahead=ahead
+        )
     except BaseException:
         # The ingest did not happen: the list of its rejected rows must not stay behind.
         if report.rejected_file:
@@ -284,7 +341,7 @@ def _store_catalog(
 
 
 def _store_catalog_rows(
-    uow, command: IngestCatalog, records, report: CatalogReport, *, label: str, digest: str, factory
+    uow, command: IngestCatalog, records, report: CatalogReport, *, label: str, digest: str, factory, ahead
 ) -> CatalogReport:
     spec = catalog_spec(command.name)
     source_label = report.source
@@ -318,6 +375,6 @@ def _store_catalog_rows(
             report.rejected_file = _write_rejected(
                 report.rejected, command.rejected_file, label, vizier=command.vizier
             )
-        report.refits = refit_in(uow, touched, command.settings, factory, command.progress)
+        report.refits = refit_in(uow, touched, command.settings, factory, precomputed=ahead)
         uow.commit()
     return report

@@ -18,12 +18,13 @@ from polstd.catalog.matching import MatchRecord
 from polstd.errors import InputError
 from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_measurement_rows
 from polstd.io.text_tables import read_table
-from polstd.polarimetry.star_fits import FitSettings, make_design_factory
+from polstd.polarimetry.fit_inputs import FitMeasurement
+from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, make_design_factory
 from polstd.polarimetry.stokes import qu_from_p_pa
 from polstd.progress import StageProgress
 from polstd.services.ingest_conflicts import store_or_report_conflict
-from polstd.services.refits import RefitSummary, refit_in
-from polstd.services.star_assignment import assign_stars
+from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
+from polstd.services.star_assignment import assign_stars, plan_assignment
 
 
 @dataclass
@@ -79,8 +80,7 @@ def measurement_values(row: MeasurementRow, star_id: int, source_id: int, refere
 def _store_rows(
     uow, rows: list[MeasurementRow], source_id: int, *, reference: str | None, path: str, report: IngestReport
 ) -> set[int]:
-    records = [MatchRecord((row.star,), row.gaia_source_id, row.ra, row.dec) for row in rows]
-    assignment = assign_stars(uow, records, attributes=[{"bp_rp": r.bp_rp, "v_mag": r.v_mag} for r in rows])
+    assignment = assign_stars(uow, _match_records(rows), attributes=_attributes(rows))
     for i in assignment.unknown:
         raise InputError(
             f"star {rows[i].star!r} is not in the catalog and the row has no ra/dec to create it",
@@ -123,6 +123,17 @@ def ingest_measurements(
         rows=len(rows),
         ignored_columns=sorted(set(table.columns) - KNOWN_COLUMNS),
     )
+    with uow:  # the fits, computed before the write transaction (other writers do not wait for them)
+        ahead = _fits_ahead(
+            uow,
+            rows,
+            table.sha256,
+            name=name,
+            reference=reference,
+            settings=settings,
+            factory=factory,
+            progress=progress,
+        )
     return store_or_report_conflict(
         uow,
         lambda fresh: _store_file(
@@ -134,14 +145,36 @@ def ingest_measurements(
             reference=reference,
             settings=settings,
             factory=factory,
-            progress=progress,
+            ahead=ahead,
         ),
         report,
         lambda _: [table.sha256],
     )
 
 
-def _store_file(uow, table, rows, report, *, name, reference, settings, factory, progress) -> IngestReport:
+def _fits_ahead(uow, rows, sha256, *, name, reference, settings, factory, progress) -> PrecomputedFits | None:
+    """The fits of the stars the file touches, from a read of the catalog (None: nothing to fit ahead)."""
+    if uow.sources.by_file_sha(sha256) is not None:
+        return None
+    plan = plan_assignment(uow, _match_records(rows), attributes=_attributes(rows))
+    added: dict[int, list[FitMeasurement]] = {}
+    for row, target in zip(rows, plan.targets(), strict=True):
+        if target is None:
+            return None  # the write fails on this row
+        values = measurement_values(row, target, 0, reference)
+        added.setdefault(target, []).append(FitMeasurement.from_row(values, name))
+    return precompute_planned_fits(uow, plan, added, settings=settings, factory=factory, progress=progress)
+
+
+def _match_records(rows: list[MeasurementRow]) -> list[MatchRecord]:
+    return [MatchRecord((row.star,), row.gaia_source_id, row.ra, row.dec) for row in rows]
+
+
+def _attributes(rows: list[MeasurementRow]) -> list[dict]:
+    return [{"bp_rp": r.bp_rp, "v_mag": r.v_mag} for r in rows]
+
+
+def _store_file(uow, table, rows, report, *, name, reference, settings, factory, ahead) -> IngestReport:
     """The writes of an ingest: one transaction, as a writer."""
     with uow.writes():
         previous = uow.sources.by_file_sha(table.sha256)
@@ -157,6 +190,6 @@ def _store_file(uow, table, rows, report, *, name, reference, settings, factory,
         uow.sources.add_files(source_id, [(Path(table.path).name, table.sha256)])
         touched = _store_rows(uow, rows, source_id, reference=reference, path=table.path, report=report)
         uow.flush()
-        report.refits = refit_in(uow, touched, settings, factory, progress)
+        report.refits = refit_in(uow, touched, settings, factory, precomputed=ahead)
         uow.commit()
     return report

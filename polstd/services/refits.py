@@ -8,18 +8,21 @@ so the calibrator values) as they were.  Percent and degrees throughout.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from polstd.db.records import BandValue, FitRecord
 from polstd.errors import InputError
 from polstd.polarimetry.band_designs import DesignFactory
+from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement
 from polstd.polarimetry.spectra import estimate_teff
-from polstd.polarimetry.star_fits import FitSettings, fit_dict, fit_stars
+from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, fit_dict, fit_stars
 from polstd.polarimetry.variability import object_type_varies
 from polstd.progress import StageProgress
 
 SUMMARY_BANDS = ("1", "4")
+#: The star attributes a fit reads, in the order of ``uow.fits.star_inputs`` (after the name).
+FIT_ATTRIBUTES = ("bp_rp", "spectral_type", "object_type")
 
 
 @dataclass(frozen=True)
@@ -97,16 +100,19 @@ def refit_in(
     settings: FitSettings = FitSettings(),
     factory: DesignFactory | None = None,
     progress: StageProgress | None = None,
+    *,
+    precomputed: PrecomputedFits | None = None,
 ) -> list[RefitSummary]:
     """Fit the Serkowski law to each star's measurements and store the fits and CGI-band predictions, in the
-    caller's open unit of work (bulk reads and inserts; large batches fitted on every core)."""
+    caller's open unit of work (bulk reads and inserts; large batches fitted on every core).  A star whose
+    inputs are those of a fit in ``precomputed`` (computed before the write transaction) takes that fit."""
     from polstd.budget.report import code_version
 
     star_ids = sorted({int(i) for i in star_ids})
     uow.stars.lock_for_refit(star_ids)  # then read: what a concurrent refit of these stars committed is seen
     inputs = uow.measurements.fit_inputs(uow.fits.star_inputs(star_ids))
     before = uow.fits.band_values(star_ids, SUMMARY_BANDS)
-    fitted = fit_stars(inputs, settings, code_version(), factory, progress)
+    fitted = fit_stars(inputs, settings, code_version(), factory, progress, precomputed=precomputed)
     fit_ids = uow.fits.insert([f.values for f in fitted], [f.predictions for f in fitted])
     summaries = []
     for star, fit, fit_id in zip(inputs, fitted, fit_ids, strict=True):
@@ -145,17 +151,95 @@ def refit_stars(
     settings: FitSettings = FitSettings(),
     progress: StageProgress | None = None,
 ) -> list[RefitSummary]:
-    """``polstd fit``: refit the named stars (or all) in one transaction."""
+    """``polstd fit``: refit the named stars (or all) in one transaction.  The fits are computed first, from
+    a read of the catalog, and written by a short writer that re-reads the inputs (a star changed in
+    between by another writer is fitted again there): other writers are not kept waiting by the fits."""
+    if not (all_stars or names):
+        raise InputError("name one or more stars, or give --all", field="stars")
+    with uow:
+        ahead = precompute_fits(uow, _star_ids(uow, names, all_stars), settings, progress=progress)
     with uow.writes():
-        if all_stars:
-            star_ids = uow.stars.all_ids()
-        elif names:
-            star_ids = [uow.stars.get(name).id for name in names]
-        else:
-            raise InputError("name one or more stars, or give --all", field="stars")
-        summaries = refit_in(uow, star_ids, settings, progress=progress)
+        summaries = refit_in(uow, _star_ids(uow, names, all_stars), settings, precomputed=ahead)
         uow.commit()
     return summaries
+
+
+def _star_ids(uow, names: list[str] | None, all_stars: bool) -> list[int]:
+    return uow.stars.all_ids() if all_stars else [uow.stars.get(name).id for name in names or []]
+
+
+def precompute_fits(
+    uow,
+    star_ids,
+    settings: FitSettings = FitSettings(),
+    factory: DesignFactory | None = None,
+    progress: StageProgress | None = None,
+    *,
+    extra: dict[int, list] | None = None,
+) -> PrecomputedFits:
+    """The fits of the stars as the catalog holds them now (read in the caller's unit of work), for
+    :func:`refit_in` to take inside a later write transaction.  ``extra`` adds measurements that a writer is
+    about to store (star id → :class:`FitMeasurement` list, after the stored ones)."""
+    from polstd.budget.report import code_version
+
+    inputs = uow.measurements.fit_inputs(uow.fits.star_inputs(star_ids))
+    return PrecomputedFits.of(
+        with_measurements(inputs, extra or {}), settings, code_version(), factory, progress
+    )
+
+
+def precompute_planned_fits(
+    uow,
+    plan,
+    measurements: dict[int, list[FitMeasurement]],
+    *,
+    settings: FitSettings = FitSettings(),
+    factory: DesignFactory | None = None,
+    progress: StageProgress | None = None,
+) -> PrecomputedFits:
+    """The fits an ingest will need, computed before its write transaction: ``plan`` (an
+    :class:`~polstd.services.star_assignment.AssignmentPlan`) says which stars the records go to, and
+    ``measurements`` what each star gains (keyed by :meth:`AssignmentPlan.targets`: negative for a new
+    star).  Existing stars get the attributes the ingest will fill in."""
+    from polstd.budget.report import code_version
+
+    stars = uow.fits.star_inputs(sorted(t for t in measurements if t >= 0))
+    fills = plan.filled_attributes()
+    for star_id, (name, *attributes) in stars.items():
+        fill = fills.get(star_id, {})
+        stars[star_id] = (
+            name,
+            *(
+                value if value is not None else fill.get(key)
+                for key, value in zip(FIT_ATTRIBUTES, attributes, strict=True)
+            ),
+        )
+    inputs = uow.measurements.fit_inputs(stars)
+    for k, row in enumerate(plan.new_rows):
+        if -(k + 1) in measurements:
+            inputs.append(
+                FitInput(
+                    -(k + 1),
+                    row["name"],
+                    bp_rp=row.get("bp_rp"),
+                    spectral_type=row.get("spectral_type"),
+                    object_type=row.get("object_type"),
+                )
+            )
+    return PrecomputedFits.of(
+        with_measurements(inputs, measurements), settings, code_version(), factory, progress
+    )
+
+
+def with_measurements(inputs: list[FitInput], extra: dict[int, list]) -> list[FitInput]:
+    """The inputs with measurements appended (star id → measurements), as the database will return them
+    once they are stored (in id order: after the stored ones)."""
+    return [
+        replace(star, measurements=star.measurements + tuple(extra[star.star_id]))
+        if star.star_id in extra
+        else star
+        for star in inputs
+    ]
 
 
 def fit_input_signature(star) -> tuple[str, bool]:

@@ -112,6 +112,67 @@ def _photometry_updates(records, star_of, attributes, matched: list[int], gaia_o
     return updates
 
 
+@dataclass
+class AssignmentPlan:
+    """Where every record of an ingest goes, decided from a read of the catalog before anything is written:
+    an existing star, or a new star (a cluster of records, with the row it will be created from)."""
+
+    records: list[MatchRecord]
+    attributes: list[dict[str, Any]]
+    matcher: StarMatcher
+    star_of: list[int | None]
+    clusters: list[list[int]] = field(default_factory=list)
+    new_rows: list[dict[str, Any]] = field(default_factory=list)
+
+    def targets(self) -> list[int | None]:
+        """Per record: its existing star's id, ``-(k + 1)`` for the k-th new star, or None (no star)."""
+        out = list(self.star_of)
+        for k, cluster in enumerate(self.clusters):
+            for i in cluster:
+                out[i] = -(k + 1)
+        return out
+
+    def filled_attributes(self) -> dict[int, dict[str, Any]]:
+        """Per existing star: the attributes its matched records bring (the first value of each), which the
+        ingest stores where the star has none."""
+        out: dict[int, dict[str, Any]] = {}
+        for i, star_id in enumerate(self.star_of):
+            if star_id is None:
+                continue
+            slot = out.setdefault(star_id, {})
+            for key in STAR_ATTRIBUTES:
+                value = self.attributes[i].get(key)
+                if value is not None and key not in slot:
+                    slot[key] = value
+        return out
+
+
+def plan_assignment(
+    uow,
+    records: list[MatchRecord],
+    *,
+    attributes: list[dict[str, Any]] | None = None,
+    create: bool = True,
+    radius_arcsec: float | None = None,
+) -> AssignmentPlan:
+    """Match every record (Gaia id, identifier, position) and, with ``create``, group the unmatched ones
+    into the new stars they make (a cluster that no record places on the sky makes none).  Reads only."""
+    attributes = attributes or [{} for _ in records]
+    matcher = new_matcher(uow, radius_arcsec)
+    star_of = matcher.match_all(records)
+    plan = AssignmentPlan(records, attributes, matcher, star_of)
+    pending = [i for i, s in enumerate(star_of) if s is None] if create else []
+    if pending:
+        # A cluster can be created when one of its records has a position (the others may name it only).
+        clusters = [
+            [pending[k] for k in cluster]
+            for cluster in group_records([records[i] for i in pending], matcher.radius_arcsec)
+        ]
+        plan.clusters = [c for c in clusters if any(records[i].ra is not None for i in c)]
+        plan.new_rows = _new_star_rows(uow, records, plan.clusters, attributes, matcher)
+    return plan
+
+
 def assign_stars(
     uow,
     records: list[MatchRecord],
@@ -122,27 +183,20 @@ def assign_stars(
 ) -> Assignment:
     """Match every record (Gaia id, identifier, position) and, with ``create``, create the unmatched stars
     (a star that no record of it places on the sky stays unassigned: None).  New identifiers and missing photometry are stored."""
-    attributes = attributes or [{} for _ in records]
-    matcher = new_matcher(uow, radius_arcsec)
+    plan = plan_assignment(uow, records, attributes=attributes, create=create, radius_arcsec=radius_arcsec)
+    matcher, attributes = plan.matcher, plan.attributes
     stored, gaia_owner = set(matcher.identifiers), dict(matcher.gaia)
-    star_of = matcher.match_all(records)
+    star_of = list(plan.star_of)
     assignment = Assignment(star_of, matched_stars=len({s for s in star_of if s is not None}))
     matched = [i for i, s in enumerate(star_of) if s is not None]
-    pending = [i for i, s in enumerate(star_of) if s is None] if create else []
-    if pending:
-        # A cluster can be created when one of its records has a position (the others may name it only).
-        clusters = [
-            [pending[k] for k in cluster]
-            for cluster in group_records([records[i] for i in pending], matcher.radius_arcsec)
-        ]
-        clusters = [c for c in clusters if any(records[i].ra is not None for i in c)]
-        rows = _new_star_rows(uow, records, clusters, attributes, matcher)
-        for star_id, cluster, row in zip(uow.stars.insert(rows), clusters, rows, strict=True):
-            assignment.created.append(row["name"])
-            if row["gaia_source_id"] is not None:
-                gaia_owner[row["gaia_source_id"]] = star_id
-            for i in cluster:
-                star_of[i] = star_id
+    for star_id, cluster, row in zip(
+        uow.stars.insert(plan.new_rows), plan.clusters, plan.new_rows, strict=True
+    ):
+        assignment.created.append(row["name"])
+        if row["gaia_source_id"] is not None:
+            gaia_owner[row["gaia_source_id"]] = star_id
+        for i in cluster:
+            star_of[i] = star_id
     uow.stars.add_identifiers(_new_identifiers(records, star_of, stored))
     uow.stars.fill_missing(_photometry_updates(records, star_of, attributes, matched, gaia_owner))
     return assignment

@@ -105,14 +105,17 @@ def test_a_waiting_writer_says_so_and_succeeds(sqlite_url, tmp_path):
     )
     holder = sqlite3.connect(sqlite_url.removeprefix("sqlite:///"), isolation_level=None)
     holder.execute("BEGIN IMMEDIATE")  # another writer holds the catalog
-    waiting = _start(sqlite_url, "ingest", "measurements", str(_measurement_file(tmp_path, 1)))
-    time.sleep(3)
-    assert waiting.poll() is None  # it waits...
+    waiting = _start(
+        sqlite_url, "ingest", "measurements", str(_measurement_file(tmp_path, 1)), POLSTD_LOCK_TIMEOUT="120"
+    )
+    first_line = waiting.stderr.readline()  # it says that it waits (after its read-only steps)...
+    time.sleep(1)
+    assert waiting.poll() is None  # ... and waits
     holder.execute("COMMIT")
     holder.close()
     code, out, err = _finish([waiting])[0]
-    assert code == 0, err
-    assert "another polstd is writing to the catalog: waiting" in err and "Traceback" not in err
+    assert code == 0, first_line + err
+    assert "another polstd is writing to the catalog: waiting" in first_line and "Traceback" not in err
 
 
 def test_a_writer_that_waits_too_long_fails_in_one_line(sqlite_url, tmp_path):
