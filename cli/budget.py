@@ -77,6 +77,17 @@ def render_report(report: dict[str, Any]) -> None:
     if report.get("quadrature_sum_pp") is not None:
         table.add_row("Quadrature sum of the terms", "", _fmt(report["quadrature_sum_pp"]), "")
     console.print(table)
+    _print_inputs(
+        report,
+        f"target: p = {config['target_p_pct']:g} %, PA = {config['target_pa_deg']:g}° (the paper does not "
+        f"state its target)",
+    )
+
+
+def _print_inputs(report: dict[str, Any], target_line: str) -> None:
+    """The inputs a run used, one line each, then its warnings on stderr."""
+    console = stdout_console()
+    config = report["config"]
     cal_lines = (
         ", ".join(
             f"{c['role']} {c['star']} {c['p_pct']:.3f}±{c['p_err_pct']:.3f} % at {c['pa_deg']:.1f}±{c['pa_err_deg']:.1f}°"
@@ -104,8 +115,7 @@ def render_report(report: dict[str, Any]) -> None:
         rolls += "; target: " + ", ".join(f"{r:.1f}°" for r in config["member_rolls_deg"][3])
     lines = [
         f"calibrators: {cal_lines}",
-        f"target: p = {config['target_p_pct']:g} %, PA = {config['target_pa_deg']:g}° (the paper does not state "
-        f"its target)",
+        target_line,
         (
             f"rolls: nominal φ0 = {config['nominal_roll_deg']:.2f}°, observed at {rolls} — {config['roll_criterion']}"
             if config.get("nominal_roll_deg") is not None
@@ -131,6 +141,77 @@ def render_report(report: dict[str, Any]) -> None:
         stderr_console().print(Text.assemble(("warning:", "yellow"), f" {warning}"))
 
 
+def render_any(report: dict[str, Any]) -> None:
+    """A single-target report as the paper's table, a grid of targets as its summary."""
+    if "targets" in report:
+        render_grid_report(report)
+    else:
+        render_report(report)
+
+
+def render_grid_report(report: dict[str, Any]) -> None:
+    """The budget over a grid of targets: each line's mean and worst RMSE, the total's, and the total at
+    every target; then the inputs (as for one target, from the worst target's run)."""
+    from polstd.budget.report import term_label
+
+    console = stdout_console()
+    config, summary = report["config"], report["summary"]
+    table = Table(
+        title=f"LPF error budget over {len(report['targets'])} targets — set {report['set']}, CGI Band "
+        f"{report['band']}",
+        caption="RMSE in percentage points (pp) over the target grid (the same random numbers at every "
+        "target); each term run alone",
+    )
+    for column, justify in (("Error term", "left"), ("CBE", "right"), ("mean rms [pp]", "right")):
+        table.add_column(column, justify=justify)  # type: ignore[arg-type]
+    table.add_column("worst rms [pp]", justify="right")
+    table.add_column("worst at", justify="right")
+
+    def worst_at(line: dict[str, Any]) -> str:
+        return f"PA {line['worst_target_pa_deg']:g}°, p {line['worst_target_p_pct']:g} %"
+
+    for line in report["terms_summary"]:
+        table.add_row(
+            term_label(line),
+            line.get("input", ""),
+            _fmt(line["mean_rmse_pp"]),
+            _fmt(line["worst_rmse_pp"]),
+            worst_at(line),
+        )
+    table.add_section()
+    table.add_row(
+        "Total LPF rms (joint run)",
+        "",
+        _fmt(summary["mean_rmse_pp"]),
+        _fmt(summary["worst_rmse_pp"]),
+        worst_at(summary),
+    )
+    console.print(table)
+    per_target = Table(title="Total at each target", caption="± the Monte Carlo standard error")
+    for column in ("target p [%]", "target PA [°]", "total rms [pp]", "bias [pp]"):
+        per_target.add_column(column, justify="right")
+    for point in report["targets"]:
+        total = point["total"]
+        per_target.add_row(
+            f"{point['config']['target_p_pct']:g}",
+            f"{point['config']['target_pa_deg']:g}",
+            f"{_fmt(total['rmse_pp'])} ± {_fmt(total.get('rmse_se_pp'), 3)}",
+            f"{total['bias_pp']:+.2f}" if total.get("bias_pp") is not None else "—",
+        )
+    console.print(per_target)
+    worst = next(
+        p
+        for p in report["targets"]
+        if (p["config"]["target_pa_deg"], p["config"]["target_p_pct"])
+        == (summary["worst_target_pa_deg"], summary["worst_target_p_pct"])
+    )
+    targets = (
+        f"target grid: p = {', '.join(f'{p:g}' for p in config['target_p_pct'])} %, PA = "
+        f"{', '.join(f'{a:g}' for a in config['target_pa_deg'])}°"
+    )
+    _print_inputs(worst, targets)
+
+
 def write_csv(report: dict[str, Any], path: str) -> None:
     """The budget lines and the total as CSV."""
     fields = [
@@ -150,12 +231,18 @@ def write_csv(report: dict[str, Any], path: str) -> None:
     ]
     from polstd.io.atomic import write_text
 
+    grid = "targets" in report
+    points = report["targets"] if grid else [report]
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=fields, extrasaction="ignore")
+    writer = csv.DictWriter(
+        buffer, fieldnames=(["target_p_pct", "target_pa_deg"] if grid else []) + fields, extrasaction="ignore"
+    )
     writer.writeheader()
-    for term in report["terms"]:
-        writer.writerow(term)
-    writer.writerow({"term": "total", **report["total"]})
+    for point in points:
+        target = {k: point["config"][k] for k in ("target_p_pct", "target_pa_deg")} if grid else {}
+        for term in point["terms"]:
+            writer.writerow({**target, **term})
+        writer.writerow({**target, "term": "total", **point["total"]})
     write_text(path, buffer.getvalue(), overwrite=True)
 
 
@@ -178,8 +265,16 @@ def run_command(
     seed: Annotated[
         int | None, typer.Option(help="random seed [polstd's default seed, printed with the result]")
     ] = None,
-    target_p: Annotated[float, typer.Option(help="target LPF, %")] = 20.0,
-    target_pa: Annotated[float, typer.Option(help="target PA, deg east of north")] = 30.0,
+    target_p: Annotated[
+        str, typer.Option(help="target LPF, %; several P1,P2,... for a grid of targets")
+    ] = "20",
+    target_pa: Annotated[
+        str,
+        typer.Option(
+            help="target PA, deg east of north; 'all' for 12 PAs over 0-165° (mean and worst reported), or "
+            "A1,A2,..."
+        ),
+    ] = "30",
     flat: Annotated[float, typer.Option(help="flat-field error per channel, %")] = 0.5,
     cti: Annotated[float, typer.Option(help="CTI error per channel, %")] = 1.0,
     noise_target: Annotated[
@@ -259,7 +354,8 @@ def run_command(
         if sys.stderr.isatty() and not as_json:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-            from polstd.budget.engine import total_runs
+            from polstd.budget.engine import total_realizations
+            from polstd.budget.targets import parse_target_p, parse_target_pa
 
             with Progress(
                 TextColumn("Monte Carlo"),
@@ -269,7 +365,8 @@ def run_command(
                 console=stderr_console(),
                 transient=True,
             ) as progress:
-                task = progress.add_task("budget", total=total_runs() * realizations)
+                targets = len(parse_target_p(target_p)) * len(parse_target_pa(target_pa))
+                task = progress.add_task("budget", total=total_realizations(realizations, targets))
                 result = catalog.budget(
                     set_name,
                     band,
@@ -286,13 +383,14 @@ def run_command(
     if csv_path:
         write_csv(report, csv_path)
     if plot:
-        from polstd.plots import budget_figure, save_figure
+        from polstd.plots import budget_figure, budget_grid_figure, save_figure
 
-        plot = str(save_figure(budget_figure(report), plot))
+        figure = budget_grid_figure(report) if "targets" in report else budget_figure(report)
+        plot = str(save_figure(figure, plot))
     if as_json:
         typer.echo(json.dumps(report))
         return
-    render_report(report)
+    render_any(report)
     if save:
         stdout_console().print(f"saved as budget run {report['id']}")
     for label, path in (("CSV", csv_path), ("plot", plot)):
@@ -377,7 +475,7 @@ def show_command(
         typer.echo(json.dumps(report))
         return
     stdout_console().print(f"budget run {report['id']} saved {report['created_at']}")
-    render_report(report)
+    render_any(report)
     if report.get("stale"):
         stdout_console().print(
             "STALE: the set's values have moved since this run: "

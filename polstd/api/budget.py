@@ -11,7 +11,7 @@ from polstd.budget.configuration import DEFAULT_SEED, BudgetRequest, configure_b
 from polstd.budget.engine import DEFAULT_CHUNK
 from polstd.budget.engine import run_budget as run_engine
 from polstd.budget.inputs import BudgetInputs, Calibrator
-from polstd.budget.report import budget_report, inputs_report
+from polstd.budget.report import inputs_report, run_prepared_budget
 from polstd.errors import InputError
 
 
@@ -79,5 +79,4 @@ def run_budget(
     prepared = configure_budget(
         BudgetRequest(set_name=name, band=band, realizations=n, seed=seed, **options), set_values
     )
-    result = run_engine(prepared.inputs, n, seed, chunk_size=DEFAULT_CHUNK, progress=progress)
-    return BudgetResult(budget_report(prepared, result))
+    return BudgetResult(run_prepared_budget(prepared, progress))

@@ -42,26 +42,46 @@ class BudgetResult:
         """The JSON object of ``polstd budget --json`` (see README for its keys)."""
         return self.report
 
+    @property
+    def is_grid(self) -> bool:
+        """Whether the run covers a grid of targets (``--target-pa all``): ``targets`` and ``summary``."""
+        return "targets" in self.report
+
     def to_table(self):
-        """One row per budget line, then ``total`` (QTable; percentage points in ``%``)."""
+        """One row per budget line, then ``total`` (QTable; percentage points in ``%``); for a grid of
+        targets, those rows for every target, with its ``target_p`` and ``target_pa`` columns."""
         from polstd.budget.report import term_label
 
-        rows = [{**t, "label": term_label(t)} for t in self.report["terms"]]
-        rows.append({"term": "total", "label": "Total (all terms at once)", **self.report["total"]})
+        points = self.report["targets"] if self.is_grid else [self.report]
+        rows = []
+        for point in points:
+            target = {
+                "target_p": point["config"]["target_p_pct"],
+                "target_pa": point["config"]["target_pa_deg"],
+            }
+            rows += [{**target, **t, "label": term_label(t)} for t in point["terms"]]
+            rows.append({**target, "term": "total", "label": "Total (all terms at once)", **point["total"]})
         meta = {k: self.report[k] for k in ("set", "band", "realizations", "seed", "code_version")}
-        return typed_table(rows, TERM_COLUMNS, meta={**meta, "warnings": list(self.report["warnings"])})
+        if self.is_grid:
+            meta["summary"] = dict(self.report["summary"])
+        columns = {"target_p": ("float", "%"), "target_pa": ("float", "deg"), **TERM_COLUMNS}
+        return typed_table(rows, columns, meta={**meta, "warnings": list(self.report["warnings"])})
 
     def plot(self, ax=None):
-        """The bar chart of the lines (log axis when a term is heavy-tailed); returns the figure."""
-        from polstd.plots import budget_figure
+        """The bar chart of the lines (log axis when a term is heavy-tailed), or for a grid of targets the
+        total against the target PA; returns the figure."""
+        from polstd.plots import budget_figure, budget_grid_figure
 
-        return budget_figure(self.report, ax=ax)
+        return budget_grid_figure(self.report, ax=ax) if self.is_grid else budget_figure(self.report, ax=ax)
 
     @property
     def total_rmse(self):
-        """The total RMSE as a Quantity (percentage points)."""
+        """The total RMSE as a Quantity (percentage points); for a grid of targets, its mean over the grid
+        (``summary["worst_rmse_pp"]`` is the worst)."""
         from astropy import units as u
 
+        if self.is_grid:
+            return self.report["summary"]["mean_rmse_pp"] * u.percent
         return self.report["total"]["rmse_pp"] * u.percent
 
     @property

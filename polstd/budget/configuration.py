@@ -12,7 +12,7 @@ that runs without the database.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -20,6 +20,7 @@ from polstd.budget.calibrator_values import SetValues
 from polstd.budget.geometry import RollChoice, check_geometry, choose_nominal_roll, fixed_rolls
 from polstd.budget.inputs import BudgetInputs, reconstruction_p_frac, validate_realizations
 from polstd.budget.psf import DitherPattern, enclosed_flux_fraction, lambda_over_d_arcsec
+from polstd.budget.targets import TargetGrid, parse_target_p, parse_target_pa
 from polstd.errors import InputError
 from polstd.observing.roman import ROLL_HALF_RANGE_DEG
 from polstd.polarimetry.mueller import resolve_mueller
@@ -48,8 +49,10 @@ class BudgetRequest:
     band: int | str
     realizations: int = DEFAULT_REALIZATIONS
     seed: int = DEFAULT_SEED
-    target_p_pct: float = 20.0
-    target_pa_deg: float = 30.0
+    #: The target LPF (%), or several (a grid: see :mod:`polstd.budget.targets`).
+    target_p_pct: float | str | tuple[float, ...] = 20.0
+    #: The target PA (°), several, or ``"all"`` (12 PAs over 0-165°).
+    target_pa_deg: float | str | tuple[float, ...] = 30.0
     flat_pct: float = 0.5
     cti_pct: float = 1.0
     noise_target_pct: float | None = None
@@ -84,6 +87,12 @@ class PreparedBudget:
     f_enc_source: str
     lambda_over_d_arcsec: float
     noise_origin: dict[str, str] = field(default_factory=dict)
+    #: The simulated targets (one point: the single-target budget; ``inputs`` holds the first point).
+    targets: TargetGrid | None = None
+
+    @property
+    def target_grid(self) -> TargetGrid:
+        return self.targets or TargetGrid((self.inputs.target_p_pct,), (self.inputs.target_pa_deg,))
 
 
 def parse_roll_offsets(text: str) -> tuple[float, ...]:
@@ -220,6 +229,7 @@ def configure_budget(
         raise InputError("give either member dates or member rolls, not both", field="member_rolls_deg")
     if member_rolls is None:
         member_rolls = request.member_rolls_deg
+    targets = TargetGrid(parse_target_p(request.target_p_pct), parse_target_pa(request.target_pa_deg))
     mueller = resolve_mueller(request.mueller, band.name)
     dither = set_values.dither if request.dither is None else request.dither
     f_enc, f_enc_source = enclosed_flux(request, dither)
@@ -236,8 +246,8 @@ def configure_budget(
         calibrators=calibrators,
         mueller=mueller.matrix,
         rolls_deg=rolls.rolls_deg,
-        target_p_pct=request.target_p_pct,
-        target_pa_deg=request.target_pa_deg,
+        target_p_pct=targets.points[0][0],
+        target_pa_deg=targets.points[0][1],
         flat_pct=request.flat_pct,
         cti_pct=request.cti_pct,
         noise_target_pct=noise_target,
@@ -248,6 +258,8 @@ def configure_budget(
         if member_rolls is None
         else tuple(tuple(float(x) for x in r) for r in member_rolls),
     )
+    for p_pct, pa_deg in targets.points[1:]:  # every target checked now, not after the first runs
+        replace(inputs, target_p_pct=p_pct, target_pa_deg=pa_deg)
     return PreparedBudget(
         request=request,
         set_values=set_values,
@@ -259,4 +271,5 @@ def configure_budget(
         f_enc_source=f_enc_source,
         lambda_over_d_arcsec=lambda_over_d_arcsec(band.center_nm),
         noise_origin=noise_origin,
+        targets=targets,
     )

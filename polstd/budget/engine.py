@@ -25,15 +25,17 @@ percentage points (pp).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from polstd.budget.inputs import BudgetInputs, Calibrator, validate_realizations
 from polstd.budget.statistics import Diagnostics, ErrorStatistics, diagnose, heavy_tail_warnings
+from polstd.budget.targets import GridSummary, TargetGrid
 from polstd.rng import as_seed_sequence
 
 __all__ = [
+    "BudgetGridResult",
     "BudgetInputs",
     "BudgetResult",
     "Calibrator",
@@ -41,6 +43,7 @@ __all__ = [
     "ErrorSwitches",
     "lpf_error",
     "run_budget",
+    "run_budget_grid",
     "simulate",
 ]
 
@@ -248,19 +251,26 @@ def _observe(am: np.ndarray, q, u, f, eps):
 
 
 def lpf_error(inputs: BudgetInputs, draws: ErrorDraws) -> np.ndarray:
-    """Δp (fraction) of each realization: reconstructed minus true target LPF.
+    """Δp (fraction) of each realization: reconstructed minus true target LPF (the target of ``inputs``)."""
+    return lpf_errors(inputs, draws, np.array([[inputs.target_p_pct, inputs.target_pa_deg]]))[0]
 
-    Vectorized over realizations; the loop runs over the (two) rolls and
-    the three calibrators only.  The 3x3 solve uses Cramer's rule:
-    ``Y⁻¹ s = (s·(c2×c3), s·(c3×c1), s·(c1×c2)) / det Y`` for the columns c_k
-    of Y, so ``S_est = X Y⁻¹ S_obs``.
+
+def lpf_errors(inputs: BudgetInputs, draws: ErrorDraws, targets: np.ndarray) -> np.ndarray:
+    """Δp (fraction) of each realization for each target (``targets``: (T, 2) p in percent and PA in
+    degrees), shape (T, n); every target sees the same calibrations (common random numbers).
+
+    Vectorized over realizations and targets; the loop runs over the (two) rolls and the three calibrators
+    only.  The 3x3 solve uses Cramer's rule: ``Y⁻¹ s = (s·(c2×c3), s·(c3×c1), s·(c1×c2)) / det Y`` for the
+    columns c_k of Y, so ``S_est = X Y⁻¹ S_obs``.  Each element is computed exactly as for one target.
     """
     am = ANALYZER @ np.asarray(inputs.mueller, dtype=float)
     cals = inputs.calibrators
     p_nominal = np.array([c.p_pct for c in cals], dtype=float) / 100.0
     p_reconstruction = inputs.reconstruction_p_frac
     pa_nominal = np.array([c.pa_deg for c in cals], dtype=float)
-    p_true = inputs.target_p_pct / 100.0
+    targets = np.asarray(targets, dtype=float).reshape(-1, 2)
+    p_true = targets[:, :1] / 100.0  # (T, 1): broadcast against the realizations
+    target_pa = targets[:, 1:]
     total = 0.0
     for r in range(len(inputs.rolls_deg)):
         member_rolls = inputs.calibrator_rolls(r)
@@ -278,7 +288,7 @@ def lpf_error(inputs: BudgetInputs, draws: ErrorDraws) -> np.ndarray:
                     None if draws.eps_cal is None else draws.eps_cal[k, r],
                 )
             )
-        two_t = np.deg2rad(2.0 * (inputs.target_pa_deg - inputs.target_roll(r)))
+        two_t = np.deg2rad(2.0 * (target_pa - inputs.target_roll(r)))
         s_i, s_q, s_u = _observe(
             am,
             p_true * np.cos(two_t),
@@ -300,7 +310,7 @@ def lpf_error(inputs: BudgetInputs, draws: ErrorDraws) -> np.ndarray:
         q_est = xq[0] * y[0] + xq[1] * y[1] + xq[2] * y[2]
         u_est = xu[0] * y[0] + xu[1] * y[1] + xu[2] * y[2]
         total = total + np.hypot(q_est, u_est) / i_est
-    return np.broadcast_to(total / len(inputs.rolls_deg) - p_true, (draws.n,)).astype(float)
+    return np.broadcast_to(total / len(inputs.rolls_deg) - p_true, (targets.shape[0], draws.n)).astype(float)
 
 
 ProgressCallback = Callable[[int], None]
@@ -316,24 +326,30 @@ def simulate(
     chunk_size: int = DEFAULT_CHUNK,
     progress: ProgressCallback | None = None,
     out: np.ndarray | None = None,
+    targets: np.ndarray | None = None,
 ) -> np.ndarray:
     """Δp (fraction) for n realizations of one run, simulated in chunks (into ``out`` when given: the runs of
-    a budget share one buffer, so N = 10⁷ allocates 80 MB once, not once per run).
+    a budget share one buffer, so N = 10⁷ allocates 80 MB once, not once per run).  With ``targets``
+    ((T, 2): p %, PA °) the result is (T, n), every target on the same draws; else (n,) for the target
+    of ``inputs``.
 
     Chunk c of run ``stream`` draws from ``SeedSequence(entropy, spawn_key=(stream, c))``,
     so the numbers depend only on the seed, the run and N.  Memory is bounded
-    by the chunk size plus the n-element output.
+    by the chunk size plus the output.
     """
     n = validate_realizations(n)
     entropy = as_seed_sequence(seed).entropy
-    out = np.empty(n) if out is None else out[:n]
+    grid = np.array([[inputs.target_p_pct, inputs.target_pa_deg]]) if targets is None else targets
+    grid = np.asarray(grid, dtype=float).reshape(-1, 2)
+    buffer = np.empty((grid.shape[0], n)) if out is None else out.reshape(-1)[: grid.shape[0] * n]
+    buffer = buffer.reshape(grid.shape[0], n)
     for chunk, start in enumerate(range(0, n, chunk_size)):
         size = min(chunk_size, n - start)
         rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy, spawn_key=(stream, chunk))))
-        out[start : start + size] = lpf_error(inputs, draw_errors(inputs, switches, size, rng))
+        buffer[:, start : start + size] = lpf_errors(inputs, draw_errors(inputs, switches, size, rng), grid)
         if progress is not None:
-            progress(size)
-    return out
+            progress(size * grid.shape[0])
+    return buffer[0] if targets is None else buffer
 
 
 @dataclass(frozen=True)
@@ -401,54 +417,128 @@ def run_budget(
     progress
         Called with the number of realizations finished after each chunk.
     """
+    grid = TargetGrid((inputs.target_p_pct,), (inputs.target_pa_deg,))
+    return run_budget_grid(
+        inputs, grid, realizations, seed, per_term=per_term, chunk_size=chunk_size, progress=progress
+    ).points[0]
+
+
+#: A grid's Δp buffer holds at most this many values (8 bytes each: 200 MB); a larger grid × N runs its
+#: targets in groups, each group drawing the same random numbers again.
+MAX_GRID_BUFFER_VALUES = 25_000_000
+
+
+@dataclass(frozen=True)
+class BudgetGridResult:
+    """A budget at every point of a :class:`TargetGrid` (one :class:`BudgetResult` per point, in the grid's
+    order), every point on the same random numbers."""
+
+    grid: TargetGrid
+    points: list[BudgetResult]
+
+    @property
+    def summary(self) -> GridSummary:
+        """The joint run's RMSE over the grid: its mean and its worst point."""
+        return GridSummary.of([r.total.rmse_pp for r in self.points], self.grid.points)
+
+    def term_summaries(self) -> list[tuple[TermResult, GridSummary]]:
+        """Each budget line (as at the first point) with its RMSE over the grid."""
+        if not self.points or not self.points[0].terms:
+            return []
+        return [
+            (line, GridSummary.of([r.terms[k].stats.rmse_pp for r in self.points], self.grid.points))
+            for k, line in enumerate(self.points[0].terms)
+        ]
+
+
+def run_budget_grid(
+    inputs: BudgetInputs,
+    grid: TargetGrid,
+    realizations: int,
+    seed: int,
+    *,
+    per_term: bool = True,
+    chunk_size: int = DEFAULT_CHUNK,
+    progress: ProgressCallback | None = None,
+) -> BudgetGridResult:
+    """The budget of :func:`run_budget` at every target of ``grid`` (``inputs``' own target is ignored),
+    with common random numbers: a term's draws are the same at every point.  ``progress`` is told the
+    realizations finished, summed over the targets (:func:`total_realizations`)."""
     realizations = validate_realizations(realizations)
-    buffer = np.empty(realizations)  # each run's Δp, reduced to its statistics before the next run
-    lines = []
-    if per_term:
-        for term in budget_terms():
-            dp = simulate(
-                inputs,
-                term.switches,
-                realizations,
-                seed,
-                term.stream,
-                chunk_size=chunk_size,
-                progress=progress,
-                out=buffer,
-            )
-            star = None if term.star_index is None else inputs.calibrators[term.star_index].name
-            lines.append(
-                TermResult(
-                    term.key,
-                    star,
-                    input_value_text(inputs, term),
-                    ErrorStatistics.from_samples(dp, overwrite=True),
-                )
-            )
-    joint = simulate(
-        inputs,
-        ErrorSwitches.all_on(),
-        realizations,
-        seed,
-        JOINT_STREAM,
-        chunk_size=chunk_size,
-        progress=progress,
-        out=buffer,
+    point_inputs = [replace(inputs, target_p_pct=p, target_pa_deg=pa) for p, pa in grid.points]  # validated
+    targets = grid.as_array()
+    group = max(1, min(targets.shape[0], MAX_GRID_BUFFER_VALUES // realizations))
+    # Each run's Δp, reduced to its statistics before the next run.
+    runs = _GridRuns(
+        inputs, targets, realizations, seed, group, np.empty(group * realizations), chunk_size, progress
     )
-    total = ErrorStatistics.from_samples(joint, overwrite=True)
-    del joint, buffer
+    lines = (
+        [(term, runs.statistics(term.switches, term.stream)) for term in budget_terms()] if per_term else []
+    )
+    joint = runs.statistics(ErrorSwitches.all_on(), JOINT_STREAM)
     diagnostics = diagnose(inputs)
-    quadrature = float(np.sqrt(sum(line.stats.rmse_pp**2 for line in lines))) if lines else float("nan")
-    return BudgetResult(
-        inputs=inputs,
-        realizations=realizations,
-        seed=int(seed),
-        terms=lines,
-        total=total,
-        quadrature_sum_pp=quadrature,
-        diagnostics=diagnostics,
-        warnings=heavy_tail_warnings(total, diagnostics),
-    )
+    points = []
+    for t, at_point in enumerate(point_inputs):
+        terms = [
+            TermResult(
+                term.key,
+                None if term.star_index is None else inputs.calibrators[term.star_index].name,
+                input_value_text(inputs, term),
+                stats[t],
+            )
+            for term, stats in lines
+        ]
+        quadrature = float(np.sqrt(sum(line.stats.rmse_pp**2 for line in terms))) if terms else float("nan")
+        points.append(
+            BudgetResult(
+                inputs=at_point,
+                realizations=realizations,
+                seed=int(seed),
+                terms=terms,
+                total=joint[t],
+                quadrature_sum_pp=quadrature,
+                diagnostics=diagnostics,
+                warnings=heavy_tail_warnings(joint[t], diagnostics),
+            )
+        )
+    return BudgetGridResult(grid, points)
+
+
+@dataclass(frozen=True)
+class _GridRuns:
+    """The runs of a grid budget: its targets, simulated ``group`` at a time into one shared buffer."""
+
+    inputs: BudgetInputs
+    targets: np.ndarray
+    realizations: int
+    seed: int
+    group: int
+    buffer: np.ndarray
+    chunk_size: int
+    progress: ProgressCallback | None
+
+    def statistics(self, switches: ErrorSwitches, stream: int) -> list[ErrorStatistics]:
+        """One run (a term, or the joint run) at every target: its statistics."""
+        stats: list[ErrorStatistics] = []
+        for first in range(0, self.targets.shape[0], self.group):
+            dp = simulate(
+                self.inputs,
+                switches,
+                self.realizations,
+                self.seed,
+                stream,
+                chunk_size=self.chunk_size,
+                progress=self.progress,
+                out=self.buffer,
+                targets=self.targets[first : first + self.group],
+            )
+            stats += [ErrorStatistics.from_samples(row, overwrite=True) for row in dp]
+        return stats
+
+
+def total_realizations(realizations: int, targets: int = 1, per_term: bool = True) -> int:
+    """The realizations a budget simulates, summed over its targets (for progress bars)."""
+    return total_runs(per_term) * realizations * targets
 
 
 def total_runs(per_term: bool = True) -> int:

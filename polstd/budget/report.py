@@ -9,13 +9,20 @@ points (pp), percent and degrees.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any
 
 import numpy as np
 
 from polstd.budget.configuration import PreparedBudget
-from polstd.budget.engine import DEFAULT_CHUNK, BudgetResult
+from polstd.budget.engine import (
+    DEFAULT_CHUNK,
+    BudgetGridResult,
+    BudgetResult,
+    ProgressCallback,
+    run_budget,
+    run_budget_grid,
+)
 from polstd.budget.psf import DitherPattern
 
 TERM_LABELS = {
@@ -164,3 +171,57 @@ def inputs_report(result: BudgetResult, band: int | None = None) -> dict[str, An
         "config": inputs_config(result.inputs),
         **_results(result),
     }
+
+
+def grid_summary_dict(result: BudgetGridResult) -> dict[str, Any]:
+    """The ``summary`` of a grid budget: the joint run's RMSE averaged over the targets, and its worst."""
+    return {k: _finite(v) for k, v in result.summary.to_dict().items()}
+
+
+def _grid_terms(result: BudgetGridResult) -> list[dict[str, Any]]:
+    return [
+        {
+            "term": line.key,
+            "star": line.star,
+            "input": line.input_value,
+            **{k: _finite(v) for k, v in summary.to_dict().items()},
+        }
+        for line, summary in result.term_summaries()
+    ]
+
+
+def budget_grid_report(prepared: PreparedBudget, result: BudgetGridResult) -> dict[str, Any]:
+    """The JSON object of ``polstd budget --target-pa all --json``: the single-target object of every grid
+    point under ``targets``, the lines and the total summarized over the grid (``terms_summary``,
+    ``summary``), and the common ``config`` with the lists of target LPFs and PAs."""
+    config = budget_config(prepared)
+    config["target_p_pct"] = list(result.grid.p_pct)
+    config["target_pa_deg"] = list(result.grid.pa_deg)
+    return {
+        "set": prepared.set_values.name,
+        "band": int(prepared.set_values.band),
+        "realizations": result.points[0].realizations,
+        "seed": result.points[0].seed,
+        "code_version": code_version(),
+        "config": config,
+        "targets": [budget_report(replace(prepared, inputs=point.inputs), point) for point in result.points],
+        "terms_summary": _grid_terms(result),
+        "summary": grid_summary_dict(result),
+        "warnings": sorted({w for point in result.points for w in point.warnings}),
+    }
+
+
+def run_prepared_budget(prepared: PreparedBudget, progress: ProgressCallback | None = None) -> dict[str, Any]:
+    """Run a prepared budget and return its report: the single-target object, or for a grid of targets
+    the grid object (:func:`budget_grid_report`)."""
+    grid = prepared.target_grid
+    request = prepared.request
+    if grid.is_single:
+        result = run_budget(
+            prepared.inputs, request.realizations, request.seed, chunk_size=DEFAULT_CHUNK, progress=progress
+        )
+        return budget_report(prepared, result)
+    grid_result = run_budget_grid(
+        prepared.inputs, grid, request.realizations, request.seed, chunk_size=DEFAULT_CHUNK, progress=progress
+    )
+    return budget_grid_report(prepared, grid_result)

@@ -4,13 +4,14 @@ Every function takes ``ax=None`` (or the axes it draws on) and returns the
 matplotlib Figure; :func:`save_figure` writes one to a file.
 """
 
-from polstd.plots.budget import budget_figure
+from polstd.plots.budget import budget_figure, budget_grid_figure
 from polstd.plots.common import save_figure
 from polstd.plots.star import serkowski_figure
 from polstd.plots.visibility import ground_hours_figure, roman_visibility_figure
 
 __all__ = [
     "budget_figure",
+    "budget_grid_figure",
     "ground_hours_figure",
     "roman_visibility_figure",
     "save_figure",

@@ -60,3 +60,31 @@ def budget_figure(report: dict[str, Any], ax=None):
         f"seed {report['seed']}"
     )
     return figure
+
+
+def budget_grid_figure(report: dict[str, Any], ax=None):
+    """The joint RMSE (pp, with its Monte Carlo s.e.) against the target PA, one line per target LPF, with
+    the mean over the grid and the worst point marked: the budget of a grid report (``targets``)."""
+    figure, (axes,) = figure_and_axes(ax, figsize=(8.0, 4.2))
+    by_p: dict[float, list[dict[str, Any]]] = {}
+    for point in report["targets"]:
+        by_p.setdefault(point["config"]["target_p_pct"], []).append(point)
+    for p, points in by_p.items():
+        pa = [pt["config"]["target_pa_deg"] for pt in points]
+        rmse = [pt["total"]["rmse_pp"] or np.nan for pt in points]
+        se = [pt["total"].get("rmse_se_pp") or 0.0 for pt in points]
+        axes.errorbar(pa, rmse, yerr=se, marker="o", capsize=2, label=f"target p = {p:g} %")
+    summary = report["summary"]
+    if summary.get("mean_rmse_pp") is not None:
+        axes.axhline(summary["mean_rmse_pp"], color="0.3", linestyle="--", label="mean over the grid")
+    if summary.get("worst_rmse_pp") is not None:
+        axes.plot(summary["worst_target_pa_deg"], summary["worst_rmse_pp"], "rx", ms=12, mew=2, label="worst")
+    axes.set_xlabel("target PA [deg east of north]")
+    axes.set_ylabel("total LPF RMSE [percentage points]")
+    axes.set_xlim(-5, 180)
+    axes.legend(fontsize="small")
+    axes.set_title(
+        f"polstd budget over target PAs: set {report['set']}, Band {report['band']}, "
+        f"N = {report['realizations']:,}, seed {report['seed']}"
+    )
+    return figure

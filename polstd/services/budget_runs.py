@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from polstd.budget.configuration import BudgetRequest, PreparedBudget, configure_budget
-from polstd.budget.engine import DEFAULT_CHUNK, ProgressCallback, run_budget, total_runs
-from polstd.budget.report import budget_report
+from polstd.budget.engine import ProgressCallback, total_realizations
+from polstd.budget.report import run_prepared_budget
 from polstd.errors import InputError
 from polstd.polarimetry.passbands import cgi_band
 from polstd.services.set_values import run_staleness, values_in_band
@@ -47,20 +47,13 @@ def prepare_budget(uow, request: BudgetRequest) -> PreparedBudget:
 
 
 def runs_in(prepared: PreparedBudget) -> int:
-    """Total realizations a prepared budget simulates (for a progress bar)."""
-    return total_runs() * prepared.request.realizations
+    """Total realizations a prepared budget simulates, over all its targets (for a progress bar)."""
+    return total_realizations(prepared.request.realizations, len(prepared.target_grid.points))
 
 
 def execute_budget(prepared: PreparedBudget, progress: ProgressCallback | None = None) -> dict[str, Any]:
     """Run the Monte Carlo and return the report as a JSON-ready dict (see README for its keys)."""
-    result = run_budget(
-        prepared.inputs,
-        prepared.request.realizations,
-        prepared.request.seed,
-        chunk_size=DEFAULT_CHUNK,
-        progress=progress,
-    )
-    return budget_report(prepared, result)
+    return run_prepared_budget(prepared, progress)
 
 
 def save_budget_report(uow, report: dict[str, Any]) -> int:
@@ -111,13 +104,20 @@ def list_saved_runs(uow) -> list[SavedRunSummary]:
             r.band,
             r.realizations,
             r.seed,
-            r.results.get("total", {}).get("rmse_pp"),
-            r.results.get("total", {}).get("bias_pp"),
+            _total(r.results, "rmse_pp"),
+            _total(r.results, "bias_pp"),
             r.config.get("values"),
             stale[r.id],
         )
         for r in runs
     ]
+
+
+def _total(results: dict[str, Any], key: str) -> float | None:
+    """A saved run's total: the joint run's, or for a grid of targets the mean over the grid (RMSE only)."""
+    if "total" in results:
+        return results["total"].get(key)
+    return results.get("summary", {}).get("mean_rmse_pp") if key == "rmse_pp" else None
 
 
 def saved_run_report(uow, run_id: int) -> dict[str, Any]:

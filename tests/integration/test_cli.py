@@ -162,6 +162,12 @@ def _polarized_pair_at_same_pa(url):
         ),
         (("budget", "fpm", "--band", "1", "-n", "many"), "Invalid value"),
         (("budget", "show", "99"), "no saved budget run with id 99"),
+        (("budget", "fpm", "--band", "1", "--target-pa", "north"), "--target-pa: not a number"),
+        (
+            ("budget", "fpm", "--band", "1", "--target-p", "5,100", "--target-pa", "all"),
+            "--target-p: must be",
+        ),
+        (("budget", "fpm", "--band", "1", "--target-pa", "0,inf"), "--target-pa: must be a finite angle"),
     ],
 )
 def test_bad_input_gives_one_line_error_and_changes_nothing(cli, args, message):
