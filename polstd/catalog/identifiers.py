@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import difflib
 import re
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 
 from polstd.errors import InputError
@@ -135,7 +136,7 @@ def identifier_prefix(normalized: str) -> str | None:
     return match.group(1) if match else None
 
 
-def contradicts(names_a: set[str], names_b: set[str]) -> bool:
+def contradicts(names_a: AbstractSet[str], names_b: AbstractSet[str]) -> bool:
     """True when two sets of normalized names share none but number the same catalogue differently.
 
     HD 1 and HD 2 are two stars however close they are; HD 1 and HIP 5 may be one.

@@ -16,6 +16,7 @@ search on unit vectors (a KD-tree), vectorized over records.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -48,9 +49,10 @@ class MatchRecord:
     ra: float | None = None
     dec: float | None = None
 
-    @property
-    def normalized(self) -> set[str]:
-        return {normalize_identifier(n) for n in self.names}
+    @cached_property
+    def normalized(self) -> frozenset[str]:
+        """The names normalized (computed once: the matcher and the grouping both ask)."""
+        return frozenset(normalize_identifier(n) for n in self.names)
 
 
 @dataclass

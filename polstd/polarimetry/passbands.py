@@ -13,6 +13,7 @@ download) supplies the filters and tells each one's convention.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -100,9 +101,10 @@ class Passband:
     note: str = ""
     approximation: bool = False
 
-    @property
+    @cached_property
     def effective_wavelength_nm(self) -> float:
-        """Response-weighted mean wavelength (flat spectrum)."""
+        """Response-weighted mean wavelength (flat spectrum); computed once per passband (an ingest asks
+        for it once per measurement)."""
         weight = self.response * (self.wavelength_nm if self.photon_counting else 1.0)
         return float(
             np.trapezoid(weight * self.wavelength_nm, self.wavelength_nm)

@@ -93,12 +93,16 @@ def _known_bands(
 ) -> list[CatalogRecord]:
     """Records whose bands are known filters, or monochromatic with a wavelength; others are bad rows."""
     kept = []
+    known = {
+        band: band_name(band, library) is not None
+        for band in {m.band for r in records for m in r.measurements}
+    }
     for record in records:
         bad = next(
             (
                 f"unknown filter {m.band!r} and no wavelength"
                 for m in record.measurements
-                if band_name(m.band, library) is None and m.wavelength_nm is None
+                if not known[m.band] and m.wavelength_nm is None
             ),
             None,
         )
@@ -203,11 +207,17 @@ def _measurement_rows(
     (same star, filter and original reference) with the same values is a duplicate, with other values a
     conflict (stored, flagged).  Counts them in ``report``."""
     rows = []
+    bands: dict[str, str | None] = {}  # a catalog has a few bands and references, repeated on every row
+    references: dict[str, str] = {}
     for record, star_id in zip(records, star_of, strict=True):
         for m in record.measurements:
-            band = band_name(m.band, library)
+            if m.band not in bands:
+                bands[m.band] = band_name(m.band, library)
+            if m.reference not in references:
+                references[m.reference] = normalize_identifier(m.reference)
+            band = bands[m.band]
             filter_name = band or "mono"
-            key = (star_id, filter_name, normalize_identifier(m.reference))
+            key = (star_id, filter_name, references[m.reference])
             flags = m.flags
             if key in existing:
                 if listings_agree(existing[key], m.p, m.p_err, m.pa, m.pa_err):

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import insert, select, update
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session, selectinload
 
 from polstd.db.models import BandPrediction, SerkowskiFit, Star, utcnow
 from polstd.db.records import BandValue, FitRecord, PredictionRecord
-from polstd.db.repositories.common import chunks, columns_of, uniform_rows
+from polstd.db.repositories.common import bulk_insert, chunks, columns_of
 
 FIT_COLUMNS = (
     "id",
@@ -158,7 +158,7 @@ class FitRepository:
                 .values(is_current=False)
             )
         now = utcnow()
-        self.session.execute(insert(SerkowskiFit), uniform_rows([{"created_at": now, **f} for f in fits]))
+        bulk_insert(self.session, SerkowskiFit, [{"created_at": now, **f} for f in fits])
         # One fit per star in a batch, all stamped ``now``: that pair identifies the new rows on every backend
         # (cheaper than an ordered RETURNING for thousands of rows).
         by_star = {}
@@ -178,7 +178,7 @@ class FitRepository:
             {"fit_id": fit_id, **p} for fit_id, preds in zip(ids, predictions, strict=True) for p in preds
         ]
         if rows:
-            self.session.execute(insert(BandPrediction), uniform_rows(rows))
+            bulk_insert(self.session, BandPrediction, rows)
         return ids
 
     def star_inputs(self, star_ids) -> dict[int, tuple]:

@@ -16,7 +16,7 @@ from polstd.db.records import (
     SourceFileRecord,
     SourceRecord,
 )
-from polstd.db.repositories.common import chunks, columns_of, uniform_rows
+from polstd.db.repositories.common import bulk_insert, chunks, columns_of
 from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement
 
 SOURCE_COLUMNS = (
@@ -158,7 +158,7 @@ class MeasurementRepository:
     def insert(self, rows: list[dict[str, Any]]) -> None:
         """Bulk-insert measurements (column values as in the schema)."""
         if rows:
-            self.session.execute(insert(Measurement), uniform_rows(rows))
+            bulk_insert(self.session, Measurement, rows)
 
     def of_stars(
         self, star_ids, kinds: tuple[str, ...] | None = None, with_names: bool = True

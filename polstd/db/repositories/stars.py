@@ -12,7 +12,7 @@ from polstd.catalog.identifiers import closest_identifiers, normalize_identifier
 from polstd.catalog.simbad import StarIdentity
 from polstd.db.models import GaiaNeighbour, Identifier, Star, utcnow
 from polstd.db.records import MatcherSnapshot, NeighbourRecord, SelectionStar, StarRecord
-from polstd.db.repositories.common import chunks, columns_of, uniform_rows
+from polstd.db.repositories.common import bulk_insert, chunks, columns_of
 from polstd.errors import NotFoundError
 
 STAR_COLUMNS = (
@@ -166,9 +166,7 @@ class StarRepository:
         if not rows:
             return []
         now = utcnow()
-        self.session.execute(
-            insert(Star), uniform_rows([{"created_at": now, "updated_at": now, **r} for r in rows])
-        )
+        bulk_insert(self.session, Star, [{"created_at": now, "updated_at": now, **r} for r in rows])
         names = [r["name"] for r in rows]
         by_name = {}
         for chunk in chunks(names):
