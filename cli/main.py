@@ -6,7 +6,20 @@ from typing import Annotated
 
 import typer
 
-from polstd_cli import budget, catalogs, db, export, fitting, gaia, honir, resolve, select, sets, visibility
+from polstd_cli import (
+    budget,
+    catalogs,
+    db,
+    export,
+    fitting,
+    gaia,
+    honir,
+    plans,
+    resolve,
+    select,
+    sets,
+    visibility,
+)
 from polstd_cli.support import PolstdGroup, State
 
 app = typer.Typer(
@@ -69,6 +82,7 @@ app.add_typer(gaia.app, name="gaia")
 app.add_typer(resolve.app, name="resolve")
 app.command("visibility")(visibility.visibility_command)
 app.command("roll")(visibility.roll_command)
+del plans  # registers 'plan SET' on the plan sub-app
 app.add_typer(visibility.plan_app, name="plan")
 app.add_typer(honir.night_app, name="night")
 

@@ -10,8 +10,8 @@ from rich.table import Table
 
 from polstd.errors import InputError
 from polstd_cli.support import (
+    DefaultCommandGroup,
     FormatOption,
-    PolstdGroup,
     api_catalog,
     catalog_uow,
     listing_format,
@@ -163,9 +163,10 @@ def roll_command(
 
 plan_app = typer.Typer(
     rich_markup_mode=None,
-    cls=PolstdGroup,
+    cls=DefaultCommandGroup,
     no_args_is_help=True,
-    help="Night plans for ground-based polarimetry.",
+    help="Plans: 'polstd plan SET --band B' (budget-optimal dates and rolls of a calibrator set's Roman "
+    "observations), 'polstd plan honir --night DATE' (a HONIR night).",
 )
 
 

@@ -178,7 +178,8 @@ def grid_summary_dict(result: BudgetGridResult) -> dict[str, Any]:
     return {k: _finite(v) for k, v in result.summary.to_dict().items()}
 
 
-def _grid_terms(result: BudgetGridResult) -> list[dict[str, Any]]:
+def grid_terms_summary(result: BudgetGridResult) -> list[dict[str, Any]]:
+    """Each budget line's RMSE over a grid of targets: mean, worst, and where."""
     return [
         {
             "term": line.key,
@@ -205,7 +206,7 @@ def budget_grid_report(prepared: PreparedBudget, result: BudgetGridResult) -> di
         "code_version": code_version(),
         "config": config,
         "targets": [budget_report(replace(prepared, inputs=point.inputs), point) for point in result.points],
-        "terms_summary": _grid_terms(result),
+        "terms_summary": grid_terms_summary(result),
         "summary": grid_summary_dict(result),
         "warnings": sorted({w for point in result.points for w in point.warnings}),
     }

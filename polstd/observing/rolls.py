@@ -30,6 +30,79 @@ from polstd.observing.targets import SkyTarget
 from polstd.sky import unit_vectors
 from polstd.times import parse_date
 
+#: Candidate dates whose nominal rolls agree modulo 180° to this are one candidate of a plan.
+ROLL_BIN_DEG = 2.0
+#: A date of a plan's window has nominal rolls within this of the planned ones (modulo 180°).
+WINDOW_TOLERANCE_DEG = 2.0
+
+
+@dataclass(frozen=True)
+class MemberCalendar:
+    """One member over the period: its visible dates and its nominal roll on each (degrees)."""
+
+    name: str
+    dates: tuple[dt.date, ...]
+    nominal_deg: np.ndarray
+
+    def __post_init__(self):
+        if len(self.dates) != len(self.nominal_deg):
+            raise ValueError("one nominal roll per date")
+        if not self.dates:
+            raise InputError(f"Roman cannot observe {self.name} in the period", field="start")
+
+    def candidates(self) -> np.ndarray:
+        """Indices of the candidate dates: the earliest of each bin of nominal roll modulo 180°."""
+        bins = np.floor(np.mod(self.nominal_deg, 180.0) / ROLL_BIN_DEG).astype(int)
+        _, first = np.unique(bins, return_index=True)
+        return np.sort(first)
+
+    def rolls(self, index: int, half_separation_deg: float = ROLL_HALF_RANGE_DEG) -> tuple[float, float]:
+        """The two rolls of an observation on date ``index``, symmetric about its nominal roll (by default
+        the ends of the allowed range)."""
+        phi = float(self.nominal_deg[index])
+        return (phi - half_separation_deg, phi + half_separation_deg)
+
+    def windows(
+        self, index: int, half_separation_deg: float = ROLL_HALF_RANGE_DEG
+    ) -> list[tuple[dt.date, dt.date]]:
+        """The date ranges on which both rolls of that observation are inside the allowed range (modulo
+        180°: the same instrument-frame angles), to :data:`WINDOW_TOLERANCE_DEG` at least; consecutive days
+        joined."""
+        planned = float(self.nominal_deg[index])
+        tolerance = max(ROLL_HALF_RANGE_DEG - half_separation_deg, WINDOW_TOLERANCE_DEG)
+        close = np.abs((self.nominal_deg - planned + 90.0) % 180.0 - 90.0) <= tolerance
+        out: list[tuple[dt.date, dt.date]] = []
+        for k in np.flatnonzero(close):
+            day = self.dates[int(k)]
+            if out and (day - out[-1][1]).days == 1:
+                out[-1] = (out[-1][0], day)
+            else:
+                out.append((day, day))
+        return out
+
+
+def member_calendars(
+    targets: list[SkyTarget],
+    start: str | dt.date | None = None,
+    end: str | dt.date | None = None,
+    axis_offset_deg: float = 0.0,
+) -> list[MemberCalendar]:
+    """Each target's visible dates in the period (daily, 0 h UTC) and its nominal roll on each."""
+    first, last = date_range(start, end)
+    times = daily_times(first, last)
+    suns = sun_vectors(times)
+    ra, dec = [t.ra for t in targets], [t.dec for t in targets]
+    visible = roman_windows(ra, dec, times.jd, suns).visible
+    nominal = nominal_roll_deg(ra, dec, suns, axis_offset_deg)
+    return [
+        MemberCalendar(
+            target.name,
+            tuple(day_of(first, int(d)) for d in np.flatnonzero(visible[k])),
+            np.asarray(nominal[k][visible[k]], dtype=float),
+        )
+        for k, target in enumerate(targets)
+    ]
+
 
 def worst_condition(p_frac: np.ndarray, pa_deg: np.ndarray, roll_weak, roll_2, roll_3) -> np.ndarray:
     """Worst cond(X_r) over the rolls r (first axis of each roll array), vectorized over the other axes."""

@@ -1,0 +1,126 @@
+"""``polstd plan SET``: the budget-optimal dates and rolls of a calibrator set's observations."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated, Any
+
+import typer
+from rich.table import Table
+
+from polstd_cli.support import catalog_uow, stdout_console
+from polstd_cli.visibility import EndOption, StartOption, plan_app
+
+
+def _pp(x: float | None) -> str:
+    return "—" if x is None else f"{x:.2f}"
+
+
+@plan_app.command("run")
+def plan_command(
+    ctx: typer.Context,
+    set_name: Annotated[str, typer.Argument(metavar="SET", help="calibrator set (see 'polstd sets')")],
+    band: Annotated[int, typer.Option("--band", help="CGI band: 1 or 4")],
+    start: StartOption = None,
+    end: EndOption = None,
+    objective: Annotated[
+        str, typer.Option(help="what the plan minimizes over the target PAs: mean | worst | pa=DEG")
+    ] = "mean",
+    sign: Annotated[
+        str,
+        typer.Option(
+            help="roll sign convention: robust (the worse of θ' = θ ∓ PA_APER) | minus (polstd) | plus "
+            "(corgidrp's generate_mueller_matrix_cal)"
+        ),
+    ] = "robust",
+    realizations: Annotated[
+        int, typer.Option("-n", "--realizations", help="realizations per run of the confirmation")
+    ] = 20_000,
+    screen_n: Annotated[int, typer.Option(help="realizations of the screening (joint run)")] = 2_000,
+    seed: Annotated[int | None, typer.Option(help="random seed [polstd's default seed]")] = None,
+    target_p: Annotated[str, typer.Option(help="target LPF(s), %")] = "20",
+    target_pa: Annotated[str, typer.Option(help="target PAs: all (12 over 0-165°) or A,B,...")] = "all",
+    axis_offset: Annotated[
+        float, typer.Option(help="CGI polarization axis offset from the roll axis, deg")
+    ] = 0.0,
+    values: Annotated[
+        str | None, typer.Option(help="calibrator values: published | current | fit:ID | fit:ID1,ID2,ID3")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object and nothing else")] = False,
+) -> None:
+    """Choose each member's date and rolls to minimize the budget over the target PAs, then confirm it."""
+    from polstd.budget.configuration import DEFAULT_SEED
+    from polstd.services.plans import PlanRequest, plan_set
+
+    request = PlanRequest(
+        set_name=set_name,
+        band=band,
+        start=start,
+        end=end,
+        objective=objective,
+        sign=sign,
+        realizations=realizations,
+        screen_realizations=screen_n,
+        seed=DEFAULT_SEED if seed is None else seed,
+        target_p_pct=target_p,
+        target_pa_deg=target_pa,
+        axis_offset_deg=axis_offset,
+        values=values,
+    )
+    with catalog_uow(ctx) as uow:
+        plan = plan_set(uow, request).to_dict()
+    if as_json:
+        typer.echo(json.dumps(plan))
+        return
+    render_plan(plan)
+
+
+def render_plan(plan: dict[str, Any]) -> None:
+    """The members' dates and rolls, then the budget before → after, per sign, beside the floor."""
+    console = stdout_console()
+    table = Table(
+        title=f"Plan for set {plan['set']}, CGI Band {plan['band']} — objective {plan['objective']} over the "
+        f"target PAs, sign {plan['sign']}",
+        caption="PA_APER: position angle of the instrument reference axis (Sun PA at the star + axis offset) "
+        "at each roll",
+    )
+    for column in ("member", "role", "date", "rolls / PA_APER [°]", "also on"):
+        table.add_column(column)
+    for member in plan["members"]:
+        others = [f"{a}…{b}" if a != b else a for a, b in member["windows"]]
+        table.add_row(
+            member["star"],
+            member["role"],
+            member["date"],
+            ", ".join(f"{r:.1f}" for r in member["pa_aper_deg"]),
+            "; ".join(others[:4]) + (" …" if len(others) > 4 else ""),
+        )
+    console.print(table)
+    budgets = Table(
+        title=f"LPF error budget, {plan['objective']} over the targets [pp] (N = {plan['realizations']:,}, "
+        f"seed {plan['seed']})",
+        caption="floor: the plan's geometry with perfect calibrators (detector and target noise only)",
+    )
+    for column in ("convention", "default geometry", "plan", "change", "floor", "plan / floor"):
+        budgets.add_column(column, justify="right" if column != "convention" else "left")
+    for sign in ("minus", "plus"):
+        before, after = plan["before"][sign]["objective_pp"], plan["after"][sign]["objective_pp"]
+        change = f"{100 * (after - before) / before:+.0f} %" if before else "—"
+        budgets.add_row(
+            f"{sign}: {plan['convention'][sign]}",
+            _pp(before),
+            _pp(after),
+            change,
+            _pp(plan["after"][sign]["floor_pp"]),
+            _pp(plan["after"][sign]["ratio_to_floor"]),
+        )
+    console.print(budgets)
+    summary = plan["summary"]
+    console.print(
+        f"plan ({plan['summary_sign']}): mean {summary['mean_rmse_pp']:.2f} pp, worst "
+        f"{summary['worst_rmse_pp']:.2f} pp at target PA {summary['worst_target_pa_deg']:g}°"
+    )
+    console.print(
+        f"run it: polstd budget {plan['set']} --band {plan['band']} --member-rolls '{plan['member_rolls']}' "
+        "--target-pa all"
+    )

@@ -1,0 +1,61 @@
+"""``polstd plan SET``: the plan JSON, its confirmation reproduced by ``polstd budget``, and bad input."""
+
+import json
+
+FAST = ("-n", "2000", "--screen-n", "500", "--seed", "5")
+
+
+def test_plan_json_and_its_budget_reproduced_by_polstd_budget(cli):
+    result = cli("plan", "fpm", "--band", "1", *FAST, "--json")
+    assert result.exit_code == 0, result.output
+    plan = json.loads(result.stdout)
+    assert (
+        plan["objective"] == "mean"
+        and plan["sign"] == "robust"
+        and plan["optimized_for"] == ["minus", "plus"]
+    )
+    assert [m["role"] for m in plan["members"]] == ["weak", "polarized", "polarized"]
+    for member in plan["members"]:
+        assert len(member["rolls_deg"]) == 2 and member["windows"]
+        assert any(a <= member["date"] <= b for a, b in member["windows"])
+    for sign in ("minus", "plus"):
+        assert plan["after"][sign]["objective_pp"] <= plan["before"][sign]["objective_pp"]
+        assert plan["after"][sign]["floor_pp"] < plan["after"][sign]["objective_pp"]
+    assert set(plan["summary"]) == {
+        "mean_rmse_pp",
+        "worst_rmse_pp",
+        "worst_target_pa_deg",
+        "worst_target_p_pct",
+    }
+    assert plan["calibrators"][0]["provenance"]["kind"] == "published"
+    budget = json.loads(
+        cli(
+            "budget",
+            "fpm",
+            "--band",
+            "1",
+            "-n",
+            "2000",
+            "--seed",
+            "5",
+            "--target-pa",
+            "all",
+            "--member-rolls",
+            plan["member_rolls"],
+            "--json",
+        ).stdout
+    )
+    assert budget["summary"] == plan["after"]["minus"]["summary"]
+
+
+def test_plan_table_and_bad_objective(cli):
+    table = cli("plan", "fpm", "--band", "1", *FAST)
+    assert (
+        table.exit_code == 0
+        and "default geometry" in table.stdout
+        and "run it: polstd budget fpm" in table.stdout
+    )
+    bad = cli("plan", "fpm", "--band", "1", "--objective", "median")
+    assert bad.exit_code == 1 and "--objective: choose mean, worst or pa=DEG" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
+    assert cli("plan", "fpm", "--band", "1", "--sign", "both").stderr.count("--sign") == 1
