@@ -324,6 +324,14 @@ def run_command(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object and nothing else")] = False,
     csv_path: Annotated[str | None, typer.Option("--csv", help="also write the lines as CSV")] = None,
     plot: Annotated[str | None, typer.Option(help="also write a bar chart (PNG)")] = None,
+    plan: Annotated[
+        str | None,
+        typer.Option(help="use a saved plan's member rolls: NAME, or latest (of this set and band)"),
+    ] = None,
+    sign: Annotated[
+        str,
+        typer.Option(help="roll sign in θ' = θ ∓ PA_APER: minus (polstd) | plus (corgidrp's calibration)"),
+    ] = "minus",
     save: Annotated[bool, typer.Option(help="store the run in the database")] = False,
 ) -> None:
     """Run the LPF error budget of calibrator set SET in one band."""
@@ -349,6 +357,8 @@ def run_command(
         axis_offset_deg=axis_offset,
         member_rolls_deg=parse_member_rolls(member_rolls) if member_rolls else None,
         values=values,
+        plan=plan,
+        sign=sign,
     )
     with api_catalog(ctx) as catalog:
         if sys.stderr.isatty() and not as_json:

@@ -27,12 +27,12 @@ def plan_command(
         str, typer.Option(help="what the plan minimizes over the target PAs: mean | worst | pa=DEG")
     ] = "mean",
     sign: Annotated[
-        str,
+        str | None,
         typer.Option(
             help="roll sign convention: robust (the worse of θ' = θ ∓ PA_APER) | minus (polstd) | plus "
-            "(corgidrp's generate_mueller_matrix_cal)"
+            "(corgidrp's generate_mueller_matrix_cal) [the catalog's convention: robust]"
         ),
-    ] = "robust",
+    ] = None,
     realizations: Annotated[
         int, typer.Option("-n", "--realizations", help="realizations per run of the confirmation")
     ] = 20_000,
@@ -41,16 +41,18 @@ def plan_command(
     target_p: Annotated[str, typer.Option(help="target LPF(s), %")] = "20",
     target_pa: Annotated[str, typer.Option(help="target PAs: all (12 over 0-165°) or A,B,...")] = "all",
     axis_offset: Annotated[
-        float, typer.Option(help="CGI polarization axis offset from the roll axis, deg")
-    ] = 0.0,
+        float | None,
+        typer.Option(help="CGI polarization axis offset from the roll axis, deg [the catalog's convention]"),
+    ] = None,
     values: Annotated[
         str | None, typer.Option(help="calibrator values: published | current | fit:ID | fit:ID1,ID2,ID3")
     ] = None,
+    save: Annotated[str | None, typer.Option(help="store the plan under this name")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object and nothing else")] = False,
 ) -> None:
     """Choose each member's date and rolls to minimize the budget over the target PAs, then confirm it."""
     from polstd.budget.configuration import DEFAULT_SEED
-    from polstd.services.plans import PlanRequest, plan_set
+    from polstd.services.plans import PlanRequest, plan_set, save_plan
 
     request = PlanRequest(
         set_name=set_name,
@@ -69,10 +71,98 @@ def plan_command(
     )
     with catalog_uow(ctx) as uow:
         plan = plan_set(uow, request).to_dict()
+        if save:
+            plan["id"] = save_plan(uow, plan, save)
+            plan["name"] = save
     if as_json:
         typer.echo(json.dumps(plan))
         return
     render_plan(plan)
+    if save:
+        stdout_console().print(
+            f"saved as plan {save!r} (#{plan['id']}): run 'polstd budget {plan['set']} --band {plan['band']} "
+            f"--plan {save} --target-pa all'"
+        )
+
+
+@plan_app.command("list")
+def list_command(
+    ctx: typer.Context,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
+) -> None:
+    """List the saved plans."""
+    from polstd.services.plans import list_plans
+
+    with catalog_uow(ctx) as uow:
+        plans = list_plans(uow)
+    if as_json:
+        typer.echo(json.dumps(plans))
+        return
+    table = Table(title="Saved plans")
+    for column in (
+        "name",
+        "saved (UTC)",
+        "set",
+        "band",
+        "objective",
+        "mean rms [pp]",
+        "convention",
+        "polstd",
+    ):
+        table.add_column(column)
+    for p in plans:
+        table.add_row(
+            p["name"],
+            p["created_at"],
+            p["set"],
+            p["band"],
+            p["objective"],
+            _pp(p["objective_pp"]),
+            p["convention_version"],
+            p["code_version"],
+        )
+    stdout_console().print(table)
+
+
+@plan_app.command("show")
+def show_command(
+    ctx: typer.Context,
+    name: Annotated[str, typer.Argument(metavar="NAME")],
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
+) -> None:
+    """Show a saved plan."""
+    from polstd.services.plans import saved_plan
+
+    with catalog_uow(ctx) as uow:
+        plan = saved_plan(uow, name)
+    if as_json:
+        typer.echo(json.dumps(plan))
+        return
+    stdout_console().print(f"plan {plan['name']!r} (#{plan['id']}) saved {plan['created_at']}")
+    render_plan(plan)
+
+
+@plan_app.command("conventions")
+def conventions_command(
+    ctx: typer.Context,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
+) -> None:
+    """The instrument (roll) convention versions of the catalog; the first is current."""
+    from polstd.services.plans import conventions
+
+    with catalog_uow(ctx) as uow:
+        rows = conventions(uow)
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+    console = stdout_console()
+    for k, row in enumerate(rows):
+        console.print(
+            f"{row['version']}{' (current)' if k == 0 else ''}: sign {row['sign']}, axis offset "
+            f"{row['axis_offset_deg']:g}° — {row['description']}"
+        )
+        for key, source in row["sources"].items():
+            console.print(f"  {key}: {source}")
 
 
 def render_plan(plan: dict[str, Any]) -> None:
@@ -117,7 +207,7 @@ def render_plan(plan: dict[str, Any]) -> None:
     console.print(budgets)
     summary = plan["summary"]
     console.print(
-        f"plan ({plan['summary_sign']}): mean {summary['mean_rmse_pp']:.2f} pp, worst "
+        f"convention {plan['convention'].get('version')}; plan ({plan['summary_sign']}): mean {summary['mean_rmse_pp']:.2f} pp, worst "
         f"{summary['worst_rmse_pp']:.2f} pp at target PA {summary['worst_target_pa_deg']:g}°"
     )
     console.print(

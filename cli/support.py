@@ -46,6 +46,7 @@ PARAMETER_FLAGS = {
     "radius_arcsec": "--radius",
     "realizations": "-n",
     "objective": "--objective",
+    "plan": "--plan",
     "sign": "--sign",
     "screen_realizations": "--screen-n",
     "seed": "--seed",

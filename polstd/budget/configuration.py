@@ -13,11 +13,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
 from polstd.budget.calibrator_values import SetValues
-from polstd.budget.geometry import RollChoice, check_geometry, choose_nominal_roll, fixed_rolls
+from polstd.budget.geometry import (
+    ROLL_SIGNS,
+    RollChoice,
+    check_geometry,
+    choose_nominal_roll,
+    fixed_rolls,
+    with_sign,
+)
 from polstd.budget.inputs import BudgetInputs, reconstruction_p_frac, validate_realizations
 from polstd.budget.psf import DitherPattern, enclosed_flux_fraction, lambda_over_d_arcsec
 from polstd.budget.targets import TargetGrid, parse_target_p, parse_target_pa
@@ -71,6 +79,10 @@ class BudgetRequest:
     axis_offset_deg: float = 0.0
     #: Which calibrator values: published | current | fit:ID | fit:ID1,ID2,ID3 (None: the set's default).
     values: str | None = None
+    #: The roll's sign in θ' = θ ∓ PA_APER: ``minus`` (polstd) or ``plus`` (corgidrp's calibration step).
+    sign: str = "minus"
+    #: A saved plan whose member rolls to use (a name, or ``latest`` for this set and band).
+    plan: str | None = None
 
 
 @dataclass(frozen=True)
@@ -89,6 +101,14 @@ class PreparedBudget:
     noise_origin: dict[str, str] = field(default_factory=dict)
     #: The simulated targets (one point: the single-target budget; ``inputs`` holds the first point).
     targets: TargetGrid | None = None
+    #: The instrument convention of the catalog (version, sign, axis offset), and the saved plan used.
+    convention: dict[str, Any] | None = None
+    plan: dict[str, Any] | None = None
+
+    @property
+    def engine_inputs(self) -> BudgetInputs:
+        """The inputs under the request's roll sign (the rolls negated under ``plus``)."""
+        return with_sign(self.inputs, self.request.sign)
 
     @property
     def target_grid(self) -> TargetGrid:
@@ -230,6 +250,8 @@ def configure_budget(
     if member_rolls is None:
         member_rolls = request.member_rolls_deg
     targets = TargetGrid(parse_target_p(request.target_p_pct), parse_target_pa(request.target_pa_deg))
+    if request.sign not in ROLL_SIGNS:
+        raise InputError(f"choose minus or plus, got {request.sign!r}", field="sign")
     mueller = resolve_mueller(request.mueller, band.name)
     dither = set_values.dither if request.dither is None else request.dither
     f_enc, f_enc_source = enclosed_flux(request, dither)

@@ -15,7 +15,7 @@ instrument's unequal Q and U responses and its I→Q leakage) breaks ties.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -173,3 +173,23 @@ def check_geometry(p_frac: ArrayLike, pa_deg: ArrayLike, rolls_deg, names: list[
             f"check that the polarized stars differ in PA and are polarized: {described}"
         )
     return worst
+
+
+#: The signs of the roll in the instrument-frame angle θ' = θ ∓ φ (φ = PA_APER): polstd's is ``minus``.
+ROLL_SIGNS = ("minus", "plus")
+
+
+def signed_rolls(member_rolls, sign: str) -> tuple[tuple[float, ...], ...]:
+    """The rolls as the engine takes them (θ' = θ − φ): negated under the ``plus`` convention."""
+    factor = -1.0 if sign == "plus" else 1.0
+    return tuple(tuple(factor * float(r) for r in rolls) for rolls in member_rolls)
+
+
+def with_sign(inputs, sign: str):
+    """BudgetInputs as the engine takes them under a sign convention (every roll negated under ``plus``)."""
+    if sign != "plus":
+        return inputs
+    member_rolls = None if inputs.member_rolls_deg is None else signed_rolls(inputs.member_rolls_deg, sign)
+    return replace(
+        inputs, rolls_deg=tuple(-float(r) for r in inputs.rolls_deg), member_rolls_deg=member_rolls
+    )

@@ -37,6 +37,7 @@ from polstd.budget.engine import (
     run_budget_grid,
     simulate,
 )
+from polstd.budget.geometry import ROLL_SIGNS, signed_rolls, with_sign
 from polstd.budget.inputs import BudgetInputs
 from polstd.budget.report import grid_summary_dict, grid_terms_summary
 from polstd.budget.targets import TargetGrid
@@ -49,7 +50,7 @@ from polstd.rng import as_seed_sequence
 #: only the rolls' difference matters).
 TARGET_ROLLS_DEG = (-ROLL_HALF_RANGE_DEG, ROLL_HALF_RANGE_DEG)
 #: The signs of the roll in θ' = θ ∓ φ.
-SIGNS = ("minus", "plus")
+SIGNS = ROLL_SIGNS
 #: Screening stream (apart from the budget's streams), and the floor's.
 SCREEN_STREAM = 950
 FLOOR_STREAM = 960
@@ -95,12 +96,6 @@ def signs_for(sign: str) -> tuple[str, ...]:
     if sign in SIGNS:
         return (sign,)
     raise InputError(f"choose robust, minus or plus, got {sign!r}", field="sign")
-
-
-def signed_rolls(member_rolls, sign: str) -> tuple[tuple[float, ...], ...]:
-    """The rolls as the engine takes them (θ' = θ − φ): negated under the ``plus`` convention."""
-    factor = -1.0 if sign == "plus" else 1.0
-    return tuple(tuple(factor * float(r) for r in rolls) for rolls in member_rolls)
 
 
 @dataclass(frozen=True)
@@ -215,16 +210,6 @@ def nearest_roll_index(calendar: MemberCalendar, roll_deg: float) -> int:
     return int(np.argmin(distance))
 
 
-def with_sign(inputs: BudgetInputs, sign: str) -> BudgetInputs:
-    """The inputs as the engine takes them under a sign convention (every roll negated under ``plus``)."""
-    if sign != "plus":
-        return inputs
-    member_rolls = None if inputs.member_rolls_deg is None else signed_rolls(inputs.member_rolls_deg, sign)
-    return replace(
-        inputs, rolls_deg=tuple(-float(r) for r in inputs.rolls_deg), member_rolls_deg=member_rolls
-    )
-
-
 #: Perfect calibrators: only the detector and the target's noise (the floor a plan is compared with).
 FLOOR_SWITCHES = ErrorSwitches(flat_field=True, cti=True, target_noise=True)
 
@@ -318,10 +303,12 @@ class SetPlan:
                 f"position angle at the star + the axis offset ({prepared.request.axis_offset_deg:g}°), "
                 f"∓ {ROLL_HALF_RANGE_DEG:g}°",
                 "axis_offset_deg": prepared.request.axis_offset_deg,
+                "version": (prepared.convention or {}).get("version"),
             },
             "members": members,
             "target_rolls_deg": list(TARGET_ROLLS_DEG),
             "member_rolls": self.member_rolls_option(),
+            "member_rolls_deg": [list(pair) for pair in rolls],
             "calibrators": [m.to_dict() for m in prepared.set_values.members],
             "values": str(prepared.set_values.mode),
             "targets": {

@@ -88,6 +88,9 @@ def budget_config(prepared: PreparedBudget) -> dict[str, Any]:
         "weak_as_measured": inputs.weak_as_measured,
         "target_detector_per_roll": inputs.target_detector_per_roll,
         "chunk_size": DEFAULT_CHUNK,
+        "sign": prepared.request.sign,
+        "convention": prepared.convention,
+        "plan": prepared.plan,
     }
 
 
@@ -191,6 +194,14 @@ def grid_terms_summary(result: BudgetGridResult) -> list[dict[str, Any]]:
     ]
 
 
+def _at_target(prepared: PreparedBudget, point: BudgetResult) -> PreparedBudget:
+    """The prepared budget of one grid point (its inputs as configured, before any roll sign is applied)."""
+    inputs = replace(
+        prepared.inputs, target_p_pct=point.inputs.target_p_pct, target_pa_deg=point.inputs.target_pa_deg
+    )
+    return replace(prepared, inputs=inputs)
+
+
 def budget_grid_report(prepared: PreparedBudget, result: BudgetGridResult) -> dict[str, Any]:
     """The JSON object of ``polstd budget --target-pa all --json``: the single-target object of every grid
     point under ``targets``, the lines and the total summarized over the grid (``terms_summary``,
@@ -205,7 +216,7 @@ def budget_grid_report(prepared: PreparedBudget, result: BudgetGridResult) -> di
         "seed": result.points[0].seed,
         "code_version": code_version(),
         "config": config,
-        "targets": [budget_report(replace(prepared, inputs=point.inputs), point) for point in result.points],
+        "targets": [budget_report(_at_target(prepared, point), point) for point in result.points],
         "terms_summary": grid_terms_summary(result),
         "summary": grid_summary_dict(result),
         "warnings": sorted({w for point in result.points for w in point.warnings}),
@@ -217,12 +228,13 @@ def run_prepared_budget(prepared: PreparedBudget, progress: ProgressCallback | N
     the grid object (:func:`budget_grid_report`)."""
     grid = prepared.target_grid
     request = prepared.request
+    inputs = prepared.engine_inputs
     if grid.is_single:
         result = run_budget(
-            prepared.inputs, request.realizations, request.seed, chunk_size=DEFAULT_CHUNK, progress=progress
+            inputs, request.realizations, request.seed, chunk_size=DEFAULT_CHUNK, progress=progress
         )
         return budget_report(prepared, result)
     grid_result = run_budget_grid(
-        prepared.inputs, grid, request.realizations, request.seed, chunk_size=DEFAULT_CHUNK, progress=progress
+        inputs, grid, request.realizations, request.seed, chunk_size=DEFAULT_CHUNK, progress=progress
     )
     return budget_grid_report(prepared, grid_result)

@@ -450,6 +450,40 @@ class BudgetRun(Base):
     results: Mapped[dict[str, Any]] = mapped_column(JSON)
 
 
+class InstrumentConvention(Base):
+    """A version of the roll convention: the sign of the roll in θ' = θ ∓ PA_APER (``minus``, ``plus``, or
+    ``robust``: plans hold under both), the axis offset and their sources.  The newest is current."""
+
+    __tablename__ = "instrument_conventions"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    version: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    sign: Mapped[str] = mapped_column(String(16))
+    axis_offset_deg: Mapped[float] = mapped_column(Float)
+    description: Mapped[str] = mapped_column(Text)
+    sources: Mapped[dict[str, Any]] = mapped_column(JSON)
+
+
+class Plan(NamedRow, Base):
+    """A saved ``polstd plan`` result: the members' dates and rolls, under a convention version."""
+
+    name_kind = "plan"
+
+    __tablename__ = "plans"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(MAX_NAME_LENGTH), unique=True)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    set_name: Mapped[str] = mapped_column(String(MAX_NAME_LENGTH), index=True)
+    band: Mapped[str] = mapped_column(String(16))
+    objective: Mapped[str] = mapped_column(String(32))
+    convention_version: Mapped[str] = mapped_column(String(64))
+    code_version: Mapped[str] = mapped_column(String(64))
+    member_rolls: Mapped[list[list[float]]] = mapped_column(JSON)
+    plan: Mapped[dict[str, Any]] = mapped_column(JSON)
+
+
 class SimbadObject(Base):
     """A SIMBAD answer for one name (cached: a name is asked once, found or not)."""
 

@@ -200,6 +200,39 @@ class CalibratorSetRecord:
 
 
 @dataclass(frozen=True)
+class ConventionRecord:
+    """A version of the instrument (roll) convention."""
+
+    version: str
+    created_at: dt.datetime
+    sign: str
+    axis_offset_deg: float
+    description: str
+    sources: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        from polstd.times import iso_utc
+
+        return {**self.__dict__, "created_at": iso_utc(self.created_at)}
+
+
+@dataclass(frozen=True)
+class PlanRecord:
+    """A saved plan."""
+
+    id: int
+    name: str
+    created_at: dt.datetime
+    set_name: str
+    band: str
+    objective: str
+    convention_version: str
+    code_version: str
+    member_rolls: list[list[float]]
+    plan: dict[str, Any]
+
+
+@dataclass(frozen=True)
 class BudgetRunRecord:
     """A saved budget run."""
 

@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from polstd.db.repositories.calibrator_sets import CalibratorSetRepository
     from polstd.db.repositories.fits import FitRepository
     from polstd.db.repositories.honir_constants import HonirConstantsRepository
+    from polstd.db.repositories.plans import PlanRepository
     from polstd.db.repositories.selections import SelectionRepository
     from polstd.db.repositories.simbad_cache import SimbadCacheRepository
     from polstd.db.repositories.sources import MeasurementRepository, SourceRepository
@@ -44,6 +45,7 @@ REPOSITORIES = {
     "sets": ("polstd.db.repositories.calibrator_sets", "CalibratorSetRepository"),
     "selections": ("polstd.db.repositories.selections", "SelectionRepository"),
     "budget_runs": ("polstd.db.repositories.budget_runs", "BudgetRunRepository"),
+    "plans": ("polstd.db.repositories.plans", "PlanRepository"),
     "honir_constants": ("polstd.db.repositories.honir_constants", "HonirConstantsRepository"),
     "simbad": ("polstd.db.repositories.simbad_cache", "SimbadCacheRepository"),
 }
@@ -59,6 +61,7 @@ class UnitOfWork:
     sets: CalibratorSetRepository
     selections: SelectionRepository
     budget_runs: BudgetRunRepository
+    plans: PlanRepository
     honir_constants: HonirConstantsRepository
     simbad: SimbadCacheRepository
 

@@ -8,7 +8,7 @@ degrees at this interface; results in percentage points.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from polstd.budget.configuration import BudgetRequest, PreparedBudget, configure_budget
@@ -21,14 +21,40 @@ from polstd.times import iso_utc
 
 
 def prepare_budget(uow, request: BudgetRequest) -> PreparedBudget:
-    """Resolve the set in the catalog (and the members' rolls on their dates); validate everything."""
+    """Resolve the set in the catalog (and the members' rolls on their dates, or a saved plan's); validate
+    everything; state the catalog's instrument convention."""
     band = cgi_band(request.band)
-    if request.member_dates is not None and request.member_rolls_deg is not None:
-        raise InputError("give either member dates or member rolls, not both", field="member_rolls_deg")
+    given = [
+        k
+        for k, v in (
+            ("--dates", request.member_dates),
+            ("--member-rolls", request.member_rolls_deg),
+            ("--plan", request.plan),
+        )
+        if v is not None
+    ]
+    if len(given) > 1:
+        raise InputError(
+            f"give one of member dates, member rolls or a plan, not {' and '.join(given)}",
+            field="member_rolls_deg",
+        )
     with uow:
         calibrator_set = uow.sets.get(request.set_name)
         set_values = values_in_band(uow, calibrator_set, band.name, request.values)
+        convention = uow.plans.current_convention()
+        plan = (
+            None
+            if request.plan is None
+            else uow.plans.get(request.plan, set_name=set_values.name, band=band.name)
+        )
     member_rolls, criterion = None, None
+    if plan is not None:
+        if plan.set_name != set_values.name or plan.band != band.name:
+            raise InputError(
+                f"plan {plan.name!r} was made for set {plan.set_name} in Band {plan.band}", field="plan"
+            )
+        member_rolls = tuple(tuple(float(r) for r in pair) for pair in plan.member_rolls)
+        criterion = f"saved plan {plan.name!r} (#{plan.id}, objective {plan.objective})"
     if request.member_dates is not None:
         from polstd.services.visibility_queries import member_rolls_for_dates
 
@@ -43,7 +69,25 @@ def prepare_budget(uow, request: BudgetRequest) -> PreparedBudget:
             f"each member at its nominal roll (Sun position angle + {request.axis_offset_deg:g}°) on "
             f"{', '.join(request.member_dates)}, plus the offsets"
         )
-    return configure_budget(request, set_values, member_rolls=member_rolls, member_rolls_criterion=criterion)
+    prepared = configure_budget(
+        request, set_values, member_rolls=member_rolls, member_rolls_criterion=criterion
+    )
+    return replace(
+        prepared,
+        convention={
+            "version": convention.version,
+            "sign": convention.sign,
+            "axis_offset_deg": convention.axis_offset_deg,
+        },
+        plan=None
+        if plan is None
+        else {
+            "name": plan.name,
+            "id": plan.id,
+            "created_at": iso_utc(plan.created_at),
+            "convention_version": plan.convention_version,
+        },
+    )
 
 
 def runs_in(prepared: PreparedBudget) -> int:

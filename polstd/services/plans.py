@@ -9,12 +9,14 @@ The set's values and configuration come from the catalog as for ``polstd budget`
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from polstd.budget.configuration import DEFAULT_SEED, BudgetRequest
 from polstd.budget.planning import PlanObjective, SetPlan, make_plan
 from polstd.observing.rolls import member_calendars
 from polstd.services.budget_runs import prepare_budget
 from polstd.services.visibility_queries import stars_for
+from polstd.times import iso_utc
 
 #: The confirmation's realizations per run (each of the 13 runs, at every target, under both signs).
 DEFAULT_PLAN_REALIZATIONS = 20_000
@@ -31,20 +33,26 @@ class PlanRequest:
     start: str | None = None
     end: str | None = None
     objective: str = "mean"
-    sign: str = "robust"
+    #: robust | minus | plus (None: the catalog's instrument convention)
+    sign: str | None = None
     realizations: int = DEFAULT_PLAN_REALIZATIONS
     screen_realizations: int = DEFAULT_SCREEN_REALIZATIONS
     seed: int = DEFAULT_SEED
     target_p_pct: float | str | tuple[float, ...] = 20.0
     target_pa_deg: float | str | tuple[float, ...] = "all"
-    axis_offset_deg: float = 0.0
+    #: None: the catalog's instrument convention
+    axis_offset_deg: float | None = None
     values: str | None = None
     mueller: str = "model"
 
 
 def plan_set(uow, request: PlanRequest, progress=None) -> SetPlan:
-    """Screen every member's dates, search, and confirm the best plan with the full Monte Carlo."""
+    """Screen every member's dates, search, and confirm the best plan with the full Monte Carlo (the sign
+    and axis offset default to the catalog's instrument convention)."""
     objective = PlanObjective.parse(request.objective)
+    with uow:
+        convention = uow.plans.current_convention()
+    axis_offset = convention.axis_offset_deg if request.axis_offset_deg is None else request.axis_offset_deg
     prepared = prepare_budget(
         uow,
         BudgetRequest(
@@ -54,18 +62,68 @@ def plan_set(uow, request: PlanRequest, progress=None) -> SetPlan:
             seed=request.seed,
             target_p_pct=request.target_p_pct,
             target_pa_deg=request.target_pa_deg,
-            axis_offset_deg=request.axis_offset_deg,
+            axis_offset_deg=axis_offset,
             values=request.values,
             mueller=request.mueller,
         ),
     )
     targets = stars_for(uow, set_name=request.set_name)
-    calendars = member_calendars(targets, request.start, request.end, request.axis_offset_deg)
+    calendars = member_calendars(targets, request.start, request.end, axis_offset)
     return make_plan(
         prepared,
         calendars,
         objective=objective,
-        sign=request.sign,
+        sign=request.sign or convention.sign,
         screen_n=request.screen_realizations,
         progress=progress,
     )
+
+
+def save_plan(uow, plan: dict[str, Any], name: str) -> int:
+    """Store a plan (the object of ``polstd plan --json``) under ``name``; returns its id."""
+    with uow.writes():
+        plan_id = uow.plans.add(
+            name=name,
+            set_name=plan["set"],
+            band=str(plan["band"]),
+            objective=plan["objective"],
+            convention_version=plan["convention"]["version"] or "",
+            code_version=plan["code_version"],
+            member_rolls=[list(map(float, r)) for r in plan["member_rolls_deg"]],
+            plan=plan,
+        )
+        uow.commit()
+    return plan_id
+
+
+def list_plans(uow) -> list[dict[str, Any]]:
+    """Saved plans, newest first (without their full objects)."""
+    with uow:
+        plans = uow.plans.all()
+    return [
+        {
+            "id": p.id,
+            "name": p.name,
+            "created_at": iso_utc(p.created_at),
+            "set": p.set_name,
+            "band": p.band,
+            "objective": p.objective,
+            "convention_version": p.convention_version,
+            "code_version": p.code_version,
+            "objective_pp": p.plan.get("summary", {}).get("mean_rmse_pp"),
+        }
+        for p in plans
+    ]
+
+
+def saved_plan(uow, name: str, *, set_name: str | None = None, band: str | None = None) -> dict[str, Any]:
+    """A saved plan's object, with its id, name and time."""
+    with uow:
+        plan = uow.plans.get(name, set_name=set_name, band=band)
+    return {**plan.plan, "id": plan.id, "name": plan.name, "created_at": iso_utc(plan.created_at)}
+
+
+def conventions(uow) -> list[dict[str, Any]]:
+    """The instrument convention versions, newest (current) first."""
+    with uow:
+        return [c.to_dict() for c in uow.plans.conventions()]

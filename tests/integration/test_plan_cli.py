@@ -59,3 +59,27 @@ def test_plan_table_and_bad_objective(cli):
     assert bad.exit_code == 1 and "--objective: choose mean, worst or pa=DEG" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
     assert cli("plan", "fpm", "--band", "1", "--sign", "both").stderr.count("--sign") == 1
+
+
+def test_saved_plan_runs_in_polstd_budget_under_either_sign(cli):
+    saved = json.loads(cli("plan", "fpm", "--band", "1", *FAST, "--save", "fpm-b1", "--json").stdout)
+    assert saved["name"] == "fpm-b1" and saved["convention"]["version"] == "polstd-1"
+    listed = json.loads(cli("plan", "list", "--json").stdout)
+    assert [p["name"] for p in listed] == ["fpm-b1"] and listed[0]["convention_version"] == "polstd-1"
+    shown = json.loads(cli("plan", "show", "fpm-b1", "--json").stdout)
+    assert shown["member_rolls"] == saved["member_rolls"] and shown["after"] == saved["after"]
+    common = ("budget", "fpm", "--band", "1", "-n", "2000", "--seed", "5", "--target-pa", "all", "--json")
+    for sign in ("minus", "plus"):
+        run = json.loads(cli(*common, "--plan", "latest", "--sign", sign).stdout)
+        assert run["summary"] == saved["after"][sign]["summary"]
+        assert run["config"]["plan"]["name"] == "fpm-b1" and run["config"]["sign"] == sign
+        assert run["config"]["convention"]["version"] == "polstd-1"
+    again = cli("plan", "fpm", "--band", "1", *FAST, "--save", "fpm-b1")
+    assert again.exit_code == 1 and "--save: a plan named 'fpm-b1' exists" in again.stderr
+    both = cli(*common, "--plan", "fpm-b1", "--member-rolls", saved["member_rolls"])
+    assert both.exit_code == 1 and "not --member-rolls and --plan" in both.stderr
+    other = cli("budget", "nd", "--band", "1", "-n", "2000", "--plan", "fpm-b1")
+    assert other.exit_code == 1 and "plan 'fpm-b1' was made for set fpm in Band 1" in other.stderr
+    missing = cli("budget", "nd", "--band", "1", "-n", "2000", "--plan", "latest")
+    assert missing.exit_code == 1 and "no saved plan for set nd in Band 1" in missing.stderr
+    assert "polstd-1 (current): sign robust" in cli("plan", "conventions").stdout

@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 
 from polstd.budget.engine import BudgetInputs, Calibrator
+from polstd.budget.geometry import signed_rolls, with_sign
 from polstd.budget.planning import (
     PlanObjective,
     Screen,
     coordinate_descent,
     geometry,
-    signed_rolls,
     signs_for,
-    with_sign,
 )
 from polstd.budget.targets import DEFAULT_PA_GRID_DEG, TargetGrid
 from polstd.errors import InputError
