@@ -17,8 +17,11 @@ from polstd.errors import InputError
 from polstd_cli.support import (
     DefaultCommandGroup,
     FormatOption,
+    SchedulerOption,
+    WorkersOption,
     api_catalog,
     catalog_uow,
+    execution,
     listing_format,
     stderr_console,
     stdout_console,
@@ -333,6 +336,8 @@ def run_command(
         typer.Option(help="roll sign in θ' = θ ∓ PA_APER: minus (polstd) | plus (corgidrp's calibration)"),
     ] = "minus",
     save: Annotated[bool, typer.Option(help="store the run in the database")] = False,
+    workers: WorkersOption = None,
+    scheduler: SchedulerOption = None,
 ) -> None:
     """Run the LPF error budget of calibrator set SET in one band."""
     from polstd.budget.configuration import parse_member_rolls, parse_roll_offsets
@@ -360,7 +365,8 @@ def run_command(
         plan=plan,
         sign=sign,
     )
-    with api_catalog(ctx) as catalog:
+    with api_catalog(ctx) as catalog, execution(workers, scheduler) as executor:
+        options["executor"] = executor
         if sys.stderr.isatty() and not as_json:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 

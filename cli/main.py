@@ -6,6 +6,7 @@ from typing import Annotated
 
 import typer
 
+from polstd.execution import keep_freed_memory
 from polstd_cli import (
     budget,
     catalogs,
@@ -85,34 +86,6 @@ app.command("roll")(visibility.roll_command)
 del plans  # registers 'plan SET' on the plan sub-app
 app.add_typer(visibility.plan_app, name="plan")
 app.add_typer(honir.night_app, name="night")
-
-
-#: glibc malloc tunables (mallopt parameters): allocations below this size come from the heap, not mmap ...
-_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES = -3, 64 << 20
-#: ... and free heap memory is returned to the system only above this much.
-_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES = -1, 256 << 20
-
-
-def keep_freed_memory() -> None:
-    """Tell glibc's allocator to keep the memory polstd frees for its next arrays.
-
-    The budget and the fits allocate and free the same few-megabyte numpy temporaries once per chunk; by
-    default glibc hands each back to the kernel (mmap/munmap, trimming) and takes it again, page by page:
-    N = 10⁷ spent 20 s of system time in 2.4 million page faults per 2×10⁶ realizations.  Kept, the same
-    budget runs 20 % faster with no system time.  The command owns its process, so it sets this; a library
-    user can do the same (or set ``MALLOC_MMAP_THRESHOLD_``).  No effect off glibc.
-    """
-    import ctypes
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
-        libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
-    except (OSError, AttributeError):
-        pass  # not glibc (musl, ...): nothing to tune
 
 
 def main() -> None:

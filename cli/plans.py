@@ -8,7 +8,7 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
-from polstd_cli.support import catalog_uow, stdout_console
+from polstd_cli.support import SchedulerOption, WorkersOption, catalog_uow, execution, stdout_console
 from polstd_cli.visibility import EndOption, StartOption, plan_app
 
 
@@ -48,6 +48,8 @@ def plan_command(
         str | None, typer.Option(help="calibrator values: published | current | fit:ID | fit:ID1,ID2,ID3")
     ] = None,
     save: Annotated[str | None, typer.Option(help="store the plan under this name")] = None,
+    workers: WorkersOption = None,
+    scheduler: SchedulerOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object and nothing else")] = False,
 ) -> None:
     """Choose each member's date and rolls to minimize the budget over the target PAs, then confirm it."""
@@ -69,8 +71,8 @@ def plan_command(
         axis_offset_deg=axis_offset,
         values=values,
     )
-    with catalog_uow(ctx) as uow:
-        plan = plan_set(uow, request).to_dict()
+    with catalog_uow(ctx) as uow, execution(workers, scheduler) as executor:
+        plan = plan_set(uow, request, executor=executor).to_dict()
         if save:
             plan["id"] = save_plan(uow, plan, save)
             plan["name"] = save

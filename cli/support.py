@@ -46,6 +46,8 @@ PARAMETER_FLAGS = {
     "radius_arcsec": "--radius",
     "realizations": "-n",
     "objective": "--objective",
+    "workers": "--workers",
+    "scheduler": "--scheduler",
     "plan": "--plan",
     "sign": "--sign",
     "screen_realizations": "--screen-n",
@@ -257,3 +259,24 @@ def stage_progress(enabled: bool = True):
 def stderr_console() -> Console:
     """Console for progress and warnings (stderr)."""
     return Console(stderr=True, highlight=False, markup=False, emoji=False)
+
+
+WorkersOption = Annotated[
+    int | None,
+    typer.Option(help="run on a local Dask cluster of N worker processes (the same numbers as in process)"),
+]
+SchedulerOption = Annotated[
+    str | None, typer.Option(help="run on an existing Dask cluster: its scheduler address (tcp://HOST:PORT)")
+]
+
+
+@contextmanager
+def execution(workers: int | None, scheduler: str | None):
+    """The executor of ``--workers`` / ``--scheduler`` (in process without them), closed afterwards; says
+    on stderr where the work runs when it is a cluster."""
+    from polstd.execution import executor_for
+
+    with executor_for(workers, scheduler) as executor:
+        if workers is not None or scheduler is not None:
+            stderr_console().print(f"running on {executor.describe()}")
+        yield executor

@@ -108,11 +108,14 @@ class Catalog:
         seed: int | None = None,
         *,
         progress=None,
+        executor=None,
         **options,
     ) -> BudgetResult:
         """The LPF error budget of a calibrator set: the same numbers as ``polstd budget SET --band B -n N
         --seed S``.  ``options`` are the names of the budget JSON's ``config`` (``target_p_pct``,
-        ``target_pa_deg``, ``flat_pct``, ``cti_pct``, ``noise_cal_pct``, ``dither``, ``values`` ...)."""
+        ``target_pa_deg``, ``flat_pct``, ``cti_pct``, ``noise_cal_pct``, ``dither``, ``values`` ...).
+        ``executor``: a :class:`polstd.execution.DaskExecutor` to run the chunks on a cluster (the same
+        numbers)."""
         from polstd.budget.configuration import DEFAULT_SEED, BudgetRequest
         from polstd.services.budget_runs import execute_budget, prepare_budget
 
@@ -123,7 +126,8 @@ class Catalog:
             seed=DEFAULT_SEED if seed is None else seed,
             **options,
         )
-        return BudgetResult(execute_budget(prepare_budget(self._uow(), request), progress=progress))
+        prepared = prepare_budget(self._uow(), request)
+        return BudgetResult(execute_budget(prepared, progress=progress, executor=executor))
 
     def save_budget(self, result: BudgetResult) -> int:
         """Store a budget run in the catalog (as ``polstd budget SET --save`` does); returns its id."""

@@ -26,12 +26,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
 from polstd.budget.inputs import BudgetInputs, Calibrator, validate_realizations
 from polstd.budget.statistics import Diagnostics, ErrorStatistics, diagnose, heavy_tail_warnings
 from polstd.budget.targets import GridSummary, TargetGrid
+from polstd.execution import Executor, LocalExecutor
 from polstd.rng import as_seed_sequence
 
 __all__ = [
@@ -327,29 +329,69 @@ def simulate(
     progress: ProgressCallback | None = None,
     out: np.ndarray | None = None,
     targets: np.ndarray | None = None,
+    executor: Executor | None = None,
 ) -> np.ndarray:
     """Δp (fraction) for n realizations of one run, simulated in chunks (into ``out`` when given: the runs of
     a budget share one buffer, so N = 10⁷ allocates 80 MB once, not once per run).  With ``targets``
     ((T, 2): p %, PA °) the result is (T, n), every target on the same draws; else (n,) for the target
-    of ``inputs``.
+    of ``inputs``.  ``executor`` runs the chunks (:mod:`polstd.execution`: here, or on a Dask cluster).
 
     Chunk c of run ``stream`` draws from ``SeedSequence(entropy, spawn_key=(stream, c))``,
-    so the numbers depend only on the seed, the run and N.  Memory is bounded
-    by the chunk size plus the output.
+    so the numbers depend only on the seed, the run and N — not on where the chunks run.  Memory is
+    bounded by the chunk size plus the output.
     """
     n = validate_realizations(n)
-    entropy = as_seed_sequence(seed).entropy
     grid = np.array([[inputs.target_p_pct, inputs.target_pa_deg]]) if targets is None else targets
     grid = np.asarray(grid, dtype=float).reshape(-1, 2)
     buffer = np.empty((grid.shape[0], n)) if out is None else out.reshape(-1)[: grid.shape[0] * n]
     buffer = buffer.reshape(grid.shape[0], n)
-    for chunk, start in enumerate(range(0, n, chunk_size)):
-        size = min(chunk_size, n - start)
-        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy, spawn_key=(stream, chunk))))
-        buffer[:, start : start + size] = lpf_errors(inputs, draw_errors(inputs, switches, size, rng), grid)
+    tasks = chunk_tasks(inputs, switches, n, seed, stream, chunk_size=chunk_size, targets=grid)
+    runner = executor if executor is not None else LocalExecutor()
+    for task, dp in zip(tasks, runner.map_ordered(simulate_chunk, tasks), strict=True):
+        buffer[:, task.start : task.start + task.size] = dp
         if progress is not None:
-            progress(size * grid.shape[0])
+            progress(task.size * grid.shape[0])
     return buffer[0] if targets is None else buffer
+
+
+def chunk_tasks(
+    inputs: BudgetInputs,
+    switches: ErrorSwitches,
+    n: int,
+    seed,
+    stream: int,
+    *,
+    chunk_size: int,
+    targets: np.ndarray,
+) -> list[ChunkTask]:
+    """The chunks of one run of n realizations at ``targets``."""
+    entropy = as_seed_sequence(seed).entropy
+    return [
+        ChunkTask(inputs, switches, min(chunk_size, n - start), entropy, stream, chunk, targets, start)
+        for chunk, start in enumerate(range(0, n, chunk_size))
+    ]
+
+
+@dataclass(frozen=True)
+class ChunkTask:
+    """One chunk of a run: everything a worker needs to simulate it (picklable)."""
+
+    inputs: BudgetInputs
+    switches: ErrorSwitches
+    size: int
+    entropy: Any
+    stream: int
+    chunk: int
+    targets: np.ndarray
+    start: int = 0
+
+
+def simulate_chunk(task: ChunkTask) -> np.ndarray:
+    """Δp (fraction) of one chunk, (T, size): its draws keyed by (seed, run, chunk), wherever it runs."""
+    sequence = np.random.SeedSequence(task.entropy, spawn_key=(task.stream, task.chunk))
+    rng = np.random.Generator(np.random.PCG64(sequence))
+    draws = draw_errors(task.inputs, task.switches, task.size, rng)
+    return lpf_errors(task.inputs, draws, task.targets)
 
 
 @dataclass(frozen=True)
@@ -401,6 +443,7 @@ def run_budget(
     per_term: bool = True,
     chunk_size: int = DEFAULT_CHUNK,
     progress: ProgressCallback | None = None,
+    executor: Executor | None = None,
 ) -> BudgetResult:
     """Run every error term alone, then all together.
 
@@ -416,10 +459,19 @@ def run_budget(
         Also run the per-term lines (the joint run is always made).
     progress
         Called with the number of realizations finished after each chunk.
+    executor
+        Where the chunks run (:mod:`polstd.execution`; default here): the numbers do not depend on it.
     """
     grid = TargetGrid((inputs.target_p_pct,), (inputs.target_pa_deg,))
     return run_budget_grid(
-        inputs, grid, realizations, seed, per_term=per_term, chunk_size=chunk_size, progress=progress
+        inputs,
+        grid,
+        realizations,
+        seed,
+        per_term=per_term,
+        chunk_size=chunk_size,
+        progress=progress,
+        executor=executor,
     ).points[0]
 
 
@@ -460,6 +512,7 @@ def run_budget_grid(
     per_term: bool = True,
     chunk_size: int = DEFAULT_CHUNK,
     progress: ProgressCallback | None = None,
+    executor: Executor | None = None,
 ) -> BudgetGridResult:
     """The budget of :func:`run_budget` at every target of ``grid`` (``inputs``' own target is ignored),
     with common random numbers: a term's draws are the same at every point.  ``progress`` is told the
@@ -469,17 +522,17 @@ def run_budget_grid(
     targets = grid.as_array()
     group = max(1, min(targets.shape[0], MAX_GRID_BUFFER_VALUES // realizations))
     # Each run's Δp, reduced to its statistics before the next run.
-    runs = _GridRuns(
-        inputs, targets, realizations, seed, group, np.empty(group * realizations), chunk_size, progress
+    buffer = np.empty(group * realizations)
+    runs = _GridRuns(inputs, targets, realizations, seed, group, buffer, chunk_size, progress, executor)
+    term_runs = budget_terms() if per_term else []
+    *term_stats, joint = runs.statistics(
+        [(term.switches, term.stream) for term in term_runs] + [(ErrorSwitches.all_on(), JOINT_STREAM)]
     )
-    lines = (
-        [(term, runs.statistics(term.switches, term.stream)) for term in budget_terms()] if per_term else []
-    )
-    joint = runs.statistics(ErrorSwitches.all_on(), JOINT_STREAM)
+    lines = list(zip(term_runs, term_stats, strict=True))
     diagnostics = diagnose(inputs)
     points = []
     for t, at_point in enumerate(point_inputs):
-        terms = [
+        point_terms = [
             TermResult(
                 term.key,
                 None if term.star_index is None else inputs.calibrators[term.star_index].name,
@@ -488,13 +541,17 @@ def run_budget_grid(
             )
             for term, stats in lines
         ]
-        quadrature = float(np.sqrt(sum(line.stats.rmse_pp**2 for line in terms))) if terms else float("nan")
+        quadrature = (
+            float(np.sqrt(sum(line.stats.rmse_pp**2 for line in point_terms)))
+            if point_terms
+            else float("nan")
+        )
         points.append(
             BudgetResult(
                 inputs=at_point,
                 realizations=realizations,
                 seed=int(seed),
-                terms=terms,
+                terms=point_terms,
                 total=joint[t],
                 quadrature_sum_pp=quadrature,
                 diagnostics=diagnostics,
@@ -516,23 +573,37 @@ class _GridRuns:
     buffer: np.ndarray
     chunk_size: int
     progress: ProgressCallback | None
+    executor: Executor | None = None
 
-    def statistics(self, switches: ErrorSwitches, stream: int) -> list[ErrorStatistics]:
-        """One run (a term, or the joint run) at every target: its statistics."""
-        stats: list[ErrorStatistics] = []
-        for first in range(0, self.targets.shape[0], self.group):
-            dp = simulate(
+    def statistics(self, runs: list[tuple[ErrorSwitches, int]]) -> list[list[ErrorStatistics]]:
+        """Every run (switches, stream) at every target: their statistics, in the runs' order.  The chunks
+        of all the runs go to the executor as one ordered stream (a cluster works ahead while this
+        process reduces a finished run), and each run's Δp is reduced as soon as it is complete."""
+        firsts = range(0, self.targets.shape[0], self.group)
+        blocks = [(k, first) for k in range(len(runs)) for first in firsts]
+        tasks_of = {
+            (k, first): chunk_tasks(
                 self.inputs,
-                switches,
+                runs[k][0],
                 self.realizations,
                 self.seed,
-                stream,
+                runs[k][1],
                 chunk_size=self.chunk_size,
-                progress=self.progress,
-                out=self.buffer,
                 targets=self.targets[first : first + self.group],
             )
-            stats += [ErrorStatistics.from_samples(row, overwrite=True) for row in dp]
+            for k, first in blocks
+        }
+        stream = [task for block in blocks for task in tasks_of[block]]
+        results = (self.executor or LocalExecutor()).map_ordered(simulate_chunk, stream)
+        stats: list[list[ErrorStatistics]] = [[] for _ in runs]
+        for k, first in blocks:
+            rows = min(self.group, self.targets.shape[0] - first)
+            dp = self.buffer[: rows * self.realizations].reshape(rows, self.realizations)
+            for task in tasks_of[(k, first)]:
+                dp[:, task.start : task.start + task.size] = next(results)
+                if self.progress is not None:
+                    self.progress(task.size * rows)
+            stats[k] += [ErrorStatistics.from_samples(row, overwrite=True) for row in dp]
         return stats
 
 

@@ -232,7 +232,14 @@ class GeometryBudget:
 
 
 def confirm(
-    inputs: BudgetInputs, grid: TargetGrid, objective: PlanObjective, *, n: int, seed, progress=None
+    inputs: BudgetInputs,
+    grid: TargetGrid,
+    objective: PlanObjective,
+    *,
+    n: int,
+    seed,
+    progress=None,
+    executor=None,
 ) -> GeometryBudget:
     """The full budget (every term, then the joint run) of a geometry at the objective's targets under both
     signs, and the floor."""
@@ -240,7 +247,7 @@ def confirm(
     by_sign, floor = {}, {}
     for sign in SIGNS:
         signed = with_sign(inputs, sign)
-        by_sign[sign] = run_budget_grid(signed, targets, n, seed, progress=progress)
+        by_sign[sign] = run_budget_grid(signed, targets, n, seed, progress=progress, executor=executor)
         dp = simulate(signed, FLOOR_SWITCHES, n, seed, FLOOR_STREAM, targets=targets.as_array())
         floor[sign] = objective.value(100.0 * np.sqrt(np.mean(dp * dp, axis=1)))
     return GeometryBudget(inputs, by_sign, floor, objective)
@@ -360,6 +367,7 @@ def make_plan(
     seed=None,
     keep: int = 3,
     progress=None,
+    executor=None,
 ) -> SetPlan:
     """Plan a prepared set (its values, Mueller matrix, noise and target grid; ``prepared.request`` gives
     the confirmation's N and the seed unless ``seed``): screen, search, and confirm the best ``keep``."""
@@ -377,7 +385,7 @@ def make_plan(
         ((0, half), (0, half), (0, half)),  # every member on its first visible date
     ]
     candidates = search_plans(screen, calendars, starts, keep)  # type: ignore[arg-type]
-    before = confirm(prepared.inputs, grid, objective, n=n, seed=seed, progress=progress)
+    before = confirm(prepared.inputs, grid, objective, n=n, seed=seed, progress=progress, executor=executor)
     confirmed = [
         (
             c,
@@ -388,6 +396,7 @@ def make_plan(
                 n=n,
                 seed=seed,
                 progress=progress,
+                executor=executor,
             ),
         )
         for c in candidates

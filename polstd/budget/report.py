@@ -223,18 +223,31 @@ def budget_grid_report(prepared: PreparedBudget, result: BudgetGridResult) -> di
     }
 
 
-def run_prepared_budget(prepared: PreparedBudget, progress: ProgressCallback | None = None) -> dict[str, Any]:
+def run_prepared_budget(
+    prepared: PreparedBudget, progress: ProgressCallback | None = None, executor=None
+) -> dict[str, Any]:
     """Run a prepared budget and return its report: the single-target object, or for a grid of targets
-    the grid object (:func:`budget_grid_report`)."""
+    the grid object (:func:`budget_grid_report`).  ``executor``: where the chunks run (the same numbers)."""
     grid = prepared.target_grid
     request = prepared.request
     inputs = prepared.engine_inputs
     if grid.is_single:
         result = run_budget(
-            inputs, request.realizations, request.seed, chunk_size=DEFAULT_CHUNK, progress=progress
+            inputs,
+            request.realizations,
+            request.seed,
+            chunk_size=DEFAULT_CHUNK,
+            progress=progress,
+            executor=executor,
         )
         return budget_report(prepared, result)
     grid_result = run_budget_grid(
-        inputs, grid, request.realizations, request.seed, chunk_size=DEFAULT_CHUNK, progress=progress
+        inputs,
+        grid,
+        request.realizations,
+        request.seed,
+        chunk_size=DEFAULT_CHUNK,
+        progress=progress,
+        executor=executor,
     )
     return budget_grid_report(prepared, grid_result)

@@ -95,9 +95,12 @@ def runs_in(prepared: PreparedBudget) -> int:
     return total_realizations(prepared.request.realizations, len(prepared.target_grid.points))
 
 
-def execute_budget(prepared: PreparedBudget, progress: ProgressCallback | None = None) -> dict[str, Any]:
-    """Run the Monte Carlo and return the report as a JSON-ready dict (see README for its keys)."""
-    return run_prepared_budget(prepared, progress)
+def execute_budget(
+    prepared: PreparedBudget, progress: ProgressCallback | None = None, executor=None
+) -> dict[str, Any]:
+    """Run the Monte Carlo and return the report as a JSON-ready dict (see README for its keys); the chunks
+    run on ``executor`` (:mod:`polstd.execution`) when given."""
+    return run_prepared_budget(prepared, progress, executor)
 
 
 def save_budget_report(uow, report: dict[str, Any]) -> int:

@@ -46,7 +46,7 @@ class PlanRequest:
     mueller: str = "model"
 
 
-def plan_set(uow, request: PlanRequest, progress=None) -> SetPlan:
+def plan_set(uow, request: PlanRequest, progress=None, executor=None) -> SetPlan:
     """Screen every member's dates, search, and confirm the best plan with the full Monte Carlo (the sign
     and axis offset default to the catalog's instrument convention)."""
     objective = PlanObjective.parse(request.objective)
@@ -76,6 +76,7 @@ def plan_set(uow, request: PlanRequest, progress=None) -> SetPlan:
         sign=request.sign or convention.sign,
         screen_n=request.screen_realizations,
         progress=progress,
+        executor=executor,
     )
 
 

@@ -1,0 +1,154 @@
+"""Where independent chunks of work run: here, or on a Dask cluster (``dask.distributed``).
+
+The Monte Carlo's chunks are keyed by (seed, run, chunk) (:func:`polstd.budget.engine.simulate`), so a
+chunk computed on any worker gives the same numbers as here: a budget on 1, 2 or 20 workers is identical
+to the in-process one for the same seed.  An executor only maps a function over tasks and returns the
+results in the tasks' order.
+
+* :class:`LocalExecutor` runs them in this process (the default);
+* :class:`DaskExecutor` submits them to a cluster: an existing scheduler (``address``), or a
+  ``LocalCluster`` of ``workers`` processes bound to 127.0.0.1, started for the executor's lifetime and
+  closed with it (use it as a context manager).
+
+``dask.distributed`` is optional (``pip install '.[distributed]'``); asking for a cluster without it is a
+clear error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any, Protocol
+
+from polstd.errors import InputError
+
+#: A cluster works this many tasks per worker ahead of the one whose result is collected next.
+IN_FLIGHT_PER_WORKER = 3
+
+
+class Executor(Protocol):
+    """Maps a function over tasks, results in the tasks' order."""
+
+    def map_ordered(self, function: Callable[[Any], Any], tasks: Iterable[Any]) -> Iterator[Any]: ...
+
+
+class LocalExecutor:
+    """Every task in this process, one after the other."""
+
+    def map_ordered(self, function: Callable[[Any], Any], tasks: Iterable[Any]) -> Iterator[Any]:
+        return (function(task) for task in tasks)
+
+    def __enter__(self) -> LocalExecutor:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def describe(self) -> str:
+        return "in process"
+
+
+class DaskExecutor:
+    """Tasks on a Dask cluster: ``address`` of a running scheduler, or a LocalCluster of ``workers``
+    single-threaded worker processes on 127.0.0.1."""
+
+    def __init__(self, *, workers: int | None = None, address: str | None = None):
+        if (workers is None) == (address is None):
+            raise InputError("give a number of workers or a scheduler address", field="workers")
+        if workers is not None and workers < 1:
+            raise InputError(f"must be at least 1, got {workers}", field="workers")
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise InputError(
+                "Dask is not installed: pip install 'polstd[distributed]' (dask[distributed])",
+                field="workers",
+            ) from None
+        self._cluster = None
+        if address is None:
+            self._cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+            )
+            self.client = Client(self._cluster)
+            self.client.run(keep_freed_memory)  # the workers are ours: tune their allocator as the CLI's
+        else:
+            try:
+                self.client = Client(address, timeout=30)
+            except OSError as exc:
+                raise InputError(
+                    f"cannot reach the Dask scheduler at {address}: {exc}", field="scheduler"
+                ) from None
+        self.address = str(self.client.scheduler_info().get("address", address or ""))
+
+    def map_ordered(self, function: Callable[[Any], Any], tasks: Iterable[Any]) -> Iterator[Any]:
+        """Results in order, with at most :data:`IN_FLIGHT_PER_WORKER` tasks per worker submitted ahead
+        (so that the results waiting to be collected stay bounded, however many tasks there are)."""
+        from collections import deque
+
+        window = max(1, IN_FLIGHT_PER_WORKER * max(self.workers(), 1))
+        pending: deque = deque()
+        for task in tasks:
+            pending.append(self.client.submit(function, task, pure=False))
+            if len(pending) >= window:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+    def workers(self) -> int:
+        return len(self.client.scheduler_info()["workers"])
+
+    def describe(self) -> str:
+        kind = "local cluster" if self._cluster is not None else "cluster"
+        return f"Dask {kind} at {self.address}, {self.workers()} worker(s)"
+
+    def close(self) -> None:
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+    def __enter__(self) -> DaskExecutor:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def executor_for(workers: int | None = None, scheduler: str | None = None):
+    """The executor of ``--workers N`` / ``--scheduler ADDRESS`` (neither: in process)."""
+    if workers is not None and scheduler is not None:
+        raise InputError("give a number of workers or a scheduler address, not both", field="workers")
+    if workers is None and scheduler is None:
+        return LocalExecutor()
+    return DaskExecutor(workers=workers, address=scheduler)
+
+
+#: glibc malloc tunables (mallopt parameters): allocations below this size come from the heap, not mmap ...
+_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES = -3, 64 << 20
+#: ... and free heap memory is returned to the system only above this much.
+_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES = -1, 256 << 20
+
+
+def keep_freed_memory() -> None:
+    """Tell glibc's allocator to keep the memory polstd frees for its next arrays.
+
+    The budget and the fits allocate and free the same few-megabyte numpy temporaries once per chunk; by
+    default glibc hands each back to the kernel (mmap/munmap, trimming) and takes it again, page by page:
+    N = 10⁷ spent 20 s of system time in 2.4 million page faults per 2×10⁶ realizations.  Kept, the same
+    budget runs 20 % faster with no system time.  The command owns its process, so it sets this, and so does a
+    LocalCluster's workers that :class:`DaskExecutor` starts; a library user can do the same (or set
+    ``MALLOC_MMAP_THRESHOLD_``, also for the workers of an existing cluster).  No effect off glibc.
+    """
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+        libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+    except (OSError, AttributeError):
+        pass  # not glibc (musl, ...): nothing to tune

@@ -1,0 +1,148 @@
+"""Distributed execution on a real ``dask.distributed`` cluster on 127.0.0.1: the same numbers as in process.
+
+* a LocalCluster of two worker processes (started by :class:`polstd.execution.DaskExecutor`): a budget
+  (one target and a grid of targets) and a plan's confirmation are identical to the in-process ones;
+* ``dask scheduler`` and ``dask worker`` started as commands, and ``polstd budget --scheduler ADDRESS``
+  against them: the same JSON as without it.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip("dask.distributed")
+
+from polstd.budget.engine import BudgetInputs, Calibrator, run_budget, run_budget_grid  # noqa: E402
+from polstd.budget.targets import DEFAULT_PA_GRID_DEG, TargetGrid  # noqa: E402
+from polstd.db import UnitOfWork, make_engine  # noqa: E402
+from polstd.errors import InputError  # noqa: E402
+from polstd.execution import DaskExecutor, executor_for  # noqa: E402
+from polstd.polarimetry.mueller import resolve_mueller  # noqa: E402
+from polstd.services.plans import PlanRequest, plan_set  # noqa: E402
+
+FPM = (
+    Calibrator("TYC 3963-164-1", "weak", 0.098, 0.021, 78.7, 6.5),
+    Calibrator("TYC 3152-569-1", "polarized", 4.150, 0.196, 64.9, 0.2),
+    Calibrator("Glass C", "polarized", 6.734, 0.126, 126.9, 0.9),
+)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with DaskExecutor(workers=2) as executor:
+        assert executor.workers() == 2 and executor.address.startswith("tcp://127.0.0.1:")
+        yield executor
+
+
+def _inputs() -> BudgetInputs:
+    return BudgetInputs(
+        calibrators=FPM, mueller=resolve_mueller("model", "1").matrix, rolls_deg=(148.4, 178.4)
+    )
+
+
+def test_budget_on_two_workers_is_identical_to_in_process(cluster):
+    here = run_budget(_inputs(), 50_000, 17, chunk_size=8192)
+    there = run_budget(_inputs(), 50_000, 17, chunk_size=8192, executor=cluster)
+    assert there.total == here.total and there.terms == here.terms
+
+
+def test_grid_budget_on_two_workers_is_identical_to_in_process(cluster):
+    grid = TargetGrid((5.0, 20.0), DEFAULT_PA_GRID_DEG)
+    here = run_budget_grid(_inputs(), grid, 6000, 3, chunk_size=2000)
+    there = run_budget_grid(_inputs(), grid, 6000, 3, chunk_size=2000, executor=cluster)
+    assert [p.total for p in there.points] == [p.total for p in here.points]
+    assert [p.terms for p in there.points] == [p.terms for p in here.points]
+
+
+def test_plan_on_two_workers_is_identical_to_in_process(cluster, ready_sqlite_url):
+    engine = make_engine(ready_sqlite_url)
+    request = PlanRequest(set_name="fpm", band=1, realizations=2000, screen_realizations=400, seed=8)
+    here = plan_set(UnitOfWork(engine), request).to_dict()
+    there = plan_set(UnitOfWork(engine), request, executor=cluster).to_dict()
+    for key in ("members", "before", "after", "summary"):
+        assert there[key] == here[key]
+    engine.dispose()
+
+
+def test_bad_cluster_requests_are_clear_errors():
+    with pytest.raises(InputError) as error:
+        executor_for(0, None)
+    assert error.value.field == "workers"
+    with pytest.raises(InputError) as error:
+        executor_for(2, "tcp://127.0.0.1:1")
+    assert error.value.field == "workers"
+
+
+def _wait_for(path, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and path.stat().st_size > 0:
+            return json.loads(path.read_text())
+        time.sleep(0.2)
+    raise AssertionError(f"{path} was not written")
+
+
+def test_polstd_budget_on_a_cluster_started_with_the_dask_commands(cli, tmp_path):
+    scheduler_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    scheduler = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "dask",
+            "scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--no-dashboard",
+            "--scheduler-file",
+            str(scheduler_file),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+    )
+    worker = None
+    try:
+        address = _wait_for(scheduler_file)["address"]
+        worker = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "dask",
+                "worker",
+                address,
+                "--nworkers",
+                "2",
+                "--nthreads",
+                "1",
+                "--host",
+                "127.0.0.1",
+                "--no-dashboard",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            env=env,
+        )
+        args = ("budget", "fpm", "--band", "1", "-n", "20000", "--seed", "4", "--target-pa", "0,90", "--json")
+        here = json.loads(cli(*args).stdout)
+        deadline = time.monotonic() + 60
+        while True:  # the workers register with the scheduler in their own time
+            result = cli(*args, "--scheduler", address)
+            if result.exit_code == 0 or time.monotonic() > deadline:
+                break
+            time.sleep(1)
+        assert result.exit_code == 0, result.output
+        assert f"running on Dask cluster at {address}" in result.stderr
+        there = json.loads(result.stdout)
+        assert there["summary"] == here["summary"] and there["targets"] == here["targets"]
+    finally:
+        for process in (worker, scheduler):
+            if process is not None:
+                process.terminate()
+                process.wait(timeout=30)
