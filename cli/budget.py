@@ -87,6 +87,22 @@ def render_report(report: dict[str, Any]) -> None:
     )
 
 
+def _reconstruction_text(report: dict[str, Any]) -> str:
+    """How M was estimated, and what corgidrp's six-element model costs against the full solve."""
+    config, error = report["config"], report.get("reconstruction_error")
+    text = "M estimated " + (
+        "with corgidrp's six-element model (M01 = M02 = 0)"
+        if config.get("reconstruction") == "corgidrp"
+        else "by the full 3x3 solve"
+    )
+    if error:
+        text += (
+            f"; the six-element model differs from the full solve by ≤ {max(error['qu_rows_max_abs']):.1e} in "
+            f"its Q, U rows and adds {error['lpf_offset_pp']:+.4f} pp to the LPF"
+        )
+    return text
+
+
 def _print_inputs(report: dict[str, Any], target_line: str) -> None:
     """The inputs a run used, one line each, then its warnings on stderr."""
     console = stdout_console()
@@ -132,7 +148,8 @@ def _print_inputs(report: dict[str, Any], target_line: str) -> None:
         f"dither: {'on' if config['dither'] else 'off'}; f_enc = {config['f_enc']:.3f} ({config['f_enc_source']}); "
         f"λ/D = {config['lambda_over_d_arcsec']:.4f}″",
         f"Mueller matrix: {config['mueller_description']}; weak star reconstructed "
-        f"{'with its measured p' if config['weak_as_measured'] else 'as unpolarized'}",
+        f"{'with its measured p' if config['weak_as_measured'] else 'as unpolarized'}; "
+        f"{_reconstruction_text(report)}",
         f"cond(X) = {', '.join(_fmt(c, 1) for c in diagnostics['condition_number_x'])} per roll; "
         f"cond(M·X) = {', '.join(_fmt(c, 1) for c in diagnostics['condition_number_mx'])}",
         f"polarized S/N: {snr}",
@@ -335,6 +352,9 @@ def run_command(
         str,
         typer.Option(help="roll sign in θ' = θ ∓ PA_APER: minus (polstd) | plus (corgidrp's calibration)"),
     ] = "minus",
+    reconstruction: Annotated[
+        str, typer.Option(help="how M is estimated: full (3x3) | corgidrp (six elements, M01 = M02 = 0)")
+    ] = "full",
     save: Annotated[bool, typer.Option(help="store the run in the database")] = False,
     workers: WorkersOption = None,
     scheduler: SchedulerOption = None,
@@ -364,6 +384,7 @@ def run_command(
         values=values,
         plan=plan,
         sign=sign,
+        reconstruction=reconstruction,
     )
     with api_catalog(ctx) as catalog, execution(workers, scheduler) as executor:
         options["executor"] = executor

@@ -47,6 +47,9 @@ def plan_command(
     values: Annotated[
         str | None, typer.Option(help="calibrator values: published | current | fit:ID | fit:ID1,ID2,ID3")
     ] = None,
+    reconstruction: Annotated[
+        str, typer.Option(help="how M is estimated: full (3x3) | corgidrp (six elements, M01 = M02 = 0)")
+    ] = "full",
     save: Annotated[str | None, typer.Option(help="store the plan under this name")] = None,
     workers: WorkersOption = None,
     scheduler: SchedulerOption = None,
@@ -70,6 +73,7 @@ def plan_command(
         target_pa_deg=target_pa,
         axis_offset_deg=axis_offset,
         values=values,
+        reconstruction=reconstruction,
     )
     with catalog_uow(ctx) as uow, execution(workers, scheduler) as executor:
         plan = plan_set(uow, request, executor=executor).to_dict()

@@ -128,7 +128,8 @@ def roll_command(
     console = stdout_console()
     table = Table(
         title=f"Rolls for set {data['set']} (φ_nom = Sun PA at the star + {axis_offset:g}°; ±15°)",
-        caption="cond(X): all three observed that day at φ_nom ∓ 15°",
+        caption="cond(X): all three observed that day at φ_nom ∓ 15° (θ' = θ − φ) — a diagnostic of the geometry; "
+        "'polstd plan' chooses dates by the budget",
     )
     table.add_column("date")
     for member in data["dates"][0]["members"]:

@@ -81,6 +81,8 @@ class BudgetRequest:
     values: str | None = None
     #: The roll's sign in θ' = θ ∓ PA_APER: ``minus`` (polstd) or ``plus`` (corgidrp's calibration step).
     sign: str = "minus"
+    #: How M is estimated: ``full`` (3x3) or ``corgidrp`` (six elements, M01 = M02 = 0).
+    reconstruction: str = "full"
     #: A saved plan whose member rolls to use (a name, or ``latest`` for this set and band).
     plan: str | None = None
 
@@ -275,6 +277,7 @@ def configure_budget(
         noise_target_pct=noise_target,
         noise_cal_pct=(noise_cal,) * 3,
         weak_as_measured=request.weak_as_measured,
+        reconstruction=request.reconstruction,
         target_detector_per_roll=request.target_detector_per_roll,
         member_rolls_deg=None
         if member_rolls is None

@@ -298,21 +298,52 @@ def lpf_errors(inputs: BudgetInputs, draws: ErrorDraws, targets: np.ndarray) -> 
             None if draws.f_target is None else draws.f_target[r],
             None if draws.eps_target is None else draws.eps_target[r],
         )
-        (i1, q1, u1), (i2, q2, u2), (i3, q3, u3) = columns
-        # Rows of adj(Y): the cross products of pairs of columns.
-        a23 = (q2 * u3 - u2 * q3, u2 * i3 - i2 * u3, i2 * q3 - q2 * i3)
-        a31 = (q3 * u1 - u3 * q1, u3 * i1 - i3 * u1, i3 * q1 - q3 * i1)
-        a12 = (q1 * u2 - u1 * q2, u1 * i2 - i1 * u2, i1 * q2 - q1 * i2)
-        det = i1 * a23[0] + q1 * a23[1] + u1 * a23[2]
-        y = [(s_i * a[0] + s_q * a[1] + s_u * a[2]) / det for a in (a23, a31, a12)]
-        # S_est = X y, with X's columns (1, p cos 2θ', p sin 2θ') written out (the values may be arrays).
+        # X's columns (1, p cos 2θ', p sin 2θ') written out (the values may be arrays).
         two_x = np.deg2rad(2.0 * (pa_nominal - member_rolls))
         xq, xu = p_reconstruction * np.cos(two_x), p_reconstruction * np.sin(two_x)
-        i_est = y[0] + y[1] + y[2]
-        q_est = xq[0] * y[0] + xq[1] * y[1] + xq[2] * y[2]
-        u_est = xu[0] * y[0] + xu[1] * y[1] + xu[2] * y[2]
-        total = total + np.hypot(q_est, u_est) / i_est
+        solve = _corgidrp_lpf if inputs.reconstruction == "corgidrp" else _full_lpf
+        total = total + solve(columns, (s_i, s_q, s_u), xq, xu)
     return np.broadcast_to(total / len(inputs.rolls_deg) - p_true, (targets.shape[0], draws.n)).astype(float)
+
+
+def _adjugate_rows(columns):
+    """The rows of adj(C) for a 3x3 matrix given by its columns (c1, c2, c3): c2×c3, c3×c1, c1×c2, and
+    det C (the values may be arrays)."""
+    (i1, q1, u1), (i2, q2, u2), (i3, q3, u3) = columns
+    a23 = (q2 * u3 - u2 * q3, u2 * i3 - i2 * u3, i2 * q3 - q2 * i3)
+    a31 = (q3 * u1 - u3 * q1, u3 * i1 - i3 * u1, i3 * q1 - q3 * i1)
+    a12 = (q1 * u2 - u1 * q2, u1 * i2 - i1 * u2, i1 * q2 - q1 * i2)
+    det = i1 * a23[0] + q1 * a23[1] + u1 * a23[2]
+    return (a23, a31, a12), det
+
+
+def _full_lpf(columns, observed, xq, xu):
+    """The target's LPF with the full 3x3 solve: S_est = X Y⁻¹ S_obs (Cramer's rule for Y⁻¹ S_obs)."""
+    s_i, s_q, s_u = observed
+    rows, det = _adjugate_rows(columns)
+    y = [(s_i * a[0] + s_q * a[1] + s_u * a[2]) / det for a in rows]
+    i_est = y[0] + y[1] + y[2]
+    q_est = xq[0] * y[0] + xq[1] * y[1] + xq[2] * y[2]
+    u_est = xu[0] * y[0] + xu[1] * y[1] + xu[2] * y[2]
+    return np.hypot(q_est, u_est) / i_est
+
+
+def _corgidrp_lpf(columns, observed, xq, xu):
+    """The target's LPF with corgidrp's six-element model: the I row fixed to (1, 0, 0) (M01 = M02 = 0), the
+    Q and U rows fitted to the calibrators' fractional Stokes (Q/I, U/I) = M_qu (1, q, u), then the
+    target's (q, u) solved from its fractional Stokes."""
+    x_rows, x_det = _adjugate_rows([(1.0, xq[k], xu[k]) for k in range(3)])  # rows of adj(X)
+    fq = [q / i for i, q, _ in columns]
+    fu = [u / i for i, _, u in columns]
+    # M_q = (q_obs,1..3) X⁻¹ = Σ_j q_obs,j (row j of X⁻¹); the same for U.
+    m_q = [sum(fq[j] * x_rows[j][c] for j in range(3)) / x_det for c in range(3)]
+    m_u = [sum(fu[j] * x_rows[j][c] for j in range(3)) / x_det for c in range(3)]
+    s_i, s_q, s_u = observed
+    t_q, t_u = s_q / s_i - m_q[0], s_u / s_i - m_u[0]
+    det = m_q[1] * m_u[2] - m_q[2] * m_u[1]
+    q_est = (t_q * m_u[2] - m_q[2] * t_u) / det
+    u_est = (m_q[1] * t_u - m_u[1] * t_q) / det
+    return np.hypot(q_est, u_est)
 
 
 ProgressCallback = Callable[[int], None]
@@ -615,3 +646,38 @@ def total_realizations(realizations: int, targets: int = 1, per_term: bool = Tru
 def total_runs(per_term: bool = True) -> int:
     """Number of Monte Carlo runs in a budget (for progress bars)."""
     return (len(budget_terms()) if per_term else 0) + 1
+
+
+def reconstruction_error(inputs: BudgetInputs) -> dict[str, Any]:
+    """What corgidrp's six-element model (I row (1, 0, 0)) costs against the full 3x3 solve, without noise:
+    per roll, the largest difference of its fitted Q and U rows from the full solve's, the I-row elements
+    it leaves out (M01, M02), and the target's LPF offset it adds (percentage points)."""
+    am = ANALYZER @ np.asarray(inputs.mueller, dtype=float)
+    p_frac = np.array([c.p_pct for c in inputs.calibrators], dtype=float) / 100.0
+    pa = np.array([c.pa_deg for c in inputs.calibrators], dtype=float)
+    p_x = inputs.reconstruction_p_frac
+    qu_error, i_row = [], []
+    for r in range(len(inputs.rolls_deg)):
+        two = np.deg2rad(2.0 * (pa - inputs.calibrator_rolls(r)))
+        observed = np.array(
+            [
+                _observe(am, p_frac[k] * np.cos(two[k]), p_frac[k] * np.sin(two[k]), None, None)
+                for k in range(3)
+            ]
+        ).T  # (3 Stokes, 3 calibrators)
+        x = np.vstack([np.ones(3), p_x * np.cos(two), p_x * np.sin(two)])
+        x_inverse = np.linalg.inv(x)
+        full = observed @ x_inverse
+        six = (observed[1:] / observed[0]) @ x_inverse
+        qu_error.append(float(np.max(np.abs(six - full[1:]))))
+        i_row.append([float(full[0, 1]), float(full[0, 2])])
+    noiseless = ErrorDraws(n=1)
+    offsets = {
+        name: float(lpf_error(replace(inputs, reconstruction=name), noiseless)[0])
+        for name in ("full", "corgidrp")
+    }
+    return {
+        "qu_rows_max_abs": qu_error,
+        "i_row_ignored": i_row,
+        "lpf_offset_pp": 100.0 * (offsets["corgidrp"] - offsets["full"]),
+    }

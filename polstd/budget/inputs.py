@@ -42,6 +42,10 @@ class Calibrator:
     pa_err_deg: float
 
 
+#: How the Mueller matrix is estimated from the calibrators.
+RECONSTRUCTIONS = ("full", "corgidrp")
+
+
 def reconstruction_p_frac(calibrators, weak_as_measured: bool = False) -> np.ndarray:
     """p_cal,k (fractions) adopted in X: the weak star counts as unpolarized unless ``weak_as_measured``.
 
@@ -99,6 +103,8 @@ class BudgetInputs:
     noise_cal_pct: tuple[float, float, float] = (0.33, 0.33, 0.33)
     weak_as_measured: bool = False
     target_detector_per_roll: bool = True
+    #: How M is estimated: ``full`` (the 3x3 solve) or ``corgidrp`` (six elements, M01 = M02 = 0).
+    reconstruction: str = "full"
     member_rolls_deg: tuple[tuple[float, ...], ...] | None = None
 
     def __post_init__(self):
@@ -191,6 +197,8 @@ def validate_inputs(inputs: BudgetInputs) -> None:
     if not np.isfinite(inputs.target_pa_deg):
         raise InputError(f"must be a finite angle, got {inputs.target_pa_deg}", field="target_pa_deg")
     _validate_rolls(inputs)
+    if inputs.reconstruction not in RECONSTRUCTIONS:
+        raise InputError(f"choose full or corgidrp, got {inputs.reconstruction!r}", field="reconstruction")
     m = np.asarray(inputs.mueller, dtype=float)
     # (a batch of triplets keeps one Mueller matrix)
     if m.shape != (3, 3) or not np.all(np.isfinite(m)):

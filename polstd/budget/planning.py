@@ -34,6 +34,7 @@ from polstd.budget.engine import (
     ErrorSwitches,
     draw_errors,
     lpf_errors,
+    reconstruction_error,
     run_budget_grid,
     simulate,
 )
@@ -336,6 +337,8 @@ class SetPlan:
             "realizations": self.after.by_sign["minus"].points[0].realizations,
             "seed": self.after.by_sign["minus"].points[0].seed,
             "code_version": code_version(),
+            "reconstruction": prepared.inputs.reconstruction,
+            "reconstruction_error": reconstruction_error(replace(prepared.inputs, member_rolls_deg=rolls)),
             "before": _geometry_dict(self.before),
             "after": _geometry_dict(self.after),
             "summary": grid_summary_dict(self.after.by_sign[worst_sign]),

@@ -20,6 +20,7 @@ from polstd.budget.engine import (
     BudgetGridResult,
     BudgetResult,
     ProgressCallback,
+    reconstruction_error,
     run_budget,
     run_budget_grid,
 )
@@ -89,6 +90,7 @@ def budget_config(prepared: PreparedBudget) -> dict[str, Any]:
         "target_detector_per_roll": inputs.target_detector_per_roll,
         "chunk_size": DEFAULT_CHUNK,
         "sign": prepared.request.sign,
+        "reconstruction": inputs.reconstruction,
         "convention": prepared.convention,
         "plan": prepared.plan,
     }
@@ -127,6 +129,7 @@ def budget_report(prepared: PreparedBudget, result: BudgetResult) -> dict[str, A
         "code_version": code_version(),
         "config": budget_config(prepared),
         **_results(result),
+        "reconstruction_error": reconstruction_error(prepared.engine_inputs),
     }
 
 
@@ -159,6 +162,7 @@ def inputs_config(inputs) -> dict[str, Any]:
         "mueller_matrix": np.asarray(inputs.mueller).tolist(),
         "weak_as_measured": inputs.weak_as_measured,
         "target_detector_per_roll": inputs.target_detector_per_roll,
+        "reconstruction": inputs.reconstruction,
         "chunk_size": DEFAULT_CHUNK,
     }
 
@@ -173,6 +177,7 @@ def inputs_report(result: BudgetResult, band: int | None = None) -> dict[str, An
         "code_version": code_version(),
         "config": inputs_config(result.inputs),
         **_results(result),
+        "reconstruction_error": reconstruction_error(result.inputs),
     }
 
 

@@ -134,6 +134,8 @@ class RollTable:
     best_same_day: dict[str, Any] | None
     best_separate_days: dict[str, Any] | None
     shared_roll_condition: float
+    #: The catalog's instrument convention the table was made under (the cond(X) values use θ' = θ − φ).
+    convention: dict[str, Any] | None = None
 
     @property
     def last(self) -> dt.date:
@@ -171,6 +173,8 @@ class RollTable:
             "end": self.last.isoformat(),
             "axis_offset_deg": self.axis_offset_deg,
             "objective": "cond (a diagnostic of the geometry; the budget is the objective of 'polstd plan')",
+            "sign": "minus",
+            "convention": self.convention,
             "dates": self.date_rows(),
             "best_same_day": self.best_same_day,
             "best_separate_days": self.best_separate_days,

@@ -31,9 +31,14 @@ DEFAULT_SETS = ("fpm", "nd")
 
 
 def provenance(uow, resolved: list[SetValues], **extra: Any) -> dict[str, Any]:
-    """What an export is made from: polstd's version, the database, the time, the value modes and fit ids."""
+    """What an export is made from: polstd's version, the database, the time, the value modes and fit ids,
+    and the catalog's instrument (roll) convention."""
+    with uow:
+        convention = uow.plans.current_convention()
     return {
         "polstd_version": code_version(),
+        "instrument_convention": f"{convention.version} (roll sign {convention.sign}; axis offset "
+        f"{convention.axis_offset_deg:g} deg)",
         "database": uow.engine.url.render_as_string(hide_password=True),
         "written_at": iso_utc(dt.datetime.now(dt.UTC)),
         "sets": {

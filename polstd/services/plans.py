@@ -44,6 +44,7 @@ class PlanRequest:
     axis_offset_deg: float | None = None
     values: str | None = None
     mueller: str = "model"
+    reconstruction: str = "full"
 
 
 def plan_set(uow, request: PlanRequest, progress=None, executor=None) -> SetPlan:
@@ -65,6 +66,7 @@ def plan_set(uow, request: PlanRequest, progress=None, executor=None) -> SetPlan
             axis_offset_deg=axis_offset,
             values=request.values,
             mueller=request.mueller,
+            reconstruction=request.reconstruction,
         ),
     )
     targets = stars_for(uow, set_name=request.set_name)

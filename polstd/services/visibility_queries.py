@@ -7,6 +7,7 @@ targets in the catalog and call them.
 from __future__ import annotations
 
 import datetime as dt
+from dataclasses import replace
 
 import numpy as np
 
@@ -61,9 +62,11 @@ def set_roll_table(
 
     values = resolve_set(uow, set_name, band)
     targets = stars_for(uow, set_name=set_name)
+    with uow:
+        convention = uow.plans.current_convention()
     p = reconstruction_p_frac(values.calibrators)
     pa = np.array([c.pa_deg for c in values.calibrators])
-    return roll_table(
+    table = roll_table(
         targets,
         p,
         pa,
@@ -72,6 +75,14 @@ def set_roll_table(
         start=start,
         end=end,
         axis_offset_deg=axis_offset_deg,
+    )
+    return replace(
+        table,
+        convention={
+            "version": convention.version,
+            "sign": convention.sign,
+            "axis_offset_deg": convention.axis_offset_deg,
+        },
     )
 
 

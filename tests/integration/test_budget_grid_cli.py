@@ -56,3 +56,13 @@ def test_python_api_grid_result(ready_sqlite_url):
     assert len(table) == 12 * 13 and str(table["target_pa"].unit) == "deg"
     figure = result.plot()
     assert figure.axes[0].get_xlabel().startswith("target PA")
+
+
+def test_corgidrp_reconstruction_through_the_cli(cli):
+    report = json.loads(
+        cli("budget", "fpm", "--band", "1", *FAST, "--reconstruction", "corgidrp", "--json").stdout
+    )
+    assert report["config"]["reconstruction"] == "corgidrp"
+    assert 5e-4 < max(report["reconstruction_error"]["qu_rows_max_abs"]) < 1e-3
+    full = json.loads(cli("budget", "fpm", "--band", "1", *FAST, "--json").stdout)
+    assert full["config"]["reconstruction"] == "full" and full["total"] != report["total"]

@@ -168,6 +168,11 @@ def _polarized_pair_at_same_pa(url):
             "--target-p: must be",
         ),
         (("budget", "fpm", "--band", "1", "--target-pa", "0,inf"), "--target-pa: must be a finite angle"),
+        (
+            ("budget", "fpm", "--band", "1", "--reconstruction", "diag"),
+            "--reconstruction: choose full or corgidrp",
+        ),
+        (("budget", "fpm", "--band", "1", "--sign", "both"), "--sign: choose minus or plus"),
     ],
 )
 def test_bad_input_gives_one_line_error_and_changes_nothing(cli, args, message):
