@@ -10,7 +10,16 @@ from rich.table import Table
 from rich.text import Text
 
 from polstd_cli.resolve import ResolveOption, finish_ingest
-from polstd_cli.support import PolstdGroup, api_catalog, catalog_uow, stage_progress, stdout_console
+from polstd_cli.support import (
+    PolstdGroup,
+    SchedulerOption,
+    WorkersOption,
+    api_catalog,
+    catalog_uow,
+    execution,
+    stage_progress,
+    stdout_console,
+)
 
 KOption = Annotated[str, typer.Option("--k", help="K prescription: 1.15 | wilking | whittet | free")]
 SpectraOption = Annotated[
@@ -34,6 +43,8 @@ def fit_command(
     k_mode: KOption = "1.15",
     spectra: SpectraOption = None,
     as_json: JsonOption = False,
+    workers: WorkersOption = None,
+    scheduler: SchedulerOption = None,
 ) -> None:
     """Fit the Serkowski law to stars' measurements and store their CGI Band 1-4 predictions."""
     from polstd.polarimetry.star_fits import FitSettings
@@ -41,8 +52,19 @@ def fit_command(
     from polstd_cli.render import refit_json, render_refits
 
     settings = FitSettings(k_mode=k_mode, spectra_dir=spectra)
-    with catalog_uow(ctx) as uow, stage_progress(not as_json) as progress:
-        summaries = refit_stars(uow, stars or [], all_stars=all_stars, settings=settings, progress=progress)
+    with (
+        catalog_uow(ctx) as uow,
+        execution(workers, scheduler) as executor,
+        stage_progress(not as_json) as progress,
+    ):
+        summaries = refit_stars(
+            uow,
+            stars or [],
+            all_stars=all_stars,
+            settings=settings,
+            progress=progress,
+            executor=None if workers is None and scheduler is None else executor,
+        )
     if as_json:
         typer.echo(json.dumps(refit_json(summaries)))
         return

@@ -258,8 +258,10 @@ class PrecomputedFits:
         code_version: str,
         factory: DesignFactory | None = None,
         progress: StageProgress | None = None,
+        *,
+        executor=None,
     ) -> PrecomputedFits:
-        fitted = fit_stars(stars, settings, code_version, factory, progress)
+        fitted = fit_stars(stars, settings, code_version, factory, progress, executor=executor)
         keys = [star.content_key() for star in stars]
         return cls(validate_k_mode(settings.k_mode), code_version, dict(zip(keys, fitted, strict=True)))
 
@@ -285,16 +287,24 @@ def fit_stars(
     progress: StageProgress | None = None,
     *,
     precomputed: PrecomputedFits | None = None,
+    executor=None,
 ) -> list[StarFit]:
-    """Fit every star (in order); large batches on every core.  One bad star never stops the batch.
+    """Fit every star (in order); large batches on every core, or on ``executor``'s cluster
+    (:mod:`polstd.execution`; the same fits).  One bad star never stops the batch.
     ``progress`` is told ("fitting", stars done, stars).  Stars found in ``precomputed`` (same inputs,
     settings and code version) take their fit from it."""
     k_mode = validate_k_mode(settings.k_mode)
     if precomputed is not None and (precomputed.k_mode, precomputed.code_version) == (k_mode, code_version):
         ahead = [precomputed.fit_for(star) for star in stars]
         missing = [star for star, fit in zip(stars, ahead, strict=True) if fit is None]
-        fitted = iter(fit_stars(missing, settings, code_version, factory, progress) if missing else [])
+        fitted = iter(
+            fit_stars(missing, settings, code_version, factory, progress, executor=executor)
+            if missing
+            else []
+        )
         return [fit if fit is not None else next(fitted) for fit in ahead]
+    if executor is not None and stars:
+        return _fit_on_executor(stars, k_mode, settings, code_version, executor=executor, progress=progress)
     workers = os.cpu_count() or 1
     nonlinear = sum(len({(m.filter_name, m.wavelength_nm) for m in s.measurements}) >= 2 for s in stars)
     total = len(stars)
@@ -359,6 +369,23 @@ def _fit_on_workers(stars, k_mode, settings, code_version, *, workers, progress)
             by_star.update((fit.star_id, fit) for fit in task.result())
             report(progress, "fitting", len(by_star), len(stars))
     return [by_star[star.star_id] for star in stars]
+
+
+#: Stars per task on a cluster (a task carries its stars' inputs and returns their fits).
+EXECUTOR_CHUNK_STARS = 500
+
+
+def _fit_on_executor(stars, k_mode, settings, code_version, *, executor, progress) -> list[StarFit]:
+    """The fits on a cluster, in chunks of consecutive stars, collected in order."""
+    tasks = [
+        (stars[i : i + EXECUTOR_CHUNK_STARS], k_mode, settings.spectra_dir, code_version)
+        for i in range(0, len(stars), EXECUTOR_CHUNK_STARS)
+    ]
+    fits: list[StarFit] = []
+    for chunk in executor.map_ordered(_fit_chunk, tasks):
+        fits += chunk
+        report(progress, "fitting", len(fits), len(stars))
+    return fits
 
 
 def fit_dict(

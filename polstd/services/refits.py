@@ -150,14 +150,18 @@ def refit_stars(
     all_stars: bool = False,
     settings: FitSettings = FitSettings(),
     progress: StageProgress | None = None,
+    executor=None,
 ) -> list[RefitSummary]:
-    """``polstd fit``: refit the named stars (or all) in one transaction.  The fits are computed first, from
+    """``polstd fit``: refit the named stars (or all) in one transaction (the fits on ``executor``'s cluster
+    when given: :mod:`polstd.execution`).  The fits are computed first, from
     a read of the catalog, and written by a short writer that re-reads the inputs (a star changed in
     between by another writer is fitted again there): other writers are not kept waiting by the fits."""
     if not (all_stars or names):
         raise InputError("name one or more stars, or give --all", field="stars")
     with uow:
-        ahead = precompute_fits(uow, _star_ids(uow, names, all_stars), settings, progress=progress)
+        ahead = precompute_fits(
+            uow, _star_ids(uow, names, all_stars), settings, progress=progress, executor=executor
+        )
     with uow.writes():
         summaries = refit_in(uow, _star_ids(uow, names, all_stars), settings, precomputed=ahead)
         uow.commit()
@@ -176,6 +180,7 @@ def precompute_fits(
     progress: StageProgress | None = None,
     *,
     extra: dict[int, list] | None = None,
+    executor=None,
 ) -> PrecomputedFits:
     """The fits of the stars as the catalog holds them now (read in the caller's unit of work), for
     :func:`refit_in` to take inside a later write transaction.  ``extra`` adds measurements that a writer is

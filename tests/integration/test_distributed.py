@@ -146,3 +146,32 @@ def test_polstd_budget_on_a_cluster_started_with_the_dask_commands(cli, tmp_path
             if process is not None:
                 process.terminate()
                 process.wait(timeout=30)
+
+
+def test_fit_all_on_two_workers_stores_the_same_fits_as_in_process(cluster, sqlite_template, tmp_path):
+    import shutil
+
+    from sqlalchemy import select
+
+    from polstd.db import session_scope
+    from polstd.db.models import SerkowskiFit
+    from polstd.services.refits import refit_stars
+
+    fits = []
+    for name, executor in (("here", None), ("cluster", cluster)):
+        shutil.copy(sqlite_template, tmp_path / f"{name}.sqlite")
+        engine = make_engine(f"sqlite:///{tmp_path / name}.sqlite")
+        summaries = refit_stars(UnitOfWork(engine), all_stars=True, executor=executor)
+        with session_scope(engine) as session:
+            rows = session.scalars(
+                select(SerkowskiFit).where(SerkowskiFit.is_current).order_by(SerkowskiFit.star_id)
+            ).all()
+            fits.append(
+                [
+                    (f.star_id, f.status, f.p_max, f.p_max_err, f.lambda_max_nm, f.pa, f.provenance)
+                    for f in rows
+                ]
+            )
+        assert summaries
+        engine.dispose()
+    assert fits[0] == fits[1] and len(fits[0]) >= 6
