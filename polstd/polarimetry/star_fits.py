@@ -23,22 +23,25 @@ import numpy as np
 from polstd.errors import InputError
 from polstd.polarimetry.band_designs import DesignFactory
 from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement, FitSettings
-from polstd.polarimetry.passbands import FilterLibrary
+from polstd.polarimetry.passbands import CGI_BANDS, FilterLibrary
 from polstd.polarimetry.serkowski import (
+    BandDesign,
     SerkowskiResult,
     StarData,
     fit_serkowski,
     predict_band_polarization,
     validate_k_mode,
 )
+from polstd.polarimetry.single_band_fits import OneBandStars, fit_one_band_stars, predict_one_band_stars
 from polstd.polarimetry.spectra import KuruczGrid, estimate_teff
 from polstd.polarimetry.variability import EpochMeasurement, epoch_tests, object_type_varies
 from polstd.progress import StageProgress, report
 
 #: Batches of at least this much work are fitted in worker processes, one per core; below it the workers'
-#: start-up (about a second) costs more than it saves.  Work: a star measured at two or more wavelengths
-#: (an iterated fit) counts one, a star measured in one band (a closed-form fit) a half.
+#: start-up (about two seconds) costs more than it saves.  Work: a star measured at two or more wavelengths
+#: (an iterated fit) counts one, a star measured in one band (fitted with the others at once) a tenth.
 PARALLEL_MIN_WORK = 3000
+ONE_BAND_WORK = 0.1
 
 
 @dataclass(frozen=True)
@@ -151,6 +154,76 @@ def _with_excess(prediction_rows: list[dict], excess_pct: float) -> list[dict]:
 def fit_values(star: FitInput, k_mode: str, factory: DesignFactory, code_version: str) -> StarFit:
     """The fit of one star as stored values (no database)."""
     result, teff, spectrum, predictions = fit_one(star, k_mode, factory)
+    return star_fit(star, result, teff, spectrum, predictions, code_version=code_version)
+
+
+def fit_values_many(
+    stars: list[FitInput], k_mode: str, factory: DesignFactory, code_version: str
+) -> list[StarFit]:
+    """The fits of many stars as stored values: the stars measured in one band shape all at once
+    (:mod:`polstd.polarimetry.single_band_fits`), the others one by one."""
+    one_band: list[tuple[int, OneBandInputs]] = []
+    fits: list[StarFit | None] = [None] * len(stars)
+    cgi: dict[float, dict[str, BandDesign]] = {}  # the CGI designs of each Teff (many stars share one)
+    for i, star in enumerate(stars):
+        prepared = _one_band_inputs(star, factory, cgi)
+        if prepared is None:
+            fits[i] = fit_values(star, k_mode, factory, code_version)
+        else:
+            one_band.append((i, prepared))
+    if one_band:
+        inputs = [p for _, p in one_band]
+        data = OneBandStars(
+            [p.design for p in inputs],
+            np.concatenate([np.full(len(p.values), k) for k, p in enumerate(inputs)]),
+            *(np.concatenate([p.values[:, c] for p in inputs]) for c in range(3)),
+        )
+        results = fit_one_band_stars(data, k_mode)
+        by_band = {
+            band: predict_one_band_stars(results, [cgi[p.teff.teff_k][band] for p in inputs], band)
+            for band in CGI_BANDS
+        }
+        for k, (i, p) in enumerate(one_band):
+            predictions = [by_band[band][k] for band in CGI_BANDS]
+            fits[i] = star_fit(
+                stars[i], results[k], p.teff, p.spectrum, predictions, code_version=code_version
+            )
+    return [f for f in fits if f is not None]
+
+
+@dataclass(frozen=True)
+class OneBandInputs:
+    """What the fit of a one-band star needs: its Teff estimate, spectrum label, design and (q, u, σ)."""
+
+    teff: Any
+    spectrum: str
+    design: BandDesign
+    values: np.ndarray
+
+
+def _one_band_inputs(star: FitInput, factory: DesignFactory, cgi: dict) -> OneBandInputs | None:
+    """The inputs of a star whose usable measurements all have one band shape and finite values (its CGI
+    designs added to ``cgi`` by Teff); None for any other star (fitted one by one)."""
+    usable = _usable(star)
+    shapes = {(m.filter_name, m.wavelength_nm if m.filter_name == "mono" else None) for m, _ in usable}
+    if len(shapes) != 1:
+        return None
+    values = np.array([v for _, v in usable], dtype=float).reshape(-1, 3)
+    if not np.all(np.isfinite(values)) or not np.all(values[:, 2] > 0):
+        return None
+    teff = estimate_teff(star.bp_rp, star.spectral_type)
+    try:
+        design = factory.design(teff.teff_k, usable[0][0].filter_name, usable[0][0].wavelength_nm)
+        if teff.teff_k not in cgi:
+            cgi[teff.teff_k] = factory.cgi_designs(teff.teff_k)
+    except InputError:
+        return None
+    spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
+    return OneBandInputs(teff, spectrum, design, values)
+
+
+def star_fit(star: FitInput, result, teff, spectrum: str, predictions, *, code_version: str) -> StarFit:
+    """A star's fit (its result, Teff, spectrum and band predictions) as stored values."""
     tests, variable_reason = variability(star)
     flags = list(result.flags) + (["variable"] if variable_reason else [])
     row = {
@@ -236,8 +309,7 @@ def _die_with_parent(parent_pid: int) -> None:
 def _fit_chunk(task: tuple) -> list[StarFit]:
     """Worker: fit a chunk of stars with a design factory of its own."""
     stars, k_mode, spectra_dir, code_version = task
-    factory = make_design_factory(spectra_dir)
-    return [fit_values(star, k_mode, factory, code_version) for star in stars]
+    return fit_values_many(stars, k_mode, make_design_factory(spectra_dir), code_version)
 
 
 @dataclass(frozen=True)
@@ -308,7 +380,7 @@ def fit_stars(
     workers = os.cpu_count() or 1
     nonlinear = sum(len({(m.filter_name, m.wavelength_nm) for m in s.measurements}) >= 2 for s in stars)
     total = len(stars)
-    work = nonlinear + (total - nonlinear) / 2
+    work = nonlinear + (total - nonlinear) * ONE_BAND_WORK
     if work < PARALLEL_MIN_WORK or workers < 2 or not _workers_can_start():
         return _fit_here(
             stars, k_mode, factory or make_design_factory(settings.spectra_dir), code_version, progress
@@ -342,13 +414,16 @@ def _workers_can_start() -> bool:
     return "__main__" in source or "polstd_cli" in source  # the guard, or polstd's console-script wrapper
 
 
+#: Stars fitted together here between two progress reports.
+PROGRESS_BLOCK = 200
+
+
 def _fit_here(stars, k_mode, factory, code_version, progress) -> list[StarFit]:
-    fits = []
+    fits: list[StarFit] = []
     total = len(stars)
-    for k, star in enumerate(stars, start=1):
-        fits.append(fit_values(star, k_mode, factory, code_version))
-        if k % 200 == 0 or k == total:
-            report(progress, "fitting", k, total)
+    for first in range(0, total, PROGRESS_BLOCK):
+        fits += fit_values_many(stars[first : first + PROGRESS_BLOCK], k_mode, factory, code_version)
+        report(progress, "fitting", len(fits), total)
     return fits
 
 
