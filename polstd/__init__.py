@@ -8,6 +8,10 @@
     tab = cat.select(sample="faint", cls="polarized")   # QTable with units and a SkyCoord column
     res = cat.budget("fpm", band=1, n=100_000, seed=2026)   # = polstd budget fpm --band 1
     res.to_table(); res.to_dict(); res.plot(ax=ax)
+    grid = cat.budget("fpm", band=1, target_pa_deg="all")    # over 12 target PAs: res.to_dict()["summary"]
+    plan = cat.plan("fpm", band=1)                   # = polstd plan fpm --band 1; plan.to_dict()
+    with polstd.DaskExecutor(workers=2) as ex:       # the same numbers on a Dask cluster
+        cat.budget("fpm", band=1, executor=ex)
     polstd.run_budget([polstd.Calibrator(...), ...], band=1)  # no database at all
 
 Conventions used throughout the package:
@@ -37,6 +41,8 @@ _EXPORTS = {
     "VisibilityResult": "polstd.api.results",
     "BudgetInputs": "polstd.budget.inputs",
     "Calibrator": "polstd.budget.inputs",
+    "TargetGrid": "polstd.budget.targets",
+    "DaskExecutor": "polstd.execution",
     "PolstdError": "polstd.errors",
     "InputError": "polstd.errors",
     "NotFoundError": "polstd.errors",

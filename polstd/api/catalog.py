@@ -129,6 +129,15 @@ class Catalog:
         prepared = prepare_budget(self._uow(), request)
         return BudgetResult(execute_budget(prepared, progress=progress, executor=executor))
 
+    def plan(self, set_name: str, band: int = 1, *, executor=None, **options):
+        """The budget-optimal dates and rolls of a set's members: the same plan as ``polstd plan SET --band
+        B`` (``options`` are the fields of :class:`polstd.services.plans.PlanRequest`: ``objective``,
+        ``sign``, ``realizations``, ``screen_realizations``, ``seed``, ``start``, ``end`` ...).  Returns a
+        :class:`polstd.budget.planning.SetPlan` (``to_dict()`` is the JSON of ``polstd plan --json``)."""
+        from polstd.services.plans import PlanRequest, plan_set
+
+        return plan_set(self._uow(), PlanRequest(set_name=set_name, band=band, **options), executor=executor)
+
     def save_budget(self, result: BudgetResult) -> int:
         """Store a budget run in the catalog (as ``polstd budget SET --save`` does); returns its id."""
         from polstd.services.budget_runs import save_budget_report

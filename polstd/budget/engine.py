@@ -44,6 +44,8 @@ __all__ = [
     "ErrorDraws",
     "ErrorSwitches",
     "lpf_error",
+    "lpf_errors",
+    "reconstruction_error",
     "run_budget",
     "run_budget_grid",
     "simulate",

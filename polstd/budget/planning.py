@@ -18,6 +18,7 @@ The sign
     polstd's convention is θ' = θ − φ (``minus``); corgidrp's ``generate_mueller_matrix_cal`` uses θ + φ
     (``plus``).  Under ``plus`` every roll enters with the opposite sign.  ``robust`` (the default)
     minimizes the worse of the two; the result reports both.
+
 Angles in degrees, budgets in percentage points.
 """
 

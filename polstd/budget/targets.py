@@ -15,6 +15,8 @@ import numpy as np
 
 from polstd.errors import InputError
 
+__all__ = ["DEFAULT_PA_GRID_DEG", "GridSummary", "TargetGrid", "parse_target_p", "parse_target_pa"]
+
 #: The target PAs of ``--target-pa all`` (degrees east of north).
 DEFAULT_PA_GRID_DEG = tuple(float(pa) for pa in np.arange(0.0, 180.0, 15.0))
 

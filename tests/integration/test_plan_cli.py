@@ -83,3 +83,14 @@ def test_saved_plan_runs_in_polstd_budget_under_either_sign(cli):
     missing = cli("budget", "nd", "--band", "1", "-n", "2000", "--plan", "latest")
     assert missing.exit_code == 1 and "no saved plan for set nd in Band 1" in missing.stderr
     assert "polstd-1 (current): sign robust" in cli("plan", "conventions").stdout
+
+
+def test_python_api_plan_is_the_cli_plan(cli):
+    import polstd
+
+    plan = polstd.Catalog(cli.url).plan("fpm", band=1, realizations=2000, screen_realizations=500, seed=5)
+    from_cli = json.loads(cli("plan", "fpm", "--band", "1", *FAST, "--json").stdout)
+    api = plan.to_dict()
+    for key in ("members", "before", "after", "summary", "member_rolls"):
+        assert api[key] == from_cli[key]
+    assert polstd.DaskExecutor.__name__ == "DaskExecutor" and polstd.TargetGrid.__name__ == "TargetGrid"
