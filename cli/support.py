@@ -46,6 +46,7 @@ PARAMETER_FLAGS = {
     "radius_arcsec": "--radius",
     "realizations": "-n",
     "objective": "--objective",
+    "set_name": "SET",
     "reconstruction": "--reconstruction",
     "workers": "--workers",
     "scheduler": "--scheduler",

@@ -21,6 +21,8 @@ from typing import Any, Protocol
 
 from polstd.errors import InputError
 
+#: How long to try to reach an existing scheduler (seconds).
+SCHEDULER_TIMEOUT_S = 10
 #: A cluster works this many tasks per worker ahead of the one whose result is collected next.
 IN_FLIGHT_PER_WORKER = 3
 
@@ -76,7 +78,7 @@ class DaskExecutor:
             self.client.run(keep_freed_memory)  # the workers are ours: tune their allocator as the CLI's
         else:
             try:
-                self.client = Client(address, timeout=30)
+                self.client = Client(address, timeout=SCHEDULER_TIMEOUT_S)
             except OSError as exc:
                 raise InputError(
                     f"cannot reach the Dask scheduler at {address}: {exc}", field="scheduler"

@@ -94,3 +94,10 @@ def test_python_api_plan_is_the_cli_plan(cli):
     for key in ("members", "before", "after", "summary", "member_rolls"):
         assert api[key] == from_cli[key]
     assert polstd.DaskExecutor.__name__ == "DaskExecutor" and polstd.TargetGrid.__name__ == "TargetGrid"
+
+
+def test_plan_refuses_sets_without_positions_and_bad_cluster_sizes(cli):
+    reference = cli("plan", "zellem22", "--band", "1")
+    assert reference.exit_code == 1 and "SET: set zellem22 has reference values" in reference.stderr
+    workers = cli("budget", "fpm", "--band", "1", "--workers", "0")
+    assert workers.exit_code == 1 and "--workers: must be at least 1" in workers.stderr
