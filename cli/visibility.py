@@ -112,12 +112,24 @@ def roll_command(
     axis_offset: Annotated[float, typer.Option(help="CGI polarization axis offset, deg")] = 0.0,
     as_json: Annotated[bool, typer.Option("--json")] = False,
     every: Annotated[int, typer.Option(help="print every Nth date")] = 7,
+    objective: Annotated[
+        str,
+        typer.Option(
+            help="cond: the condition number of X, a diagnostic ('polstd plan' minimizes the budget)"
+        ),
+    ] = "cond",
 ) -> None:
-    """Per date: allowed rolls of each member and cond(X); the best dates, one per member."""
+    """Per date: allowed rolls of each member and cond(X) (a diagnostic of the geometry); the best dates by
+    cond(X), one per member.  The budget-optimal dates are 'polstd plan SET'."""
     from polstd.services.visibility_queries import set_roll_table
 
     if every < 1:
         raise InputError("--every must be at least 1")
+    if objective != "cond":
+        raise InputError(
+            f"polstd roll only knows cond (a diagnostic), got {objective!r}: 'polstd plan {set_name} --band "
+            f"{band} --objective {objective}' minimizes the budget"
+        )
     with catalog_uow(ctx) as uow:
         data = set_roll_table(
             uow, set_name, start=start, end=end, band=str(band), axis_offset_deg=axis_offset

@@ -101,3 +101,14 @@ def test_plan_refuses_sets_without_positions_and_bad_cluster_sizes(cli):
     assert reference.exit_code == 1 and "SET: set zellem22 has reference values" in reference.stderr
     workers = cli("budget", "fpm", "--band", "1", "--workers", "0")
     assert workers.exit_code == 1 and "--workers: must be at least 1" in workers.stderr
+
+
+def test_roll_keeps_cond_as_a_diagnostic(cli):
+    data = json.loads(cli("roll", "fpm", "--objective", "cond", "--json").stdout)
+    assert data["objective"].startswith("cond (a diagnostic") and data["sign"] == "minus"
+    assert data["convention"]["version"] == "polstd-1"
+    other = cli("roll", "fpm", "--objective", "mean")
+    assert (
+        other.exit_code == 1
+        and "'polstd plan fpm --band 1 --objective mean' minimizes the budget" in other.stderr
+    )
