@@ -15,6 +15,8 @@ from polstd.polarimetry.stokes import qu_from_p_pa
 #: Statuses of fits that have a model (and so predictions): λmax fitted, from the prior, or fixed (stored by
 #: polstd 0.1).
 MODEL_STATUSES = ("ok", "lambda_max_prior", "lambda_max_fixed")
+#: The measurements fits use: single values and the combination of a night's sets (not the sets themselves).
+FIT_KINDS = ("single", "combined")
 
 
 @dataclass(frozen=True)

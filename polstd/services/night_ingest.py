@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from polstd.catalog.matching import HONIR_MATCH_RADIUS_ARCSEC, MatchRecord
-from polstd.errors import InputError, NotFoundError
+from polstd.errors import InputError, NotFoundError, PolstdError
 from polstd.honir.constants import read_constants_table, validate_constants
 from polstd.honir.night_files import (
     INSTRUMENT,
@@ -30,11 +30,12 @@ from polstd.honir.night_files import (
     read_night,
 )
 from polstd.honir.reduction import InstrumentConstants
-from polstd.polarimetry.star_fits import FitSettings, make_design_factory
+from polstd.polarimetry.fit_inputs import FIT_KINDS, FitMeasurement
+from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, make_design_factory
 from polstd.progress import StageProgress
 from polstd.services.ingest_conflicts import store_or_report_conflict
-from polstd.services.refits import RefitSummary, refit_in
-from polstd.services.star_assignment import assign_stars
+from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
+from polstd.services.star_assignment import assign_stars, plan_assignment
 from polstd.times import iso_utc
 
 IDENTITY_NOTE = (
@@ -181,6 +182,17 @@ def ingest_night(
     """Ingest a HONIR night (a file or a directory) and refit its stars, in one transaction."""
     factory = make_design_factory(settings.spectra_dir)
     report = NightReport(night="", source="", files=[])
+    with uow:  # the fits, computed before the write transaction (other writers do not wait for them)
+        ahead = _fits_ahead(
+            uow,
+            path,
+            create_unknown=create_unknown,
+            replace=replace,
+            constants_version=constants_version,
+            settings=settings,
+            factory=factory,
+            progress=progress,
+        )
     return store_or_report_conflict(
         uow,
         lambda fresh: _store_night(
@@ -192,10 +204,58 @@ def ingest_night(
             constants_version=constants_version,
             settings=settings,
             factory=factory,
-            progress=progress,
+            ahead=ahead,
         ),
         report,
         lambda fresh: fresh.sha256s,
+    )
+
+
+def _fits_ahead(
+    uow, path, *, create_unknown: bool, replace: bool, constants_version, settings, factory, progress
+) -> PrecomputedFits | None:
+    """The fits of the night's stars from a read of the catalog (None when the night cannot be planned so:
+    the write transaction then reports why, or fits inside)."""
+    try:
+        constants, _, _ = constants_by_band(uow, constants_version)
+        night = read_night(path, constants)
+    except PolstdError:
+        return None
+    name = f"HONIR night {night.date.isoformat()}"
+    if uow.sources.by_name(name) is not None and not replace:
+        return None
+    first = first_set_per_object(night.sets)
+    records = [MatchRecord((s.object,), None, s.ra, s.dec) for s in first.values()]
+    known = plan_assignment(uow, records, create=False, radius_arcsec=HONIR_MATCH_RADIUS_ARCSEC)
+    unknown = [i for i, star_id in enumerate(known.star_of) if star_id is None]
+    if unknown and (not create_unknown or any(records[i].ra is None for i in unknown)):
+        return None
+    plan = known
+    targets: list[int | None] = list(known.star_of)
+    if unknown:
+        plan = plan_assignment(uow, [records[i] for i in unknown], radius_arcsec=HONIR_MATCH_RADIUS_ARCSEC)
+        for i, target in zip(unknown, plan.targets(), strict=True):
+            targets[i] = target
+    star_of = {key: int(t) for key, t in zip(first, targets, strict=True) if t is not None}
+    if len(star_of) != len(first):
+        return None
+    added: dict[int, list[FitMeasurement]] = {}
+    for (star_id, band), members in group_by_star_band(night.sets, star_of).items():
+        filter_name = f"HONIR_{band}"
+        rows, _ = combine_star_band(
+            members, filter_name, factory.library.get(filter_name).effective_wavelength_nm
+        )
+        added.setdefault(star_id, []).extend(
+            FitMeasurement.from_row(row, name) for row in rows if row["kind"] in FIT_KINDS
+        )
+    return precompute_planned_fits(
+        uow,
+        plan,
+        added,
+        settings=settings,
+        factory=factory,
+        progress=progress,
+        replaced_source=name if replace else None,
     )
 
 
@@ -209,7 +269,7 @@ def _store_night(
     constants_version: str | None,
     settings: FitSettings,
     factory,
-    progress,
+    ahead: PrecomputedFits | None,
 ) -> NightReport:
     """The writes of a night: one transaction, as a writer (``report`` is filled in place)."""
     with uow.writes():
@@ -236,7 +296,7 @@ def _store_night(
         star_of = _objects(uow, night, create_unknown, report)
         touched |= _store_sets(uow, night, source_id, star_of, library=factory.library, report=report)
         uow.flush()
-        report.refits = refit_in(uow, touched, settings, factory, progress)
+        report.refits = refit_in(uow, touched, settings, factory, precomputed=ahead)
         uow.commit()
     return report
 

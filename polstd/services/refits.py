@@ -201,11 +201,13 @@ def precompute_planned_fits(
     settings: FitSettings = FitSettings(),
     factory: DesignFactory | None = None,
     progress: StageProgress | None = None,
+    replaced_source: str | None = None,
 ) -> PrecomputedFits:
     """The fits an ingest will need, computed before its write transaction: ``plan`` (an
     :class:`~polstd.services.star_assignment.AssignmentPlan`) says which stars the records go to, and
     ``measurements`` what each star gains (keyed by :meth:`AssignmentPlan.targets`: negative for a new
-    star).  Existing stars get the attributes the ingest will fill in."""
+    star).  Existing stars get the attributes the ingest will fill in; ``replaced_source``'s measurements,
+    which the ingest replaces, are left out."""
     from polstd.budget.report import code_version
 
     stars = uow.fits.star_inputs(sorted(t for t in measurements if t >= 0))
@@ -220,6 +222,11 @@ def precompute_planned_fits(
             ),
         )
     inputs = uow.measurements.fit_inputs(stars)
+    if replaced_source is not None:  # the ingest replaces that source's measurements
+        inputs = [
+            replace(star, measurements=tuple(m for m in star.measurements if m.source != replaced_source))
+            for star in inputs
+        ]
     for k, row in enumerate(plan.new_rows):
         if -(k + 1) in measurements:
             inputs.append(

@@ -113,3 +113,60 @@ def test_fits_taken_from_ahead_equal_fits_computed_in_the_transaction(sqlite_tem
     ahead, inside = (_stored_fits(engine) for engine in engines)
     assert len(ahead) >= 12 and any(v[1] == "ok" for v in ahead)
     assert ahead == inside
+
+
+def test_honir_night_lets_another_writer_in_and_replace_keeps_fits_complete(ready_url, tmp_path):
+    """A night (its unknown objects created) fits before its write transaction; a writer that measures
+    one of its stars meanwhile is in that star's fit; a --replace of the night refits from the new sets
+    only (the replaced ones are not in any fit)."""
+    import datetime as dt
+
+    import numpy as np
+    from honir_generator import night_rows, random_stars, write_rows
+
+    from polstd.services.night_ingest import ingest_night
+
+    engine = make_engine(ready_url)
+    rng = np.random.default_rng(3)
+    stars = random_stars(3, rng, prefix="Night")
+    start = dt.datetime(2026, 12, 1, 11, 0, 0)
+    night = write_rows(tmp_path / "night.csv", night_rows(stars, start, rng))
+    other = _file(
+        tmp_path / "other.csv", [f"{stars[0].name},{stars[0].ra},{stars[0].dec},V,2.0,0.05,40,0.5,other"]
+    )
+
+    class WriterDuringNight(_WriterDuringFits):
+        def __call__(self, stage, done, total):
+            if stage == "fitting" and self.report is None:
+                # The night's stars do not exist yet: create the first one with the other file.
+                self.report = ingest_measurements(UnitOfWork(self.engine, lock_timeout_s=1.0), self.path)
+
+    writer = WriterDuringNight(engine, other)
+    report = ingest_night(UnitOfWork(engine), night, create_unknown=True, progress=writer)
+    assert writer.report is not None  # it did not wait for the night
+    assert report.sets > 0
+    _assert_fits_use_every_measurement(engine, [star.name for star in stars])
+    stored, used = _current_fit_measurements(engine, stars[0].name)
+    assert len(used) >= 2  # the night's combinations and the other writer's measurement
+    # --replace with other sets of the same night: the fits use the new combinations only.
+    replaced = write_rows(tmp_path / "night2.csv", night_rows(stars, start, np.random.default_rng(4)))
+    ingest_night(UnitOfWork(engine), replaced, replace=True)
+    _assert_fits_use_every_measurement(engine, [star.name for star in stars])
+
+
+def _assert_fits_use_every_measurement(engine, names):
+    """Each star's current fit uses exactly its measurements that fits use (single and combined)."""
+    with session_scope(engine) as session:
+        for name in names:
+            star_id = session.scalars(select(Star.id).where(Star.name == name)).one()
+            fit = session.scalars(
+                select(SerkowskiFit).where(SerkowskiFit.star_id == star_id, SerkowskiFit.is_current)
+            ).one()
+            current = set(
+                session.scalars(
+                    select(Measurement.id).where(
+                        Measurement.star_id == star_id, Measurement.kind.in_(("single", "combined"))
+                    )
+                )
+            )
+            assert set(fit.provenance["measurements"]) == current, name

@@ -17,7 +17,7 @@ from polstd.db.records import (
     SourceRecord,
 )
 from polstd.db.repositories.common import bulk_insert, chunks, columns_of
-from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement
+from polstd.polarimetry.fit_inputs import FIT_KINDS, FitInput, FitMeasurement
 
 SOURCE_COLUMNS = (
     "id",
@@ -68,8 +68,6 @@ FIT_MEASUREMENT_COLUMNS = (
     "epoch",
     "original_reference",
 )
-#: The measurements fits use: single values and the combination of a night's sets (not the sets themselves).
-FIT_KINDS = ("single", "combined")
 
 
 def source_record(source: Source) -> SourceRecord:
