@@ -51,3 +51,14 @@ def tmpfs(folder: Path, size: str = "16m") -> Iterator[Path]:
         yield folder
     finally:
         subprocess.run(["umount", "-l", str(folder)], check=False)
+
+
+def fpm_calibrators():
+    """The paper's fpm set in Band 1 (published values: weak star first; percent and degrees)."""
+    from polstd.budget.inputs import Calibrator
+
+    return (
+        Calibrator("TYC 3963-164-1", "weak", 0.098, 0.021, 78.7, 6.5),
+        Calibrator("TYC 3152-569-1", "polarized", 4.150, 0.196, 64.9, 0.2),
+        Calibrator("Glass C", "polarized", 6.734, 0.126, 126.9, 0.9),
+    )

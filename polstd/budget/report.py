@@ -21,7 +21,6 @@ from polstd.budget.engine import (
     BudgetResult,
     ProgressCallback,
     reconstruction_error,
-    run_budget,
     run_budget_grid,
 )
 from polstd.budget.psf import DitherPattern
@@ -235,19 +234,8 @@ def run_prepared_budget(
     the grid object (:func:`budget_grid_report`).  ``executor``: where the chunks run (the same numbers)."""
     grid = prepared.target_grid
     request = prepared.request
-    inputs = prepared.engine_inputs
-    if grid.is_single:
-        result = run_budget(
-            inputs,
-            request.realizations,
-            request.seed,
-            chunk_size=DEFAULT_CHUNK,
-            progress=progress,
-            executor=executor,
-        )
-        return budget_report(prepared, result)
     grid_result = run_budget_grid(
-        inputs,
+        prepared.engine_inputs,
         grid,
         request.realizations,
         request.seed,
@@ -255,4 +243,6 @@ def run_prepared_budget(
         progress=progress,
         executor=executor,
     )
+    if grid.is_single:  # the one-target budget (run_budget is the grid of one point)
+        return budget_report(prepared, grid_result.points[0])
     return budget_grid_report(prepared, grid_result)

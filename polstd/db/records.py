@@ -215,6 +215,10 @@ class ConventionRecord:
 
         return {**self.__dict__, "created_at": iso_utc(self.created_at)}
 
+    def summary(self) -> dict[str, Any]:
+        """What every roll, plan, budget and export states: the version, the sign, the axis offset."""
+        return {"version": self.version, "sign": self.sign, "axis_offset_deg": self.axis_offset_deg}
+
 
 @dataclass(frozen=True)
 class PlanRecord:

@@ -74,11 +74,7 @@ def prepare_budget(uow, request: BudgetRequest) -> PreparedBudget:
     )
     return replace(
         prepared,
-        convention={
-            "version": convention.version,
-            "sign": convention.sign,
-            "axis_offset_deg": convention.axis_offset_deg,
-        },
+        convention=convention.summary(),
         plan=None
         if plan is None
         else {

@@ -78,11 +78,7 @@ def set_roll_table(
     )
     return replace(
         table,
-        convention={
-            "version": convention.version,
-            "sign": convention.sign,
-            "axis_offset_deg": convention.axis_offset_deg,
-        },
+        convention=convention.summary(),
     )
 
 

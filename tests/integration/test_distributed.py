@@ -13,10 +13,11 @@ import sys
 import time
 
 import pytest
+from helpers import fpm_calibrators
 
 pytest.importorskip("dask.distributed")
 
-from polstd.budget.engine import BudgetInputs, Calibrator, run_budget, run_budget_grid  # noqa: E402
+from polstd.budget.engine import BudgetInputs, run_budget, run_budget_grid  # noqa: E402
 from polstd.budget.targets import DEFAULT_PA_GRID_DEG, TargetGrid  # noqa: E402
 from polstd.db import UnitOfWork, make_engine  # noqa: E402
 from polstd.errors import InputError  # noqa: E402
@@ -24,11 +25,7 @@ from polstd.execution import DaskExecutor, executor_for  # noqa: E402
 from polstd.polarimetry.mueller import resolve_mueller  # noqa: E402
 from polstd.services.plans import PlanRequest, plan_set  # noqa: E402
 
-FPM = (
-    Calibrator("TYC 3963-164-1", "weak", 0.098, 0.021, 78.7, 6.5),
-    Calibrator("TYC 3152-569-1", "polarized", 4.150, 0.196, 64.9, 0.2),
-    Calibrator("Glass C", "polarized", 6.734, 0.126, 126.9, 0.9),
-)
+FPM = fpm_calibrators()
 
 
 @pytest.fixture(scope="module")

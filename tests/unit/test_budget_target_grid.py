@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+from helpers import fpm_calibrators
 
 import polstd.budget.engine as engine
 from polstd.budget.engine import (
     BudgetInputs,
-    Calibrator,
     ErrorSwitches,
     run_budget,
     run_budget_grid,
@@ -16,11 +16,7 @@ from polstd.budget.targets import DEFAULT_PA_GRID_DEG, TargetGrid, parse_target_
 from polstd.errors import InputError
 from polstd.polarimetry.mueller import resolve_mueller
 
-FPM = (
-    Calibrator("TYC 3963-164-1", "weak", 0.098, 0.021, 78.7, 6.5),
-    Calibrator("TYC 3152-569-1", "polarized", 4.150, 0.196, 64.9, 0.2),
-    Calibrator("Glass C", "polarized", 6.734, 0.126, 126.9, 0.9),
-)
+FPM = fpm_calibrators()
 
 
 def _inputs(**changes) -> BudgetInputs:

@@ -4,10 +4,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from helpers import fpm_calibrators
 
 from polstd.budget.engine import (
     BudgetInputs,
-    Calibrator,
     ErrorDraws,
     ErrorSwitches,
     lpf_error,
@@ -17,11 +17,7 @@ from polstd.budget.engine import (
 from polstd.errors import InputError
 from polstd.polarimetry.mueller import resolve_mueller
 
-FPM = (
-    Calibrator("TYC 3963-164-1", "weak", 0.098, 0.021, 78.7, 6.5),
-    Calibrator("TYC 3152-569-1", "polarized", 4.150, 0.196, 64.9, 0.2),
-    Calibrator("Glass C", "polarized", 6.734, 0.126, 126.9, 0.9),
-)
+FPM = fpm_calibrators()
 
 
 def _inputs(mueller, **changes) -> BudgetInputs:
