@@ -157,15 +157,20 @@ def _row(row: TableRow, path: str, library, scale: float) -> MeasurementRow:
     )
 
 
+def check_measurement_columns(columns: list[str], path: str) -> None:
+    """The columns a measurement table must have."""
+    require_columns(RawTable(path, columns, [], ""), ["star", "p", "p_err", "pa"])
+    if "filter" not in columns and "wavelength_nm" not in columns:
+        raise InputError("missing column filter (or wavelength_nm)", file=path, line=1)
+
+
 def parse_measurement_rows(table: RawTable, library, *, p_unit: str | None = None) -> list[MeasurementRow]:
     """Validate every row; the first problem raises ``FILE:LINE: field: reason``.
 
     p and p_err are in percent unless ``p_unit`` says ``fraction``; a guessed percent that looks like
     fractions is refused (:mod:`polstd.io.polarization_units`).
     """
-    require_columns(table, ["star", "p", "p_err", "pa"])
-    if "filter" not in table.columns and "wavelength_nm" not in table.columns:
-        raise InputError("missing column filter (or wavelength_nm)", file=table.path, line=1)
+    check_measurement_columns(table.columns, table.path)
     scale, known = p_scale(None, p_unit, "percent")
     rows = [_row(row, table.path, library, scale) for row in table.rows]
     if not known:
@@ -173,3 +178,25 @@ def parse_measurement_rows(table: RawTable, library, *, p_unit: str | None = Non
             np.array([r.p for r in rows]), np.array([r.p_err for r in rows]), scale, file=table.path
         )
     return rows
+
+
+@dataclass
+class StreamedUnitCheck:
+    """The guessed-unit check of :func:`parse_measurement_rows` over a file read in blocks: the largest p
+    and p_err seen, checked once the last block is read."""
+
+    scale: float
+    known: bool
+    p_max: float = 0.0
+    p_err_max: float = 0.0
+
+    def parse(self, rows: list[TableRow], path: str, library) -> list[MeasurementRow]:
+        parsed = [_row(row, path, library, self.scale) for row in rows]
+        if parsed:
+            self.p_max = max(self.p_max, max(r.p for r in parsed))
+            self.p_err_max = max(self.p_err_max, max(r.p_err for r in parsed))
+        return parsed
+
+    def finish(self, path: str) -> None:
+        if not self.known:
+            check_guessed_unit(np.array([self.p_max]), np.array([self.p_err_max]), self.scale, file=path)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import csv
 import hashlib
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, overload
@@ -139,30 +140,74 @@ class _PhysicalLines:
 
 
 def _csv_rows(handle, name: str) -> tuple[list[str], list[tuple[int, list[str | None]]]]:
+    records = iter_csv_records(handle, name)
+    columns = next(records, None)
+    return (columns[1] if columns else []), list(records)  # type: ignore[return-value]
+
+
+def iter_csv_records(handle, name: str) -> Iterator[tuple[int, list[str | None]]]:
+    """Every CSV record of an open text file with the physical line it starts on, the header first
+    (comment and blank lines between records skipped); one record in memory at a time."""
     lines = _PhysicalLines(handle, name)
     reader = csv.reader(lines, skipinitialspace=True)
-    columns: list[str] = []
-    rows: list[tuple[int, list[str | None]]] = []
-    consumed = 0
+    consumed, last_line, given = 0, None, 0
     while True:
         start = consumed + 1
         try:
             row = next(reader)
         except StopIteration:
-            if lines.inside_quotes and rows:
+            if lines.inside_quotes and last_line is not None:
                 raise InputError(
-                    "a quote opened on this line is never closed", file=name, line=rows[-1][0]
+                    "a quote opened on this line is never closed", file=name, line=last_line
                 ) from None
-            break
+            return
         except csv.Error as exc:
             raise InputError(_csv_problem(exc), file=name, line=lines.start_of(reader.line_num)) from None
         consumed = reader.line_num
         line = lines.start_of(start)
-        if not columns:
-            columns = row
-        elif row:
-            rows.append((line, list[str | None](row)))
-    return columns, rows
+        if given == 0 or row:
+            given += 1
+            last_line = line if given > 1 else None
+            yield line, list[str | None](row)
+
+
+@contextmanager
+def streamed_csv_table(
+    path: str | Path, block_rows: int
+) -> Iterator[tuple[list[str], Iterator[list[TableRow]]]]:
+    """A CSV table read ``block_rows`` rows at a time, with the checks of :func:`read_cells` (decoding,
+    physical lines, column counts, an empty or header-only file refused): ``(columns, blocks)``, the
+    columns in lower case.  Memory is bounded by one block, whatever the file's size."""
+    name = str(path)
+    with open_text(path) as handle:
+        try:
+            records = iter_csv_records(handle, name)
+            header = next(records, None)
+            if header is None or not header[1]:
+                raise InputError("empty file: no header line and no data", file=name)
+            columns = [str(c).strip().lower() for c in header[1]]
+            if len(set(columns)) != len(columns):
+                raise InputError(f"duplicate column names in the header: {header[1]}", file=name)
+            yield columns, _blocks(records, columns, name, block_rows)
+        except UnicodeDecodeError as exc:
+            raise decoding_error(path, exc) from None
+
+
+def _blocks(records, columns: list[str], name: str, block_rows: int) -> Iterator[list[TableRow]]:
+    block: list[TableRow] = []
+    seen = False
+    for line, row in records:
+        if len(row) != len(columns):
+            raise InputError(f"expected {len(columns)} columns, found {len(row)}", file=name, line=line)
+        block.append(TableRow(line, dict(zip(columns, row, strict=True))))
+        seen = True
+        if len(block) >= block_rows:
+            yield block
+            block = []
+    if not seen:
+        raise InputError("has a header but no data rows", file=name)
+    if block:
+        yield block
 
 
 _NUL = (

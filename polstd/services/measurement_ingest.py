@@ -17,11 +17,13 @@ from typing import Any
 from polstd.catalog.matching import MatchRecord
 from polstd.errors import InputError
 from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_measurement_rows
+from polstd.io.polarization_units import p_scale
 from polstd.io.text_tables import read_table
 from polstd.polarimetry.fit_inputs import FitMeasurement
 from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, make_design_factory
 from polstd.polarimetry.stokes import qu_from_p_pa
 from polstd.progress import StageProgress
+from polstd.progress import report as report_progress
 from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
 from polstd.services.star_assignment import assign_stars, plan_assignment
@@ -40,6 +42,11 @@ class IngestReport:
     measurements: int = 0
     ignored_columns: list[str] = field(default_factory=list)
     refits: list[RefitSummary] = field(default_factory=list)
+    #: Refits by status (all of them, also when ``refits`` lists only the first ones: a streamed file).
+    refit_counts: dict[str, int] = field(default_factory=dict)
+    #: Refits not listed in ``refits`` (a streamed file lists at most MAX_LISTED_REFITS).
+    refits_omitted: int = 0
+    streamed: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -52,7 +59,17 @@ class IngestReport:
             "new_stars": self.new_stars,
             "ignored_columns": self.ignored_columns,
             "refits": [r.to_dict() for r in self.refits],
+            "refit_counts": self.refit_counts or _counts(self.refits),
+            "refits_omitted": self.refits_omitted,
+            "streamed": self.streamed,
         }
+
+
+def _counts(refits: list[RefitSummary]) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for refit in refits:
+        counts[refit.status] = counts.get(refit.status, 0) + 1
+    return counts
 
 
 def measurement_values(row: MeasurementRow, star_id: int, source_id: int, reference: str | None) -> dict:
@@ -78,9 +95,16 @@ def measurement_values(row: MeasurementRow, star_id: int, source_id: int, refere
 
 
 def _store_rows(
-    uow, rows: list[MeasurementRow], source_id: int, *, reference: str | None, path: str, report: IngestReport
+    uow,
+    rows: list[MeasurementRow],
+    source_id: int,
+    *,
+    reference: str | None,
+    path: str,
+    report: IngestReport,
+    matcher=None,
 ) -> set[int]:
-    assignment = assign_stars(uow, _match_records(rows), attributes=_attributes(rows))
+    assignment = assign_stars(uow, _match_records(rows), attributes=_attributes(rows), matcher=matcher)
     for i in assignment.unknown:
         raise InputError(
             f"star {rows[i].star!r} is not in the catalog and the row has no ra/dec to create it",
@@ -110,8 +134,20 @@ def ingest_measurements(
     progress: StageProgress | None = None,
 ) -> IngestReport:
     """Ingest a measurement table and refit the stars it touched, in one transaction (p in percent unless
-    ``p_unit="fraction"``)."""
+    ``p_unit="fraction"``).  A CSV file above :data:`STREAM_MIN_BYTES` is read and stored in blocks
+    (:func:`ingest_streamed`: memory bounded whatever its size)."""
     factory = make_design_factory(settings.spectra_dir)
+    if Path(path).stat().st_size > STREAM_MIN_BYTES and not _is_ecsv(path):
+        return ingest_streamed(
+            uow,
+            path,
+            source_name,
+            reference,
+            settings,
+            p_unit=p_unit,
+            progress=progress,
+            factory=factory,
+        )
     table = read_table(path)
     rows = parse_measurement_rows(table, factory.library, p_unit=p_unit)
     name = source_name or Path(path).stem
@@ -193,3 +229,130 @@ def _store_file(uow, table, rows, report, *, name, reference, settings, factory,
         report.refits = refit_in(uow, touched, settings, factory, precomputed=ahead)
         uow.commit()
     return report
+
+
+#: Files above this size are ingested in blocks (the smaller ones are read whole, and their fits are
+#: computed before the write transaction).
+STREAM_MIN_BYTES = 64 * 1024 * 1024
+#: Rows read, matched and stored at a time, and stars refitted at a time, in a streamed ingest.
+STREAM_BLOCK_ROWS = 50_000
+REFIT_BLOCK_STARS = 20_000
+#: A streamed ingest's report lists the refits of at most this many stars (all are counted).
+MAX_LISTED_REFITS = 1_000
+
+
+def _is_ecsv(path) -> bool:
+    with open(path, "rb") as handle:
+        return handle.read(7) == b"# %ECSV"
+
+
+def _digest_and_lines(path) -> tuple[str, int]:
+    """SHA-256 of the file and its number of line ends (an upper bound on its rows, for the progress)."""
+    import hashlib
+
+    digest, lines = hashlib.sha256(), 0
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 22), b""):
+            digest.update(chunk)
+            lines += chunk.count(b"\n")
+    return digest.hexdigest(), lines
+
+
+def ingest_streamed(
+    uow,
+    path,
+    source_name: str | None = None,
+    reference: str | None = None,
+    settings: FitSettings = FitSettings(),
+    *,
+    p_unit: str | None = None,
+    progress: StageProgress | None = None,
+    factory=None,
+) -> IngestReport:
+    """A measurement CSV of any size in one transaction, read :data:`STREAM_BLOCK_ROWS` rows at a time:
+    each block validated, matched (one matcher for the whole file, so a star created by one block is
+    found by the next) and stored; then the touched stars refitted :data:`REFIT_BLOCK_STARS` at a time.
+    Memory is bounded by the blocks and the catalog's matcher, not by the file.  The fits are computed
+    inside the write transaction (holding a whole file's inputs ahead would not be bounded).  ``progress``
+    is told ("reading", rows, rows estimated), then ("fitting", stars, stars)."""
+    factory = factory or make_design_factory(settings.spectra_dir)
+    digest, lines = _digest_and_lines(path)
+    name = source_name or Path(path).stem
+    report = IngestReport(file=str(path), source=name, sha256=digest, already_ingested=False, streamed=True)
+    return store_or_report_conflict(
+        uow,
+        lambda fresh: _store_streamed(
+            uow,
+            path,
+            fresh,
+            name=name,
+            reference=reference,
+            settings=settings,
+            factory=factory,
+            p_unit=p_unit,
+            progress=progress,
+            lines=lines,
+        ),
+        report,
+        lambda _: [digest],
+    )
+
+
+def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_unit, progress, lines):
+    from polstd.io.measurement_files import StreamedUnitCheck, check_measurement_columns
+    from polstd.io.text_tables import streamed_csv_table
+    from polstd.services.star_assignment import new_matcher
+
+    with uow.writes():
+        previous = uow.sources.by_file_sha(report.sha256)
+        if previous is not None:
+            report.already_ingested, report.source = True, previous.name
+            return report
+        source = uow.sources.by_name(name)
+        source_id = (
+            source.id
+            if source is not None
+            else uow.sources.create(kind="user", name=name, reference=reference)
+        )
+        uow.sources.add_files(source_id, [(Path(path).name, report.sha256)])
+        scale, known = p_scale(None, p_unit, "percent")
+        units = StreamedUnitCheck(scale, known)
+        matcher = new_matcher(uow)
+        touched: set[int] = set()
+        with streamed_csv_table(path, STREAM_BLOCK_ROWS) as (columns, blocks):
+            check_measurement_columns(columns, str(path))
+            report.ignored_columns = sorted(set(columns) - KNOWN_COLUMNS)
+            for block in blocks:
+                rows = units.parse(block, str(path), factory.library)
+                block_report = IngestReport(file=str(path), source=name, sha256="", already_ingested=False)
+                touched |= _store_rows(
+                    uow,
+                    rows,
+                    source_id,
+                    reference=reference,
+                    path=str(path),
+                    report=block_report,
+                    matcher=matcher,
+                )
+                report.rows += len(rows)
+                report.measurements += block_report.measurements
+                report.new_stars += block_report.new_stars
+                report_progress(progress, "reading", report.rows, max(lines - 1, report.rows))
+        units.finish(str(path))
+        uow.flush()
+        _refit_in_blocks(uow, sorted(touched), settings, factory, progress=progress, report=report)
+        uow.commit()
+    return report
+
+
+def _refit_in_blocks(uow, star_ids: list[int], settings, factory, *, progress, report: IngestReport) -> None:
+    counts: dict[str, int] = {}
+    for first in range(0, len(star_ids), REFIT_BLOCK_STARS):
+        summaries = refit_in(uow, star_ids[first : first + REFIT_BLOCK_STARS], settings, factory)
+        for summary in summaries:
+            counts[summary.status] = counts.get(summary.status, 0) + 1
+        room = MAX_LISTED_REFITS - len(report.refits)
+        report.refits += summaries[: max(room, 0)]
+        report_progress(progress, "fitting", min(first + REFIT_BLOCK_STARS, len(star_ids)), len(star_ids))
+    report.refit_counts = counts
+    report.refits_omitted = len(star_ids) - len(report.refits)

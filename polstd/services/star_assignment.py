@@ -154,11 +154,13 @@ def plan_assignment(
     attributes: list[dict[str, Any]] | None = None,
     create: bool = True,
     radius_arcsec: float | None = None,
+    matcher: StarMatcher | None = None,
 ) -> AssignmentPlan:
     """Match every record (Gaia id, identifier, position) and, with ``create``, group the unmatched ones
-    into the new stars they make (a cluster that no record places on the sky makes none).  Reads only."""
+    into the new stars they make (a cluster that no record places on the sky makes none).  Reads only.
+    ``matcher``: the catalog as a caller keeps it across blocks of one file (else read now)."""
     attributes = attributes or [{} for _ in records]
-    matcher = new_matcher(uow, radius_arcsec)
+    matcher = matcher if matcher is not None else new_matcher(uow, radius_arcsec)
     star_of = matcher.match_all(records)
     plan = AssignmentPlan(records, attributes, matcher, star_of)
     pending = [i for i, s in enumerate(star_of) if s is None] if create else []
@@ -180,10 +182,15 @@ def assign_stars(
     attributes: list[dict[str, Any]] | None = None,
     create: bool = True,
     radius_arcsec: float | None = None,
+    matcher: StarMatcher | None = None,
 ) -> Assignment:
     """Match every record (Gaia id, identifier, position) and, with ``create``, create the unmatched stars
-    (a star that no record of it places on the sky stays unassigned: None).  New identifiers and missing photometry are stored."""
-    plan = plan_assignment(uow, records, attributes=attributes, create=create, radius_arcsec=radius_arcsec)
+    (a star that no record of it places on the sky stays unassigned: None).  New identifiers and missing
+    photometry are stored.  With ``matcher`` (kept by the caller across the blocks of one file) the stars
+    created and the names learned are added to it, so that the next block matches them."""
+    plan = plan_assignment(
+        uow, records, attributes=attributes, create=create, radius_arcsec=radius_arcsec, matcher=matcher
+    )
     matcher, attributes = plan.matcher, plan.attributes
     stored, gaia_owner = set(matcher.identifiers), dict(matcher.gaia)
     star_of = list(plan.star_of)
@@ -199,4 +206,8 @@ def assign_stars(
             star_of[i] = star_id
     uow.stars.add_identifiers(_new_identifiers(records, star_of, stored))
     uow.stars.fill_missing(_photometry_updates(records, star_of, attributes, matched, gaia_owner))
+    if matcher is not None:
+        for record, star_id in zip(records, star_of, strict=True):
+            if star_id is not None:
+                matcher.add(star_id, record)
     return assignment

@@ -1,0 +1,96 @@
+"""Benchmark of a large measurement file (issue: hardening — large files stream).
+
+Writes a synthetic measurement CSV (seeded): ``--stars`` stars, each measured ``--epochs`` times, in one
+band (``--bands 1``, a monitoring survey: every star gets the one-band fit) or cycling through V, R, I
+(``--bands 3``: iterated multi-band fits), the first row of each star with its position and the others
+naming it only; then ingests it into a new SQLite catalog and prints the time, the rows per second, the
+peak resident memory of the process and the file's size.  The baseline printed beside it is the same
+machine's rate for only reading and validating the rows (no database), measured in the same run.
+Targets: ≤ 1 GB whatever the size; ≥ 50,000 rows/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from polstd.db import UnitOfWork, ensure_ready, make_engine
+from polstd.io.measurement_files import StreamedUnitCheck
+from polstd.io.text_tables import streamed_csv_table
+from polstd.polarimetry.passbands import FilterLibrary
+from polstd.services.measurement_ingest import STREAM_BLOCK_ROWS, ingest_measurements
+
+
+def write_file(path: Path, stars: int, epochs: int, bands: int, seed: int = 7) -> int:
+    rng = np.random.default_rng(seed)
+    ra = rng.uniform(0, 360, stars)
+    dec = np.rad2deg(np.arcsin(rng.uniform(-1, 1, stars)))
+    p0 = rng.uniform(0.1, 5.0, stars)
+    pa0 = rng.uniform(0, 180, stars)
+    names = ("V", "R", "I")
+    rows = 0
+    with open(path, "w") as handle:
+        handle.write("star,ra,dec,filter,p,p_err,pa,pa_err,reference,epoch\n")
+        for e in range(epochs):
+            noise = rng.normal(0, 0.05, stars)
+            for k in range(stars):
+                where = f"{ra[k]:.6f},{dec[k]:.6f}" if e == 0 else ","
+                band = names[(k + e) % bands]
+                handle.write(
+                    f"Survey {k},{where},{band},{abs(p0[k] + noise[k]):.4f},0.05,{pa0[k]:.2f},0.7,survey,"
+                    f"2026-01-{1 + e % 28:02d}T00:00:00Z\n"
+                )
+                rows += 1
+    return rows
+
+
+def read_only_rate(path: Path) -> float:
+    """Rows per second for reading and validating the file alone (the baseline)."""
+    library = FilterLibrary()
+    units = StreamedUnitCheck(1.0, True)
+    start, rows = time.perf_counter(), 0
+    with streamed_csv_table(path, STREAM_BLOCK_ROWS) as (_, blocks):
+        for block in blocks:
+            rows += len(units.parse(block, str(path), library))
+    return rows / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--stars", type=int, default=320_000)
+    parser.add_argument("--epochs", type=int, default=10)
+    parser.add_argument("--bands", type=int, choices=(1, 3), default=1)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "survey.csv"
+        rows = write_file(path, args.stars, args.epochs, args.bands)
+        size_mb = path.stat().st_size / 1e6
+        baseline = read_only_rate(path)
+        engine = make_engine(f"sqlite:///{Path(tmp) / 'catalog.sqlite'}")
+        ensure_ready(engine)
+        start = time.perf_counter()
+        report = ingest_measurements(UnitOfWork(engine), path)
+        elapsed = time.perf_counter() - start
+        peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(
+            f"{rows:,} rows ({size_mb:.0f} MB; {args.stars:,} stars × {args.epochs} epochs, {args.bands} band(s)); "
+            f"streamed: {report.streamed}"
+        )
+        print(
+            f"ingest {elapsed:.0f} s: {rows / elapsed:,.0f} rows/s (target ≥ 50,000); peak RSS {peak_mb:,.0f} MB "
+            f"(target ≤ 1,024 MB, the process as a whole); {report.measurements:,} measurements, "
+            f"{len(report.new_stars):,} new stars, refits {report.refit_counts}"
+        )
+        print(f"baseline: reading and validating only, {baseline:,.0f} rows/s")
+        engine.dispose()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,108 @@
+"""Large measurement files are read and stored in blocks: the same catalog as the whole-file path, one
+transaction (a bad row in a late block leaves the database as it was), the guessed unit checked over the
+whole file."""
+
+import shutil
+
+import pytest
+from helpers import table_contents
+from sqlalchemy import func, select
+
+import polstd.services.measurement_ingest as measurement_ingest
+from polstd.db import UnitOfWork, make_engine, session_scope
+from polstd.db.models import Measurement, SerkowskiFit, Star
+from polstd.errors import InputError
+from polstd.services.measurement_ingest import ingest_measurements
+
+HEADER = "star,ra,dec,filter,p,p_err,pa,pa_err,reference"
+
+
+def _rows(n_stars: int, repeats: int):
+    """Each star measured ``repeats`` times in V, R, I, its rows spread over the file (so over blocks)."""
+    rows = []
+    for r in range(repeats):
+        for k in range(n_stars):
+            band = ("V", "R", "I")[(k + r) % 3]
+            ra = f"{10 + 0.1 * k:.4f},-50" if r == 0 else ","  # later rows name the star only
+            rows.append(f"Big {k},{ra},{band},{2.0 + 0.01 * k:.3f},0.05,{30 + k % 90},0.7,stream")
+    return rows
+
+
+def _write(path, rows):
+    path.write_text("\n".join([HEADER, *rows]) + "\n")
+    return path
+
+
+def _catalog(engine):
+    with session_scope(engine) as session:
+        stars = session.scalar(select(func.count()).select_from(Star))
+        measurements = session.scalar(select(func.count()).select_from(Measurement))
+        fits = session.execute(
+            select(
+                Star.name,
+                SerkowskiFit.status,
+                SerkowskiFit.p_max,
+                SerkowskiFit.lambda_max_nm,
+                SerkowskiFit.pa,
+            )
+            .join(Star, Star.id == SerkowskiFit.star_id)
+            .where(SerkowskiFit.is_current)
+            .order_by(Star.name)
+        ).all()
+    return stars, measurements, [tuple(f) for f in fits]
+
+
+@pytest.fixture
+def small_blocks(monkeypatch):
+    monkeypatch.setattr(measurement_ingest, "STREAM_MIN_BYTES", 0)
+    monkeypatch.setattr(measurement_ingest, "STREAM_BLOCK_ROWS", 7)
+    monkeypatch.setattr(measurement_ingest, "REFIT_BLOCK_STARS", 5)
+    monkeypatch.setattr(measurement_ingest, "MAX_LISTED_REFITS", 4)
+
+
+def test_streamed_ingest_gives_the_catalog_of_the_whole_file_path(sqlite_template, tmp_path, monkeypatch):
+    path = _write(tmp_path / "big.csv", _rows(12, 3))
+    engines = []
+    for name in ("whole", "streamed"):
+        shutil.copy(sqlite_template, tmp_path / f"{name}.sqlite")
+        engines.append(make_engine(f"sqlite:///{tmp_path / name}.sqlite"))
+    whole = ingest_measurements(UnitOfWork(engines[0]), path)
+    monkeypatch.setattr(measurement_ingest, "STREAM_MIN_BYTES", 0)
+    monkeypatch.setattr(measurement_ingest, "STREAM_BLOCK_ROWS", 7)
+    monkeypatch.setattr(measurement_ingest, "REFIT_BLOCK_STARS", 5)
+    monkeypatch.setattr(measurement_ingest, "MAX_LISTED_REFITS", 4)
+    calls = []
+    streamed = ingest_measurements(UnitOfWork(engines[1]), path, progress=lambda *a: calls.append(a))
+    assert streamed.streamed and not whole.streamed
+    assert streamed.rows == whole.rows == 36 and streamed.measurements == whole.measurements == 36
+    assert sorted(streamed.new_stars) == sorted(whole.new_stars) and len(streamed.new_stars) == 12
+    assert _catalog(engines[1]) == _catalog(engines[0])
+    report = streamed.to_dict()
+    assert len(report["refits"]) == 4 and report["refits_omitted"] == 8
+    assert sum(report["refit_counts"].values()) == 12
+    assert ("reading", 36, 36) in calls and calls[-1] == ("fitting", 12, 12)
+    again = ingest_measurements(UnitOfWork(engines[1]), path)
+    assert again.already_ingested and _catalog(engines[1]) == _catalog(engines[0])
+
+
+def test_a_bad_row_in_a_late_block_leaves_the_database_as_it_was(ready_url, tmp_path, small_blocks):
+    rows = _rows(10, 2)
+    rows[17] = "Big 7,,,V,abc,0.05,30,0.7,stream"
+    path = _write(tmp_path / "bad.csv", rows)
+    engine = make_engine(ready_url)
+    before = table_contents(engine)
+    with pytest.raises(InputError) as error:
+        ingest_measurements(UnitOfWork(engine), path)
+    assert str(error.value).startswith(f"{path}:19: p:")
+    assert table_contents(engine) == before
+
+
+def test_the_guessed_unit_is_checked_over_the_whole_file(ready_sqlite_url, tmp_path, small_blocks):
+    rows = [f"Frac {k},{20 + k},-40,V,0.0{k % 9 + 1},0.002,30,0.7,x" for k in range(20)]
+    engine = make_engine(ready_sqlite_url)
+    before = table_contents(engine)
+    with pytest.raises(InputError, match="look like fractions"):
+        ingest_measurements(UnitOfWork(engine), _write(tmp_path / "frac.csv", rows))
+    assert table_contents(engine) == before
+    report = ingest_measurements(UnitOfWork(engine), tmp_path / "frac.csv", p_unit="fraction")
+    assert report.streamed and report.measurements == 20
