@@ -137,7 +137,7 @@ def ingest_measurements(
     ``p_unit="fraction"``).  A CSV file above :data:`STREAM_MIN_BYTES` is read and stored in blocks
     (:func:`ingest_streamed`: memory bounded whatever its size)."""
     factory = make_design_factory(settings.spectra_dir)
-    if Path(path).stat().st_size > STREAM_MIN_BYTES and not _is_ecsv(path):
+    if _large_csv(path):
         return ingest_streamed(
             uow,
             path,
@@ -233,7 +233,7 @@ def _store_file(uow, table, rows, report, *, name, reference, settings, factory,
 
 #: Files above this size are ingested in blocks (the smaller ones are read whole, and their fits are
 #: computed before the write transaction).
-STREAM_MIN_BYTES = 64 * 1024 * 1024
+STREAM_MIN_BYTES = 4 * 1024 * 1024
 #: Rows read, matched and stored at a time, and stars refitted at a time, in a streamed ingest.
 STREAM_BLOCK_ROWS = 50_000
 REFIT_BLOCK_STARS = 20_000
@@ -241,9 +241,16 @@ REFIT_BLOCK_STARS = 20_000
 MAX_LISTED_REFITS = 1_000
 
 
-def _is_ecsv(path) -> bool:
-    with open(path, "rb") as handle:
-        return handle.read(7) == b"# %ECSV"
+def _large_csv(path) -> bool:
+    """Whether a file is a CSV above :data:`STREAM_MIN_BYTES` (one that cannot be read says no: the
+    whole-file reader then reports why, in one line)."""
+    try:
+        if Path(path).stat().st_size <= STREAM_MIN_BYTES:
+            return False
+        with open(path, "rb") as handle:
+            return handle.read(7) != b"# %ECSV"
+    except OSError:
+        return False
 
 
 def _digest_and_lines(path) -> tuple[str, int]:
