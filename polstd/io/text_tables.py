@@ -38,11 +38,17 @@ class RawTable:
 
 def file_sha256(path: str | Path) -> str:
     """SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
+    return file_digest(path)[0]
+
+
+def file_digest(path: str | Path) -> tuple[str, int]:
+    """SHA-256 of a file's bytes and its number of line ends (an upper bound on its rows, for progress)."""
+    digest, lines = hashlib.sha256(), 0
     with open(path, "rb") as handle:
         for block in iter(lambda: handle.read(1 << 20), b""):
             digest.update(block)
-    return digest.hexdigest()
+            lines += block.count(b"\n")
+    return digest.hexdigest(), lines
 
 
 #: The largest cell read (bytes of text): anything bigger is not a measurement but a damaged file.

@@ -18,7 +18,7 @@ from polstd.catalog.matching import MatchRecord
 from polstd.errors import InputError
 from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_measurement_rows
 from polstd.io.polarization_units import p_scale
-from polstd.io.text_tables import read_table
+from polstd.io.text_tables import file_digest, read_table
 from polstd.polarimetry.fit_inputs import FitMeasurement
 from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, make_design_factory
 from polstd.polarimetry.stokes import qu_from_p_pa
@@ -210,20 +210,27 @@ def _attributes(rows: list[MeasurementRow]) -> list[dict]:
     return [{"bp_rp": r.bp_rp, "v_mag": r.v_mag} for r in rows]
 
 
+def _source_of_file(uow, path, report: IngestReport, *, name: str, reference: str | None) -> int | None:
+    """In the writer's transaction: the source the file's measurements go to (created when new), with the
+    file recorded under it; None when this content was ingested before (``report`` then says so)."""
+    previous = uow.sources.by_file_sha(report.sha256)
+    if previous is not None:
+        report.already_ingested, report.source = True, previous.name
+        return None
+    source = uow.sources.by_name(name)
+    source_id = (
+        source.id if source is not None else uow.sources.create(kind="user", name=name, reference=reference)
+    )
+    uow.sources.add_files(source_id, [(Path(path).name, report.sha256)])
+    return source_id
+
+
 def _store_file(uow, table, rows, report, *, name, reference, settings, factory, ahead) -> IngestReport:
     """The writes of an ingest: one transaction, as a writer."""
     with uow.writes():
-        previous = uow.sources.by_file_sha(table.sha256)
-        if previous is not None:
-            report.already_ingested, report.source = True, previous.name
+        source_id = _source_of_file(uow, table.path, report, name=name, reference=reference)
+        if source_id is None:
             return report
-        source = uow.sources.by_name(name)
-        source_id = (
-            source.id
-            if source is not None
-            else uow.sources.create(kind="user", name=name, reference=reference)
-        )
-        uow.sources.add_files(source_id, [(Path(table.path).name, table.sha256)])
         touched = _store_rows(uow, rows, source_id, reference=reference, path=table.path, report=report)
         uow.flush()
         report.refits = refit_in(uow, touched, settings, factory, precomputed=ahead)
@@ -253,18 +260,6 @@ def _large_csv(path) -> bool:
         return False
 
 
-def _digest_and_lines(path) -> tuple[str, int]:
-    """SHA-256 of the file and its number of line ends (an upper bound on its rows, for the progress)."""
-    import hashlib
-
-    digest, lines = hashlib.sha256(), 0
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 22), b""):
-            digest.update(chunk)
-            lines += chunk.count(b"\n")
-    return digest.hexdigest(), lines
-
-
 def ingest_streamed(
     uow,
     path,
@@ -283,7 +278,7 @@ def ingest_streamed(
     inside the write transaction (holding a whole file's inputs ahead would not be bounded).  ``progress``
     is told ("reading", rows, rows estimated), then ("fitting", stars, stars)."""
     factory = factory or make_design_factory(settings.spectra_dir)
-    digest, lines = _digest_and_lines(path)
+    digest, lines = file_digest(path)
     name = source_name or Path(path).stem
     report = IngestReport(file=str(path), source=name, sha256=digest, already_ingested=False, streamed=True)
     return store_or_report_conflict(
@@ -311,17 +306,9 @@ def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_
     from polstd.services.star_assignment import new_matcher
 
     with uow.writes():
-        previous = uow.sources.by_file_sha(report.sha256)
-        if previous is not None:
-            report.already_ingested, report.source = True, previous.name
+        source_id = _source_of_file(uow, path, report, name=name, reference=reference)
+        if source_id is None:
             return report
-        source = uow.sources.by_name(name)
-        source_id = (
-            source.id
-            if source is not None
-            else uow.sources.create(kind="user", name=name, reference=reference)
-        )
-        uow.sources.add_files(source_id, [(Path(path).name, report.sha256)])
         scale, known = p_scale(None, p_unit, "percent")
         units = StreamedUnitCheck(scale, known)
         matcher = new_matcher(uow)
