@@ -57,7 +57,7 @@ def plan_command(
 ) -> None:
     """Choose each member's date and rolls to minimize the budget over the target PAs, then confirm it."""
     from polstd.budget.configuration import DEFAULT_SEED
-    from polstd.services.plans import PlanRequest, plan_set, save_plan
+    from polstd.services.plans import PlanRequest, check_plan_name, plan_set, save_plan
 
     request = PlanRequest(
         set_name=set_name,
@@ -76,6 +76,8 @@ def plan_command(
         reconstruction=reconstruction,
     )
     with catalog_uow(ctx) as uow, execution(workers, scheduler) as executor:
+        if save:
+            check_plan_name(uow, save)
         plan = plan_set(uow, request, executor=executor).to_dict()
         if save:
             plan["id"] = save_plan(uow, plan, save)

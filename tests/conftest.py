@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pytest
 from astropy.utils import iers
+from helpers import cli_on
 
 POSTGRES_ENV = "POLSTD_TEST_POSTGRES_URL"
 
@@ -173,28 +174,13 @@ def ready_engine(ready_url):
     engine.dispose()
 
 
-def _cli_on(url: str, monkeypatch):
-    from typer.testing import CliRunner
-
-    from polstd_cli.main import app
-
-    monkeypatch.setenv("POLSTD_DB", url)
-    runner = CliRunner()
-
-    def invoke(*args: str):
-        return runner.invoke(app, list(args), catch_exceptions=False)
-
-    invoke.url = url
-    return invoke
-
-
 @pytest.fixture
 def cli(ready_sqlite_url, monkeypatch):
     """Run ``polstd`` in-process on a ready SQLite catalog: ``cli("budget", "fpm", ...)``."""
-    return _cli_on(ready_sqlite_url, monkeypatch)
+    return cli_on(ready_sqlite_url, monkeypatch)
 
 
 @pytest.fixture
 def new_cli(sqlite_url, monkeypatch):
     """Run ``polstd`` in-process on a SQLite file that does not exist yet (the first command creates it)."""
-    return _cli_on(sqlite_url, monkeypatch)
+    return cli_on(sqlite_url, monkeypatch)

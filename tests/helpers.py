@@ -62,3 +62,19 @@ def fpm_calibrators():
         Calibrator("TYC 3152-569-1", "polarized", 4.150, 0.196, 64.9, 0.2),
         Calibrator("Glass C", "polarized", 6.734, 0.126, 126.9, 0.9),
     )
+
+
+def cli_on(url: str, monkeypatch):
+    """``invoke(*args)``: ``polstd`` run in-process (CliRunner) on the catalog ``url``."""
+    from typer.testing import CliRunner
+
+    from polstd_cli.main import app
+
+    monkeypatch.setenv("POLSTD_DB", url)
+    runner = CliRunner()
+
+    def invoke(*args: str):
+        return runner.invoke(app, list(args), catch_exceptions=False)
+
+    invoke.url = url
+    return invoke

@@ -8,6 +8,7 @@ command line maps parameter names to its flags.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,6 +110,15 @@ class BudgetInputs:
 
     def __post_init__(self):
         validate_inputs(self)
+
+    def with_member_rolls(self, member_rolls_deg: tuple[tuple[float, ...], ...] | None) -> BudgetInputs:
+        """The same inputs on other member rolls.  Only the rolls are validated again: a plan's search scores
+        thousands of geometries of one validated set, and re-checking the calibrators each time cost a
+        third of its run time."""
+        clone = copy.copy(self)
+        object.__setattr__(clone, "member_rolls_deg", member_rolls_deg)  # frozen: the dataclass's own way
+        _validate_rolls(clone)
+        return clone
 
     def calibrator_rolls(self, r: int) -> np.ndarray:
         """φ_k,r of the three calibrators at roll index r (each on its own date when member rolls are given).

@@ -133,7 +133,7 @@ class Screen:
         """The objective (pp) of a geometry (three calibrators' roll pairs, then the target's) per sign."""
         out = {}
         for sign in self.signs:
-            inputs = replace(self.inputs, member_rolls_deg=signed_rolls(member_rolls, sign))
+            inputs = self.inputs.with_member_rolls(signed_rolls(member_rolls, sign))
             dp = lpf_errors(inputs, self.draws, self.targets)  # type: ignore[arg-type]
             with np.errstate(over="ignore", invalid="ignore"):
                 rmse = 100.0 * np.sqrt(np.mean(dp * dp, axis=1))

@@ -82,6 +82,12 @@ def plan_set(uow, request: PlanRequest, progress=None, executor=None) -> SetPlan
     )
 
 
+def check_plan_name(uow, name: str) -> None:
+    """Refuse a name already taken before the search runs (the save checks again in its write transaction)."""
+    with uow:
+        uow.plans.check_name_free(name)
+
+
 def save_plan(uow, plan: dict[str, Any], name: str) -> int:
     """Store a plan (the object of ``polstd plan --json``) under ``name``; returns its id."""
     with uow.writes():

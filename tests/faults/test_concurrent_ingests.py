@@ -12,10 +12,14 @@ import subprocess
 import sys
 import time
 
+import pytest
 from sqlalchemy import func, select
 
 from polstd.db import make_engine, session_scope
 from polstd.db.models import Measurement, SerkowskiFit, SourceFile, Star
+
+# Real processes racing for seconds each: in the slow suite (.ci/run runs it).
+pytestmark = pytest.mark.slow
 
 COMMAND = [sys.executable, "-m", "polstd_cli.main"]
 FILTERS = ("U", "B", "V", "R", "I", "J")

@@ -43,6 +43,7 @@ def _state(url: str) -> tuple[str | None, set[str], int]:
         engine.dispose()
 
 
+@pytest.mark.slow
 def test_concurrent_first_commands_all_succeed(db_url):
     processes = [_polstd(db_url, "sets", "--json") for _ in range(6)]
     results = [(p.wait(timeout=240), p.stderr.read()) for p in processes]

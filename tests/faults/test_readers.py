@@ -238,6 +238,7 @@ CELLS = st.one_of(
 )
 
 
+@pytest.mark.slow  # hypothesis runs the command 60 times
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     rows=st.lists(st.lists(CELLS, min_size=8, max_size=8), min_size=0, max_size=4),
@@ -259,6 +260,7 @@ def test_fuzzed_measurement_files_never_crash_and_never_half_write(cli, tmp_path
         assert len(result.stderr.splitlines()) == 1 and result.stderr.startswith("error: ")
 
 
+@pytest.mark.slow  # 40 examples, each through every reader
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(content=st.binary(max_size=400))
 def test_fuzzed_bytes_to_every_reader(cli, tmp_path, content):

@@ -8,6 +8,11 @@ import sys
 import textwrap
 import time
 
+import pytest
+
+# Process-pool start-up and kill loops: in the slow suite (.ci/run runs it).
+pytestmark = pytest.mark.slow
+
 PARENT = textwrap.dedent("""\
     import multiprocessing, os, sys, time
     from concurrent.futures import ProcessPoolExecutor

@@ -57,7 +57,16 @@ def test_grid_budget_on_two_workers_is_identical_to_in_process(cluster):
 
 def test_plan_on_two_workers_is_identical_to_in_process(cluster, ready_sqlite_url):
     engine = make_engine(ready_sqlite_url)
-    request = PlanRequest(set_name="fpm", band=1, realizations=2000, screen_realizations=400, seed=8)
+    # A three-month period keeps the search short; the confirmation still runs every term on the workers.
+    request = PlanRequest(
+        set_name="fpm",
+        band=1,
+        start="2027-01-01",
+        end="2027-04-01",
+        realizations=2000,
+        screen_realizations=400,
+        seed=8,
+    )
     here = plan_set(UnitOfWork(engine), request).to_dict()
     there = plan_set(UnitOfWork(engine), request, executor=cluster).to_dict()
     for key in ("members", "before", "after", "summary"):

@@ -1,14 +1,41 @@
-"""``polstd plan SET``: the plan JSON, its confirmation reproduced by ``polstd budget``, and bad input."""
+"""``polstd plan SET``: the plan JSON, its confirmation reproduced by ``polstd budget``, and bad input.
+
+A plan search costs seconds, so the module runs ``polstd plan fpm --band 1 ... --save fpm-b1 --json`` once;
+each test gets its own copy of the database holding that plan.
+"""
 
 import json
+import shutil
+
+import pytest
+from helpers import cli_on
 
 FAST = ("-n", "2000", "--screen-n", "500", "--seed", "5")
 
 
-def test_plan_json_and_its_budget_reproduced_by_polstd_budget(cli):
-    result = cli("plan", "fpm", "--band", "1", *FAST, "--json")
+@pytest.fixture(scope="module")
+def planned_database(tmp_path_factory, sqlite_template):
+    """A catalog holding the saved plan 'fpm-b1', and that plan's JSON as the command printed it."""
+    path = tmp_path_factory.mktemp("planned") / "polstd.sqlite"
+    shutil.copyfile(sqlite_template, path)
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        cli = cli_on(f"sqlite:///{path}", monkeypatch)
+        result = cli("plan", "fpm", "--band", "1", *FAST, "--save", "fpm-b1", "--json")
     assert result.exit_code == 0, result.output
-    plan = json.loads(result.stdout)
+    return path, json.loads(result.stdout)
+
+
+@pytest.fixture
+def planned(planned_database, tmp_path, monkeypatch):
+    """``(cli, plan)``: the CLI on a copy of the planned catalog, and the saved plan's JSON."""
+    source, plan = planned_database
+    target = tmp_path / "polstd.sqlite"
+    shutil.copyfile(source, target)
+    return cli_on(f"sqlite:///{target}", monkeypatch), plan
+
+
+def test_plan_json_and_its_budget_reproduced_by_polstd_budget(planned):
+    cli, plan = planned
     assert (
         plan["objective"] == "mean"
         and plan["sign"] == "robust"
@@ -48,8 +75,9 @@ def test_plan_json_and_its_budget_reproduced_by_polstd_budget(cli):
     assert budget["summary"] == plan["after"]["minus"]["summary"]
 
 
-def test_plan_table_and_bad_objective(cli):
-    table = cli("plan", "fpm", "--band", "1", *FAST)
+def test_plan_table_and_bad_objective(planned):
+    cli, _ = planned
+    table = cli("plan", "show", "fpm-b1")
     assert (
         table.exit_code == 0
         and "default geometry" in table.stdout
@@ -61,8 +89,8 @@ def test_plan_table_and_bad_objective(cli):
     assert cli("plan", "fpm", "--band", "1", "--sign", "both").stderr.count("--sign") == 1
 
 
-def test_saved_plan_runs_in_polstd_budget_under_either_sign(cli):
-    saved = json.loads(cli("plan", "fpm", "--band", "1", *FAST, "--save", "fpm-b1", "--json").stdout)
+def test_saved_plan_runs_in_polstd_budget_under_either_sign(planned):
+    cli, saved = planned
     assert saved["name"] == "fpm-b1" and saved["convention"]["version"] == "polstd-1"
     listed = json.loads(cli("plan", "list", "--json").stdout)
     assert [p["name"] for p in listed] == ["fpm-b1"] and listed[0]["convention_version"] == "polstd-1"
@@ -85,11 +113,11 @@ def test_saved_plan_runs_in_polstd_budget_under_either_sign(cli):
     assert "polstd-1 (current): sign robust" in cli("plan", "conventions").stdout
 
 
-def test_python_api_plan_is_the_cli_plan(cli):
+def test_python_api_plan_is_the_cli_plan(planned):
     import polstd
 
+    cli, from_cli = planned
     plan = polstd.Catalog(cli.url).plan("fpm", band=1, realizations=2000, screen_realizations=500, seed=5)
-    from_cli = json.loads(cli("plan", "fpm", "--band", "1", *FAST, "--json").stdout)
     api = plan.to_dict()
     for key in ("members", "before", "after", "summary", "member_rolls"):
         assert api[key] == from_cli[key]

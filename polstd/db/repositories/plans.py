@@ -33,10 +33,14 @@ class PlanRepository:
     def __init__(self, session: Session):
         self.session = session
 
+    def check_name_free(self, name: str) -> None:
+        """InputError (field ``save``) when a plan of that name exists."""
+        if self.session.scalar(select(Plan.id).where(Plan.name == name)) is not None:
+            raise InputError(f"a plan named {name!r} exists: choose another name", field="save")
+
     def add(self, **values: Any) -> int:
         """Store a plan (its name unused); returns its id."""
-        if self.session.scalar(select(Plan.id).where(Plan.name == values["name"])) is not None:
-            raise InputError(f"a plan named {values['name']!r} exists: choose another name", field="save")
+        self.check_name_free(values["name"])
         plan = Plan(**values)
         self.session.add(plan)
         self.session.flush()
