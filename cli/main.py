@@ -18,6 +18,7 @@ from polstd_cli import (
     plans,
     resolve,
     select,
+    service,
     sets,
     visibility,
 )
@@ -86,6 +87,9 @@ app.command("roll")(visibility.roll_command)
 del plans  # registers 'plan SET' on the plan sub-app
 app.add_typer(visibility.plan_app, name="plan")
 app.add_typer(honir.night_app, name="night")
+app.command("serve")(service.serve_command)
+app.add_typer(service.user_app, name="user")
+app.add_typer(service.token_app, name="token")
 
 
 def main() -> None:

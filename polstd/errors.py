@@ -70,3 +70,11 @@ class ConflictError(DatabaseStateError):
 
 class LockTimeoutError(DatabaseStateError):
     """Another writer held the database for longer than the lock timeout."""
+
+
+class PermissionDeniedError(PolstdError):
+    """The caller is not signed in (``needs_account``) or their role may not do this."""
+
+    def __init__(self, message: str, *, needs_account: bool = False):
+        self.needs_account = needs_account
+        super().__init__(message)

@@ -323,3 +323,56 @@ class SelectionInputs:
     band1_predictions: dict[int, float]
     neighbours: list[NeighbourRecord] = field(default_factory=list)
     current_fit_flags: dict[int, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class UserRecord:
+    """An account of the service (never its password hash)."""
+
+    id: int
+    name: str
+    role: str
+    disabled: bool
+    created_at: dt.datetime
+    has_password: bool = False
+
+
+@dataclass(frozen=True)
+class WebSessionRecord:
+    """A signed-in browser: its user and the CSRF token its forms must carry."""
+
+    user: UserRecord
+    csrf_token: str
+    expires_at: dt.datetime
+
+
+@dataclass(frozen=True)
+class JobRecord:
+    """A job of the service."""
+
+    id: int
+    kind: str
+    state: str
+    progress: float
+    owner: str | None
+    submitted_at: dt.datetime
+    started_at: dt.datetime | None
+    finished_at: dt.datetime | None
+    heartbeat_at: dt.datetime | None
+    runner: str | None
+    cancel_requested: bool
+    error: str | None
+    request: dict[str, Any]
+    result: dict[str, Any] | None
+
+
+@dataclass(frozen=True)
+class AuditRecord:
+    """One line of the audit log."""
+
+    id: int
+    at: dt.datetime
+    user_name: str | None
+    action: str
+    object: str
+    details: dict[str, Any] | None

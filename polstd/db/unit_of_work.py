@@ -25,10 +25,12 @@ from sqlalchemy.orm import Session
 from polstd.db.locking import as_conflict, begin_connection, translated_conflicts
 
 if TYPE_CHECKING:
+    from polstd.db.repositories.accounts import AccountRepository
     from polstd.db.repositories.budget_runs import BudgetRunRepository
     from polstd.db.repositories.calibrator_sets import CalibratorSetRepository
     from polstd.db.repositories.fits import FitRepository
     from polstd.db.repositories.honir_constants import HonirConstantsRepository
+    from polstd.db.repositories.jobs import AuditRepository, JobRepository
     from polstd.db.repositories.plans import PlanRepository
     from polstd.db.repositories.selections import SelectionRepository
     from polstd.db.repositories.simbad_cache import SimbadCacheRepository
@@ -48,6 +50,9 @@ REPOSITORIES = {
     "plans": ("polstd.db.repositories.plans", "PlanRepository"),
     "honir_constants": ("polstd.db.repositories.honir_constants", "HonirConstantsRepository"),
     "simbad": ("polstd.db.repositories.simbad_cache", "SimbadCacheRepository"),
+    "accounts": ("polstd.db.repositories.accounts", "AccountRepository"),
+    "jobs": ("polstd.db.repositories.jobs", "JobRepository"),
+    "audit": ("polstd.db.repositories.jobs", "AuditRepository"),
 }
 
 
@@ -64,6 +69,9 @@ class UnitOfWork:
     plans: PlanRepository
     honir_constants: HonirConstantsRepository
     simbad: SimbadCacheRepository
+    accounts: AccountRepository
+    jobs: JobRepository
+    audit: AuditRepository
 
     def __init__(
         self,

@@ -6,12 +6,14 @@ matplotlib Figure; :func:`save_figure` writes one to a file.
 
 from polstd.plots.budget import budget_figure, budget_grid_figure
 from polstd.plots.common import save_figure
+from polstd.plots.sky import candidates_sky_figure
 from polstd.plots.star import serkowski_figure
 from polstd.plots.visibility import ground_hours_figure, roman_visibility_figure
 
 __all__ = [
     "budget_figure",
     "budget_grid_figure",
+    "candidates_sky_figure",
     "ground_hours_figure",
     "roman_visibility_figure",
     "save_figure",

@@ -18,3 +18,16 @@ def open_catalog(url: str | None = None):
 def unit_of_work(engine) -> UnitOfWork:
     """A unit of work on ``engine`` (not yet entered)."""
     return UnitOfWork(engine)
+
+
+def database_health(engine) -> dict:
+    """``{"reachable", "revision", "head", "current", "error"}`` of the catalog (for ``GET /healthz``)."""
+    from polstd.db.migrate import current_revision, shipped_head
+    from polstd.errors import PolstdError
+
+    head = shipped_head()
+    try:
+        revision = current_revision(engine)
+    except PolstdError as exc:
+        return {"reachable": False, "revision": None, "head": head, "current": False, "error": str(exc)}
+    return {"reachable": True, "revision": revision, "head": head, "current": revision == head, "error": None}

@@ -113,9 +113,11 @@ def create_set(
     polarized: list[str],
     force: bool = False,
     description: str | None = None,
+    by: str | None = None,
 ) -> SetCreation:
     """Validate and store a set: one weak and two polarized stars, the scenario's brightness, and a
-    prediction in the band for every member (``force`` turns brightness problems into warnings)."""
+    prediction in the band for every member (``force`` turns brightness problems into warnings); ``by``:
+    the account that asked (the service's audit log)."""
     with uow.writes():
         created = create_in(
             uow,
@@ -127,17 +129,52 @@ def create_set(
             force=force,
             description=description,
         )
+        if by is not None:
+            uow.audit.add(by, "create", f"set {created.name}", {"weak": weak, "polarized": list(polarized)})
         uow.commit()
     return created
 
 
-def delete_set(uow, name: str) -> None:
-    """Delete a user set; the built-in ones stay."""
+SET_FIELDS = ("name", "scenario", "band", "weak", "polarized", "description", "force")
+
+
+def create_set_from(uow, body: dict, *, by: str | None = None) -> dict:
+    """:func:`create_set` from a JSON object (``POST /api/v1/sets``): ``{"name", "scenario", "band", "weak",
+    "polarized": [two names], "description"?, "force"?}`` → ``{"name", "warnings"}``."""
+    if not isinstance(body, dict):
+        raise InputError("the body must be a JSON object", field="body")
+    for key in body:
+        if key not in SET_FIELDS:
+            raise InputError(f"unknown field (known: {', '.join(SET_FIELDS)})", field=key)
+    for key in ("name", "scenario", "band", "weak", "polarized"):
+        if key not in body:
+            raise InputError("is required", field=key)
+    polarized = body["polarized"]
+    if not isinstance(polarized, list) or not all(isinstance(p, str) for p in polarized):
+        raise InputError("a list of star names", field="polarized")
+    created = create_set(
+        uow,
+        str(body["name"]),
+        scenario=str(body["scenario"]),
+        band=body["band"],
+        weak=str(body["weak"]),
+        polarized=polarized,
+        force=bool(body.get("force", False)),
+        description=body.get("description"),
+        by=by,
+    )
+    return {"name": created.name, "warnings": created.warnings}
+
+
+def delete_set(uow, name: str, *, by: str | None = None) -> None:
+    """Delete a user set; the built-in ones stay.  ``by``: the account that asked (the audit log)."""
     with uow.writes():
         calibrator_set = uow.sets.get(name)
         if calibrator_set.builtin:
             raise InputError(f"{calibrator_set.name} is a built-in set and cannot be deleted", field="name")
         uow.sets.delete(calibrator_set.id)
+        if by is not None:
+            uow.audit.add(by, "delete", f"set {calibrator_set.name}")
         uow.commit()
 
 

@@ -49,10 +49,16 @@ def _mixed_stars():
     ]
 
 
+@pytest.fixture(scope="module")
+def heiles_inputs():
+    """600 real Heiles stars (read once for the module) and the design factory."""
+    return _heiles_stars(600), make_design_factory()
+
+
 @pytest.mark.parametrize("k_mode", ["1.15", "wilking", "free"])
-def test_batch_equals_one_by_one(k_mode):
-    factory = make_design_factory()
-    stars = _heiles_stars(600) + _mixed_stars()
+def test_batch_equals_one_by_one(k_mode, heiles_inputs):
+    heiles, factory = heiles_inputs
+    stars = heiles + _mixed_stars()
     batch = fit_values_many(stars, k_mode, factory, "test")
     assert [f.star_id for f in batch] == [s.star_id for s in stars]
     for star, fit in zip(stars, batch, strict=True):

@@ -1,0 +1,191 @@
+"""The ASGI application: routers, errors as JSON (API) or pages, the access log, upload limits, health."""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import HTMLResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from polstd.errors import DatabaseStateError, InputError, NotFoundError, PermissionDeniedError, PolstdError
+from polstd.web.auth import CSRF_COOKIE, LoginLimiter
+
+HERE = Path(__file__).parent
+access_log = logging.getLogger("polstd.web.access")
+
+
+def _status(exc: PolstdError) -> int:
+    if isinstance(exc, PermissionDeniedError):
+        return 401 if exc.needs_account else 403
+    if isinstance(exc, NotFoundError):
+        return 404
+    if isinstance(exc, InputError):
+        return 422
+    if isinstance(exc, DatabaseStateError):
+        return 503
+    return 400
+
+
+def _error_response(request: Request, status: int, message: str, field: str | None = None):
+    if request.url.path.startswith("/api/") or "text/html" not in request.headers.get("accept", ""):
+        return JSONResponse({"error": message, "field": field}, status_code=status)
+    from polstd.web.pages import error_page
+
+    return error_page(request, status, message)
+
+
+def _install_errors(app: FastAPI) -> None:
+    @app.exception_handler(PolstdError)
+    async def polstd_error(request: Request, exc: PolstdError):
+        return _error_response(request, _status(exc), str(exc), getattr(exc, "field", None))
+
+    @app.exception_handler(RequestValidationError)
+    async def validation_error(request: Request, exc: RequestValidationError):
+        first = exc.errors()[0] if exc.errors() else {}
+        field = ".".join(str(p) for p in first.get("loc", ())[1:]) or None
+        return _error_response(
+            request, 422, f"{field + ': ' if field else ''}{first.get('msg', 'invalid')}", field
+        )
+
+
+class UploadLimit:
+    """413 for a request body over the limit: at once from Content-Length, else as soon as the streamed
+    body passes it (the rest is never read)."""
+
+    def __init__(self, app, max_bytes: int):
+        self.app, self.max_bytes = app, max_bytes
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        length = dict(scope.get("headers", [])).get(b"content-length")
+        if length is not None and length.isdigit() and int(length) > self.max_bytes:
+            return await self._refuse(send)
+        seen = 0
+
+        async def limited_receive():
+            nonlocal seen
+            message = await receive()
+            seen += len(message.get("body", b""))
+            if seen > self.max_bytes:
+                raise _TooLarge()
+            return message
+
+        try:
+            await self.app(scope, limited_receive, send)
+        except _TooLarge:
+            await self._refuse(send)
+
+    async def _refuse(self, send):
+        body = json.dumps(
+            {"error": f"the request is over {self.max_bytes // 2**20} MB (--max-upload-mb)"}
+        ).encode()
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 413,
+                "headers": [(b"content-type", b"application/json"), (b"connection", b"close")],
+            }
+        )
+        await send({"type": "http.response.body", "body": body})
+
+
+class _TooLarge(Exception):
+    pass
+
+
+def _install_access_log(app: FastAPI) -> None:
+    @app.middleware("http")
+    async def log_requests(request: Request, call_next):
+        start = time.perf_counter()
+        response = await call_next(request)
+        user = getattr(request.state, "user", None)
+        access_log.info(
+            json.dumps(
+                {
+                    "method": request.method,
+                    "path": request.url.path,
+                    "status": response.status_code,
+                    "ms": round(1000 * (time.perf_counter() - start), 1),
+                    "client": request.client.host if request.client else None,
+                    "user": None if user is None else user.name,
+                }
+            )
+        )
+        new_csrf = getattr(request.state, "new_csrf", None)
+        if new_csrf is not None:
+            response.set_cookie(
+                CSRF_COOKIE, new_csrf, httponly=True, samesite="strict", secure=request.url.scheme == "https"
+            )
+        return response
+
+
+def build_app(settings) -> FastAPI:
+    from polstd import __version__
+    from polstd.services.database import open_catalog
+    from polstd.web.worker import JobWorker
+
+    engine, _ = open_catalog(settings.url)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        worker = JobWorker(engine, settings) if settings.run_jobs else None
+        app.state.worker = worker
+        if worker is not None:
+            worker.start()
+        try:
+            yield
+        finally:
+            if worker is not None:
+                worker.stop()
+            engine.dispose()
+
+    app = FastAPI(
+        title="polstd",
+        version=__version__,
+        summary="Polarimetric standard stars and calibration budgets of the Roman CGI",
+        openapi_url="/api/openapi.json",
+        docs_url=None,
+        redoc_url=None,
+        lifespan=lifespan,
+    )
+    app.state.engine, app.state.settings, app.state.worker = engine, settings, None
+    app.state.limiter = LoginLimiter(settings.login_attempts, settings.login_window_s)
+    _install_errors(app)
+    _install_access_log(app)
+    app.add_middleware(UploadLimit, max_bytes=int(settings.max_upload_mb * 2**20))
+    app.mount("/static", StaticFiles(directory=HERE / "static"), name="static")
+
+    from polstd.web.api import router as api_router
+    from polstd.web.pages import router as pages_router
+
+    app.include_router(api_router, prefix="/api/v1")
+    app.include_router(pages_router)
+
+    @app.get("/healthz", include_in_schema=False)
+    def healthz():
+        from polstd.services.database import database_health
+
+        database = database_health(engine)
+        worker = app.state.worker
+        jobs = (
+            {"running": False, "error": "jobs are run by another server (--no-jobs)"}
+            if worker is None
+            else worker.status()
+        )
+        ok = database["reachable"] and database["current"] and (worker is None or jobs["running"])
+        return JSONResponse({"ok": ok, "database": database, "jobs": jobs}, status_code=200 if ok else 503)
+
+    @app.get("/api/docs", response_class=HTMLResponse, include_in_schema=False)
+    def api_docs(request: Request):
+        from polstd.web.pages import render
+
+        return render(request, "api_docs.html", {"schema": app.openapi()})
+
+    return app

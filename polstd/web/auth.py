@@ -1,0 +1,111 @@
+"""Who is asking: a bearer token (API) or a session cookie (browser), and the CSRF check of form posts."""
+
+from __future__ import annotations
+
+import hmac
+import secrets
+import threading
+import time
+from collections import deque
+
+from fastapi import Request
+
+from polstd.db import UnitOfWork
+from polstd.errors import PermissionDeniedError
+from polstd.services.accounts import require, user_for_token, web_session
+
+SESSION_COOKIE = "polstd_session"
+#: The double-submit cookie of the forms of a signed-out browser (the login form).
+CSRF_COOKIE = "polstd_csrf"
+
+
+def uow(request: Request) -> UnitOfWork:
+    """A unit of work on the service's database (one per use, never shared between requests)."""
+    return UnitOfWork(request.app.state.engine)
+
+
+def current_user(request: Request):
+    """The caller's account (None when anonymous); a bad or revoked token is a 401, not anonymous."""
+    if hasattr(request.state, "user"):
+        return request.state.user
+    user, session = None, None
+    header = request.headers.get("authorization")
+    if header:
+        scheme, _, token = header.partition(" ")
+        if scheme.lower() != "bearer" or not token.strip():
+            raise PermissionDeniedError("Authorization: use 'Bearer TOKEN'", needs_account=True)
+        user = user_for_token(uow(request), token.strip())
+        if user is None:
+            raise PermissionDeniedError(
+                "the token is unknown, revoked or its user disabled", needs_account=True
+            )
+    elif cookie := request.cookies.get(SESSION_COOKIE):
+        session = web_session(uow(request), cookie)
+        user = None if session is None else session.user
+    request.state.user, request.state.web_session = user, session
+    return user
+
+
+def reader(request: Request) -> None:
+    """Dependency of every read: open, unless the service is ``--private``."""
+    if request.app.state.settings.private and current_user(request) is None:
+        raise PermissionDeniedError("this service is private: sign in or send a token", needs_account=True)
+
+
+def writer(request: Request):
+    """The account of a write (an observer or an admin)."""
+    user = current_user(request)
+    require(user, "write")
+    return user
+
+
+def admin(request: Request):
+    user = current_user(request)
+    require(user, "admin")
+    return user
+
+
+def csrf_token(request: Request) -> str:
+    """The token a page's forms carry: the session's when signed in, else the double-submit cookie's."""
+    current_user(request)
+    session = request.state.web_session
+    if session is not None:
+        return session.csrf_token
+    token = request.cookies.get(CSRF_COOKIE) or getattr(request.state, "new_csrf", None)
+    if token is None:
+        token = request.state.new_csrf = secrets.token_urlsafe(24)
+    return token
+
+
+def check_csrf(request: Request, submitted: str | None) -> None:
+    """403 unless a form post carries the page's CSRF token."""
+    current_user(request)
+    session = request.state.web_session
+    expected = session.csrf_token if session is not None else request.cookies.get(CSRF_COOKIE)
+    if not expected or not submitted or not hmac.compare_digest(expected, submitted):
+        raise PermissionDeniedError(
+            "the form's CSRF token is missing or wrong: reload the page and try again"
+        )
+
+
+class LoginLimiter:
+    """At most ``attempts`` failed logins per client address and user name in ``window_s`` (per server)."""
+
+    def __init__(self, attempts: int, window_s: float):
+        self.attempts, self.window_s = attempts, window_s
+        self._failures: dict[tuple[str, str], deque[float]] = {}
+        self._lock = threading.Lock()
+
+    def _recent(self, key: tuple[str, str], now: float) -> deque[float]:
+        failures = self._failures.setdefault(key, deque())
+        while failures and now - failures[0] > self.window_s:
+            failures.popleft()
+        return failures
+
+    def allowed(self, key: tuple[str, str]) -> bool:
+        with self._lock:
+            return len(self._recent(key, time.monotonic())) < self.attempts
+
+    def failed(self, key: tuple[str, str]) -> None:
+        with self._lock:
+            self._recent(key, time.monotonic()).append(time.monotonic())

@@ -1,0 +1,268 @@
+"""The web pages: server-rendered HTML (usable without JavaScript; the job page polls its progress)."""
+
+from __future__ import annotations
+
+import io
+from typing import Annotated, Any
+from urllib.parse import quote, urlencode
+
+from fastapi import APIRouter, Depends, Form, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi.templating import Jinja2Templates
+
+from polstd.errors import PolstdError
+from polstd.web.auth import SESSION_COOKIE, check_csrf, csrf_token, current_user, reader, uow
+
+router = APIRouter()
+PAGE_SIZE = 50
+
+
+def _templates(request: Request) -> Jinja2Templates:
+    app = request.app
+    if not hasattr(app.state, "templates"):
+        from polstd.web.app import HERE
+
+        templates = Jinja2Templates(directory=HERE / "templates")
+        templates.env.filters["pp"] = lambda x, d=2: "—" if x is None else f"{x:.{d}f}"
+        templates.env.filters["urlname"] = lambda name: quote(str(name), safe="")
+        app.state.templates = templates
+    return app.state.templates
+
+
+def render(request: Request, template: str, context: dict[str, Any], status_code: int = 200) -> HTMLResponse:
+    user = current_user(request)
+    base = {"user": user, "csrf": csrf_token(request), "path": request.url.path}
+    return _templates(request).TemplateResponse(
+        request, template, {**base, **context}, status_code=status_code
+    )
+
+
+def error_page(request: Request, status: int, message: str) -> HTMLResponse:
+    try:
+        return render(request, "error.html", {"status": status, "message": message}, status_code=status)
+    except PolstdError:  # the caller's credentials are the problem: a page without them
+        request.state.user, request.state.web_session = None, None
+        return render(request, "error.html", {"status": status, "message": message}, status_code=status)
+
+
+def _svg(figure) -> Response:
+    buffer = io.StringIO()
+    figure.savefig(buffer, format="svg", bbox_inches="tight")
+    return Response(buffer.getvalue(), media_type="image/svg+xml")
+
+
+@router.get("/", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def catalog_page(
+    request: Request,
+    search: str = "",
+    selection: str = "",
+    cls: str = "",
+    sample: str = "",
+    band: str = "1",
+    sort: str = "name",
+    page: int = 1,
+):
+    from polstd.services.star_listing import CLASSES, SAMPLES, list_stars
+
+    page = max(page, 1)
+    listing = list_stars(
+        uow(request),
+        search=search or None,
+        selection=selection or None,
+        cls=cls or None,
+        sample=sample or None,
+        band=band,
+        sort=sort,
+        limit=PAGE_SIZE,
+        offset=(page - 1) * PAGE_SIZE,
+    )
+    query = {"search": search, "selection": selection, "cls": cls, "sample": sample, "band": band}
+
+    def link(**changes) -> str:
+        return "/?" + urlencode({**query, "sort": sort, "page": page, **changes})
+
+    pages = max(1, -(-listing["total"] // PAGE_SIZE))
+    return render(
+        request,
+        "catalog.html",
+        {
+            "listing": listing,
+            "query": query,
+            "sort": sort,
+            "page": page,
+            "pages": pages,
+            "link": link,
+            "classes": CLASSES,
+            "samples": SAMPLES,
+        },
+    )
+
+
+@router.get("/sky.svg", dependencies=[Depends(reader)])
+def sky_map(request: Request, frame: str = "icrs", band: str = "1"):
+    from polstd.plots import candidates_sky_figure
+    from polstd.services.star_listing import MAX_PAGE, list_stars
+
+    stars, offset = [], 0
+    while True:
+        chunk = list_stars(uow(request), band=band, limit=MAX_PAGE, offset=offset)
+        stars += chunk["stars"]
+        offset += MAX_PAGE
+        if offset >= chunk["total"]:
+            break
+    return _svg(candidates_sky_figure(stars, frame=frame))
+
+
+@router.get("/stars/{name}", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def star_page(request: Request, name: str):
+    from polstd.services.set_values import summarize_sets
+    from polstd.services.star_details import star_details
+
+    details = star_details(uow(request), name)
+    member_of = [s.name for s in summarize_sets(uow(request)) if details["star"] in s.member_names]
+    return render(request, "star.html", {"star": details, "member_of": member_of})
+
+
+@router.get("/stars/{name}/figure.svg", dependencies=[Depends(reader)])
+def star_figure(request: Request, name: str):
+    from polstd.plots import serkowski_figure
+    from polstd.services.star_details import star_details
+
+    return _svg(serkowski_figure(star_details(uow(request), name)))
+
+
+@router.get("/sets", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def sets_page(request: Request, left: str = "", right: str = ""):
+    from polstd.services.set_values import summarize_sets
+
+    summaries = summarize_sets(uow(request))
+    by_name = {s.name: s for s in summaries}
+    compared = [by_name[n] for n in (left, right) if n in by_name]
+    return render(
+        request, "sets.html", {"sets": summaries, "compared": compared, "left": left, "right": right}
+    )
+
+
+@router.get("/sets/{name}", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def set_page(request: Request, name: str):
+    from polstd.services.budget_runs import list_saved_runs
+    from polstd.services.set_management import show_set
+
+    summary = show_set(uow(request), name)
+    runs = [r for r in list_saved_runs(uow(request)) if r.set_name.casefold() == summary.name.casefold()]
+    return render(request, "set.html", {"set": summary, "runs": runs})
+
+
+@router.post("/sets/{name}/budget", dependencies=[Depends(reader)])
+def run_budget_form(
+    request: Request,
+    name: str,
+    csrf: Annotated[str, Form()] = "",
+    band: Annotated[str, Form()] = "1",
+    realizations: Annotated[int, Form()] = 20_000,
+    seed: Annotated[int, Form()] = 2026,
+    target_pa: Annotated[str, Form()] = "30",
+    save: Annotated[bool, Form()] = False,
+):
+    from polstd.services.accounts import require
+    from polstd.services.jobs import submit_budget
+
+    check_csrf(request, csrf)
+    user = current_user(request)
+    if save:
+        require(user, "write")
+    target = target_pa.strip()
+    body = {
+        "set": name,
+        "band": band,
+        "realizations": realizations,
+        "seed": seed,
+        "save": save,
+        "target_pa_deg": target if target == "all" else float(target),
+    }
+    job_id = submit_budget(uow(request), body, None if user is None else user.name)
+    return RedirectResponse(f"/jobs/{job_id}", status_code=303)
+
+
+@router.get("/jobs", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def jobs_page(request: Request):
+    from polstd.services.jobs import list_jobs
+
+    user = current_user(request)
+    everybody = list_jobs(uow(request))
+    mine = [j for j in everybody if user is not None and j["owner"] == user.name]
+    return render(request, "jobs.html", {"mine": mine, "everybody": everybody})
+
+
+@router.get("/jobs/{job_id}", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def job_page(request: Request, job_id: int):
+    from polstd.services.jobs import get_job
+
+    return render(request, "job.html", {"job": get_job(uow(request), job_id)})
+
+
+@router.get("/jobs/{job_id}/figure.svg", dependencies=[Depends(reader)])
+def job_figure(request: Request, job_id: int):
+    from polstd.errors import NotFoundError
+    from polstd.plots import budget_figure, budget_grid_figure
+    from polstd.services.jobs import get_job
+
+    result = get_job(uow(request), job_id)["result"]
+    if result is None:
+        raise NotFoundError(f"job {job_id} has no result yet")
+    return _svg(budget_grid_figure(result) if "targets" in result else budget_figure(result))
+
+
+@router.get("/login", response_class=HTMLResponse)
+def login_page(request: Request, error: str = ""):
+    return render(request, "login.html", {"error": error})
+
+
+@router.post("/login")
+def login_form(
+    request: Request,
+    name: Annotated[str, Form()],
+    password: Annotated[str, Form()],
+    csrf: Annotated[str, Form()] = "",
+):
+    from polstd.services.accounts import SESSION_HOURS, login
+
+    check_csrf(request, csrf)
+    limiter = request.app.state.limiter
+    key = (request.client.host if request.client else "?", name)
+    if not limiter.allowed(key):
+        return render(request, "login.html", {"error": "too many failed attempts: wait a few minutes"}, 429)
+    signed_in = login(uow(request), name, password)
+    if signed_in is None:
+        limiter.failed(key)
+        return render(request, "login.html", {"error": "wrong name or password"}, 401)
+    response = RedirectResponse("/", status_code=303)
+    response.set_cookie(
+        SESSION_COOKIE,
+        signed_in[0],
+        max_age=SESSION_HOURS * 3600,
+        httponly=True,
+        samesite="lax",
+        secure=request.url.scheme == "https",
+    )
+    return response
+
+
+@router.post("/logout")
+def logout_form(request: Request, csrf: Annotated[str, Form()] = ""):
+    from polstd.services.accounts import logout
+
+    check_csrf(request, csrf)
+    if cookie := request.cookies.get(SESSION_COOKIE):
+        logout(uow(request), cookie)
+    response = RedirectResponse("/", status_code=303)
+    response.delete_cookie(SESSION_COOKIE)
+    return response
+
+
+@router.get("/admin/audit", response_class=HTMLResponse)
+def audit_page(request: Request):
+    from polstd.services.accounts import audit_log, require
+
+    require(current_user(request), "admin")
+    return render(request, "audit.html", {"entries": audit_log(uow(request))})

@@ -1,0 +1,37 @@
+"""What ``polstd serve`` was asked for."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from polstd.errors import InputError
+from polstd.services.jobs import STALE_AFTER_S
+
+
+@dataclass(frozen=True)
+class ServiceSettings:
+    """The service's options (``polstd serve --help``).
+
+    ``workers``: the Dask LocalCluster started with the server for the jobs (0: jobs run in the server's
+    own job thread); ``scheduler``: an existing Dask cluster instead.  ``run_jobs=False`` serves without
+    running jobs (another server on the same database runs them).
+    """
+
+    url: str
+    private: bool = False
+    max_upload_mb: float = 50.0
+    workers: int = 1
+    scheduler: str | None = None
+    run_jobs: bool = True
+    job_poll_s: float = 0.5
+    stale_after_s: float = STALE_AFTER_S
+    login_attempts: int = 5
+    login_window_s: float = 300.0
+
+    def __post_init__(self):
+        if self.workers < 0:
+            raise InputError(f"must be 0 or more, got {self.workers}", field="workers")
+        if self.scheduler is not None and self.workers not in (0, 1):
+            raise InputError("give a number of workers or a scheduler address, not both", field="workers")
+        if not self.max_upload_mb > 0:
+            raise InputError(f"must be positive, got {self.max_upload_mb}", field="max_upload_mb")

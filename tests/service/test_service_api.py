@@ -1,0 +1,235 @@
+"""The HTTP API in process (httpx against the ASGI app, its job thread running), on SQLite and PostgreSQL:
+the same objects as the CLI's --json, accounts and roles, CSRF, limits, jobs."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+from fastapi.testclient import TestClient
+from helpers import cli_on
+
+from polstd.db import UnitOfWork, make_engine
+from polstd.services.accounts import add_user, create_token
+from polstd.web import ServiceSettings, create_app
+
+
+@pytest.fixture
+def service(ready_url, monkeypatch):
+    """``(client, cli, tokens)``: the service on a ready catalog (jobs in its own thread), the CLI on the same
+    database, and bearer tokens of an observer and an admin."""
+    engine = make_engine(ready_url)
+    uow = UnitOfWork(engine)
+    add_user(uow, "olga", "observer", "observer-password")
+    add_user(uow, "ada", "admin", "admin-password")
+    tokens = {name: create_token(uow, name)[1] for name in ("olga", "ada")}
+    engine.dispose()
+    app = create_app(ServiceSettings(url=ready_url, workers=0, job_poll_s=0.05, max_upload_mb=1.0))
+    with TestClient(app, base_url="http://127.0.0.1") as client:
+        yield client, cli_on(ready_url, monkeypatch), tokens
+
+
+def bearer(token: str) -> dict[str, str]:
+    return {"Authorization": f"Bearer {token}"}
+
+
+def wait_for(client, job_id: int, timeout_s: float = 60.0) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        job = client.get(f"/api/v1/jobs/{job_id}").json()
+        if job["state"] in ("done", "failed", "cancelled"):
+            return job
+        time.sleep(0.05)
+    raise AssertionError(f"job {job_id} did not finish: {job}")
+
+
+def test_health_schema_and_docs_page_need_no_internet(service):
+    client, _, _ = service
+    health = client.get("/healthz").json()
+    assert health["ok"] and health["database"]["current"] and health["jobs"]["running"]
+    schema = client.get("/api/openapi.json").json()
+    assert "/api/v1/stars" in schema["paths"] and "/api/v1/budgets" in schema["paths"]
+    docs = client.get("/api/docs").text
+    assert "GET /api/v1/stars/{name}" in docs
+    for page in ("/", "/api/docs", "/sets", "/stars/Glass%20C", "/login"):
+        html = client.get(page).text
+        assert "https://" not in html and "http://" not in html.replace('"http://www.w3.org', ""), page
+
+
+def test_stars_and_sets_are_the_cli_objects(service):
+    client, cli, _ = service
+    star = client.get("/api/v1/stars/hd175634")
+    assert star.status_code == 200
+    assert star.json() == json.loads(cli("star", "HD 175634", "--json").stdout)
+    assert client.get("/api/v1/sets").json() == json.loads(cli("sets", "--json").stdout)
+    assert client.get("/api/v1/sets/FPM").json()["set"] == "fpm"
+    missing = client.get("/api/v1/stars/No%20Such%20Star")
+    assert missing.status_code == 404 and "No Such Star" in missing.json()["error"]
+
+
+def test_catalog_search_filters_sorting_and_sql_metacharacters(service):
+    client, _, _ = service
+    everything = client.get("/api/v1/stars", params={"limit": 500}).json()
+    assert everything["total"] == len(everything["stars"]) >= 6
+    found = client.get("/api/v1/stars", params={"search": "HD175634"}).json()
+    assert [s["name"] for s in found["stars"]] == ["HD 175634"]
+    polarized = client.get("/api/v1/stars", params={"class": "polarized", "sort": "-p_pct"}).json()["stars"]
+    assert polarized and all(s["p_pct"] >= 2.0 for s in polarized)
+    assert [s["p_pct"] for s in polarized] == sorted((s["p_pct"] for s in polarized), reverse=True)
+    for crafted in ("'; DROP TABLE stars; --", "%", "_", "\\", '" OR 1=1 --'):
+        answer = client.get("/api/v1/stars", params={"search": crafted})
+        assert answer.status_code == 200 and answer.json()["total"] == 0, crafted
+    assert client.get("/api/v1/stars", params={"limit": 500}).json()["total"] == everything["total"]
+    bad = client.get("/api/v1/stars", params={"sort": "color"})
+    assert bad.status_code == 422 and bad.json()["field"] == "sort"
+
+
+def test_a_budget_job_gives_polstd_budget_json(service):
+    client, cli, _ = service
+    submitted = client.post(
+        "/api/v1/budgets", json={"set": "fpm", "band": 1, "realizations": 3000, "seed": 7}
+    )
+    assert submitted.status_code == 202
+    job = wait_for(client, submitted.json()["job"])
+    assert job["state"] == "done" and job["progress"] == 1.0 and job["owner"] is None
+    expected = json.loads(cli("budget", "fpm", "--band", "1", "-n", "3000", "--seed", "7", "--json").stdout)
+    assert job["result"] == expected
+    grid = client.post(
+        "/api/v1/budgets", json={"set": "fpm", "band": 1, "realizations": 2000, "target_pa_deg": "all"}
+    )
+    assert wait_for(client, grid.json()["job"])["result"]["summary"]["worst_target_pa_deg"] is not None
+    bad = client.post("/api/v1/budgets", json={"set": "fpm", "band": 1, "flat": 2})
+    assert bad.status_code == 422 and bad.json()["field"] == "flat"
+    unknown = client.post("/api/v1/budgets", json={"set": "nope", "band": 1})
+    assert unknown.status_code == 404 and "unknown calibrator set" in unknown.json()["error"]
+
+
+def test_saved_budgets_need_an_account_and_match_budget_show(service):
+    client, cli, tokens = service
+    body = {"set": "fpm", "band": 1, "realizations": 2000, "seed": 3, "save": True}
+    assert client.post("/api/v1/budgets", json=body).status_code == 401
+    job = wait_for(
+        client, client.post("/api/v1/budgets", json=body, headers=bearer(tokens["olga"])).json()["job"]
+    )
+    run_id = job["result"]["id"]
+    assert job["owner"] == "olga" and [r["id"] for r in client.get("/api/v1/budgets").json()] == [run_id]
+    assert client.get(f"/api/v1/budgets/{run_id}").json() == json.loads(
+        cli("budget", "show", str(run_id), "--json").stdout
+    )
+
+
+def test_writes_need_the_right_role_and_are_audited(service):
+    client, cli, tokens = service
+    new_set = {
+        "name": "mine",
+        "scenario": "fpm",
+        "band": 1,
+        "weak": "TYC 3963-164-1",
+        "polarized": ["TYC 3152-569-1", "Glass C"],
+    }
+    assert client.post("/api/v1/sets", json=new_set).status_code == 401
+    assert client.post("/api/v1/sets", json=new_set, headers=bearer("polstd_not-a-token")).status_code == 401
+    assert client.post("/api/v1/sets", json=new_set, headers={"Authorization": "Basic x"}).status_code == 401
+    created = client.post("/api/v1/sets", json=new_set, headers=bearer(tokens["olga"]))
+    assert created.status_code == 201 and created.json()["name"] == "mine"
+    assert client.delete("/api/v1/sets/mine", headers=bearer(tokens["olga"])).status_code == 403
+    assert client.get("/api/v1/audit", headers=bearer(tokens["olga"])).status_code == 403
+    assert client.delete("/api/v1/sets/mine", headers=bearer(tokens["ada"])).status_code == 204
+    log = client.get("/api/v1/audit", headers=bearer(tokens["ada"])).json()
+    assert [(e["user"], e["action"], e["object"]) for e in log[:2]] == [
+        ("ada", "delete", "set mine"),
+        ("olga", "create", "set mine"),
+    ]
+    assert cli("token", "revoke", "olga").exit_code == 0
+    assert client.post("/api/v1/sets", json=new_set, headers=bearer(tokens["olga"])).status_code == 401
+
+
+def test_jobs_can_be_cancelled_by_their_owner_or_an_admin(service):
+    client, _, tokens = service
+    body = {"set": "fpm", "band": 1, "realizations": 5_000_000, "seed": 1}
+    job_id = client.post("/api/v1/budgets", json=body, headers=bearer(tokens["olga"])).json()["job"]
+    assert client.delete(f"/api/v1/jobs/{job_id}").status_code == 401
+    client.delete(f"/api/v1/jobs/{job_id}", headers=bearer(tokens["olga"]))
+    job = wait_for(client, job_id)
+    assert job["state"] == "cancelled" and job["result"] is None
+    mine = client.get("/api/v1/jobs", params={"mine": True}, headers=bearer(tokens["olga"])).json()
+    assert [j["id"] for j in mine] == [job_id]
+
+
+def test_form_posts_need_their_csrf_token_and_logins_are_rate_limited(service):
+    client, _, _ = service
+    assert client.post("/sets/fpm/budget", data={"band": "1"}).status_code == 403
+    login_page = client.get("/login")
+    csrf = login_page.text.split('name="csrf" value="')[1].split('"')[0]
+    assert client.post("/login", data={"name": "olga", "password": "x"}).status_code == 403  # no token
+    wrong = client.post("/login", data={"name": "olga", "password": "wrong-password", "csrf": csrf})
+    assert wrong.status_code == 401
+    signed_in = client.post(
+        "/login", data={"name": "olga", "password": "observer-password", "csrf": csrf}, follow_redirects=False
+    )
+    assert signed_in.status_code == 303
+    cookie = signed_in.headers["set-cookie"]
+    assert "polstd_session=" in cookie and "HttpOnly" in cookie and "SameSite=lax" in cookie
+    session_csrf = client.get("/sets/fpm").text.split('name="csrf" value="')[1].split('"')[0]
+    ran = client.post(
+        "/sets/fpm/budget",
+        data={"csrf": session_csrf, "band": "1", "realizations": "1000"},
+        follow_redirects=False,
+    )
+    assert ran.status_code == 303 and ran.headers["location"].startswith("/jobs/")
+    assert wait_for(client, int(ran.headers["location"].split("/")[-1]))["owner"] == "olga"
+    client.cookies.clear()
+    csrf = client.get("/login").text.split('name="csrf" value="')[1].split('"')[0]
+    codes = [
+        client.post("/login", data={"name": "ada", "password": "nope-nope", "csrf": csrf}).status_code
+        for _ in range(6)
+    ]
+    assert codes == [401] * 5 + [429]
+
+
+def test_oversized_requests_get_413(service):
+    client, _, _ = service
+    big = client.post(
+        "/api/v1/budgets",
+        content=b"{" + b" " * (2 << 20) + b"}",
+        headers={"content-type": "application/json"},
+    )
+    assert big.status_code == 413 and "max-upload-mb" in big.json()["error"]
+
+
+def test_a_job_whose_server_stopped_fails_and_a_job_is_claimed_once(ready_url):
+    import datetime as dt
+
+    from polstd.services.jobs import fail_stale_jobs, get_job, submit_budget
+
+    engine = make_engine(ready_url)
+    uow = UnitOfWork(engine)
+    job_id = submit_budget(uow, {"set": "fpm", "band": 1}, None)
+    with uow.writes():
+        claims = [
+            uow.jobs.claim(f"server-{k}", dt.datetime.now(dt.UTC) - dt.timedelta(minutes=5)) for k in (1, 2)
+        ]
+        uow.commit()
+    assert claims == [job_id, None]
+    assert fail_stale_jobs(uow, stale_after_s=60.0) == [job_id]
+    job = get_job(uow, job_id)
+    assert job["state"] == "failed" and "its server stopped" in job["error"]
+    engine.dispose()
+
+
+def test_user_and_token_commands(new_cli):
+    assert new_cli("user", "add", "ann", "--role", "guest").exit_code == 1
+    assert new_cli("user", "add", "ann", "--role", "observer").exit_code == 0
+    assert new_cli("user", "add", "ann", "--role", "observer").stderr.startswith("error: ")
+    made = new_cli("token", "create", "ann")
+    token = made.stdout.strip().splitlines()[-1]
+    assert made.exit_code == 0 and token.startswith("polstd_") and " " not in token
+    users = json.loads(new_cli("user", "list", "--json").stdout)
+    assert [(u["name"], u["role"], u["disabled"]) for u in users] == [("ann", "observer", False)]
+    assert new_cli("user", "disable", "ann").exit_code == 0
+    engine = make_engine(new_cli.url)
+    from polstd.services.accounts import user_for_token
+
+    assert user_for_token(UnitOfWork(engine), token) is None
+    engine.dispose()
