@@ -284,3 +284,18 @@ def set_suggest(
         )
     if save:
         console.print(f"saved the best as set {save}")
+
+
+@set_app.command("watch")
+def set_watch(
+    ctx: typer.Context,
+    name: Annotated[str, typer.Argument(metavar="NAME")],
+    off: Annotated[bool, typer.Option("--off", help="stop watching")] = False,
+) -> None:
+    """Watch a set: when an ingest moves a member's current fit, its saved budgets run again (as jobs of
+    'polstd serve')."""
+    from polstd.services.watched_sets import watch_set
+
+    with catalog_uow(ctx) as uow:
+        watched = watch_set(uow, name, not off)
+    stdout_console().print(f"set {name} {'watched' if watched else 'no longer watched'}")

@@ -7,6 +7,7 @@ break terminals, CSV files and PostgreSQL's text type).
 
 from __future__ import annotations
 
+import re
 import unicodedata
 
 from polstd.errors import InputError
@@ -33,3 +34,18 @@ def check_name(value: str, *, field: str = "name", file: str | None = None, line
     if problem is not None:
         raise InputError(problem, file=file, line=line, field=field)
     return value
+
+
+#: What an uploaded file's name may keep: letters, digits, dot, dash, underscore, plus and space.
+_UPLOAD_UNSAFE = re.compile(r"[^A-Za-z0-9._+ -]")
+
+
+def upload_name(value: str, *, field: str = "files") -> str:
+    """A client's file name made safe to name a file in a folder the server owns: the last component only
+    (no ``../``, no directories, either slash), unsafe characters replaced; InputError for a name with
+    nothing left, or a hidden name."""
+    base = re.split(r"[\\\\/]", value or "")[-1].strip()
+    cleaned = _UPLOAD_UNSAFE.sub("_", base)[:MAX_NAME_LENGTH]
+    if not cleaned or cleaned.startswith(".") or set(cleaned) <= {".", "_", " "}:
+        raise InputError(f"not a usable file name: {value[:60]!r}", field=field)
+    return cleaned

@@ -108,3 +108,11 @@ def random_stars(n: int, rng, prefix: str = "HONIR test star") -> list[TrueStar]
             TrueStar(f"{prefix} {i + 1}", float(rng.uniform(0, 360)), float(rng.uniform(-80, 80)), qu)
         )
     return stars
+
+
+def glass_c_night(folder, name: str = "glass-c-night.csv", day: int = 1):
+    """A night of the built-in star Glass C in V, R and I (p ≈ 6.6 %), written to ``folder/name``."""
+    qu = {band: (-1.9 * f, -6.3 * f) for band, f in (("V", 1.0), ("R", 0.97), ("I", 0.88))}
+    star = TrueStar("Glass C", 165.798, -77.351, qu)
+    rows = night_rows([star], dt.datetime(2026, 12, day, 11, 0), np.random.default_rng(day))
+    return write_rows(folder / name, rows)

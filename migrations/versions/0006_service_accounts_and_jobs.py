@@ -8,9 +8,14 @@
 * ``jobs``: budgets, suggestions and ingests queued by the service and run by its workers; a worker claims
   a queued job with one conditional UPDATE (so two servers on one database never run it twice) and keeps a
   heartbeat; a running job whose heartbeat stops is marked failed.
+* ``job_files``: the files uploaded with a job (a HONIR night, a measurement table), in the database so
+  that whichever server claims the job reads them.
 * ``audit_log``: who ingested, created, deleted or ran what, and when.
+* an index on ``stars.updated_at``: the service checks the newest update before each catalog page.
+* ``calibrator_sets.watched``: a watched set's saved budgets are run again (as jobs) when an ingest moves
+  the current fit of one of its members.
 
-Downgrading drops the five tables (accounts, jobs and the log are lost: say so before running it).
+Downgrading drops the six tables and the column (accounts, jobs and the log are lost: say so before running it).
 
 Revision ID: 0006
 Revises: 0005
@@ -33,6 +38,19 @@ def _time(name: str, nullable: bool = False, **kw) -> sa.Column:
 
 
 def upgrade() -> None:
+    op.create_index(op.f("ix_stars_updated_at"), "stars", ["updated_at"], unique=False)
+    # A plain ADD COLUMN, not batch mode: on SQLite batch mode copies and drops the table, and dropping
+    # calibrator_sets would delete every member row (ON DELETE CASCADE, foreign keys on).
+    op.add_column(
+        "calibrator_sets",
+        sa.Column(
+            "watched",
+            sa.Boolean(),
+            server_default=sa.text("false"),
+            nullable=False,
+            comment="re-run its saved budgets when a fit moves",
+        ),
+    )
     op.create_table(
         "audit_log",
         sa.Column("id", sa.Integer(), nullable=False),
@@ -71,6 +89,19 @@ def upgrade() -> None:
     with op.batch_alter_table("jobs", schema=None) as batch_op:
         batch_op.create_index(batch_op.f("ix_jobs_state"), ["state"], unique=False)
     op.create_table(
+        "job_files",
+        sa.Column("id", sa.Integer(), nullable=False),
+        sa.Column("job_id", sa.Integer(), nullable=False),
+        sa.Column("name", sa.String(length=128), nullable=False),
+        sa.Column("content", sa.LargeBinary(), nullable=False),
+        sa.ForeignKeyConstraint(
+            ["job_id"], ["jobs.id"], name=op.f("fk_job_files_job_id_jobs"), ondelete="CASCADE"
+        ),
+        sa.PrimaryKeyConstraint("id", name=op.f("pk_job_files")),
+    )
+    with op.batch_alter_table("job_files", schema=None) as batch_op:
+        batch_op.create_index(batch_op.f("ix_job_files_job_id"), ["job_id"], unique=False)
+    op.create_table(
         "users",
         sa.Column("id", sa.Integer(), nullable=False),
         sa.Column("name", sa.String(length=128), nullable=False),
@@ -108,11 +139,17 @@ def upgrade() -> None:
 
 
 def downgrade() -> None:
+    op.drop_index(op.f("ix_stars_updated_at"), table_name="stars")
+    # SQLite ≥ 3.35 drops a column in place (no copy of the table, so no cascade to the members).
+    op.execute(sa.text("ALTER TABLE calibrator_sets DROP COLUMN watched"))
     for table in ("web_sessions", "api_tokens"):
         with op.batch_alter_table(table, schema=None) as batch_op:
             batch_op.drop_index(batch_op.f(f"ix_{table}_user_id"))
         op.drop_table(table)
     op.drop_table("users")
+    with op.batch_alter_table("job_files", schema=None) as batch_op:
+        batch_op.drop_index(batch_op.f("ix_job_files_job_id"))
+    op.drop_table("job_files")
     with op.batch_alter_table("jobs", schema=None) as batch_op:
         batch_op.drop_index(batch_op.f("ix_jobs_state"))
     op.drop_table("jobs")

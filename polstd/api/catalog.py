@@ -39,8 +39,17 @@ class Catalog:
         from polstd.services.database import open_catalog
 
         self._engine, self.created = open_catalog(url)
+        self._owns_engine = True
         #: Told, once, when a write must wait for another polstd writing to the same catalog.
         self.on_wait = on_wait
+
+    @classmethod
+    def sharing(cls, engine, *, on_wait: Callable[[str], None] | None = None) -> Catalog:
+        """A Catalog on an engine its caller owns (a server's): closing it leaves the engine open."""
+        catalog = cls.__new__(cls)
+        catalog._engine, catalog.created, catalog.on_wait = engine, False, on_wait
+        catalog._owns_engine = False
+        return catalog
 
     @property
     def url(self) -> str:
@@ -53,8 +62,9 @@ class Catalog:
         return UnitOfWork(self._engine, on_wait=self.on_wait)
 
     def close(self) -> None:
-        """Release the database connections."""
-        self._engine.dispose()
+        """Release the database connections (not those of an engine it shares)."""
+        if self._owns_engine:
+            self._engine.dispose()
 
     def __enter__(self) -> Catalog:
         return self

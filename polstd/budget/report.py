@@ -92,7 +92,34 @@ def budget_config(prepared: PreparedBudget) -> dict[str, Any]:
         "reconstruction": inputs.reconstruction,
         "convention": prepared.convention,
         "plan": prepared.plan,
+        # What was asked (None: the default), in one spelling whichever client asked: a saved run can be
+        # run again exactly.
+        "request": request_record(request),
     }
+
+
+def request_record(request) -> dict[str, Any]:
+    """A BudgetRequest as JSON, its targets as lists of numbers (``"all"`` kept) and its band a number,
+    so that ``--target-p 20`` and ``{"target_p_pct": 20.0}`` record the same request."""
+    from polstd.budget.targets import parse_target_p, parse_target_pa
+
+    record = _json_ready(asdict(request))
+    pa = request.target_pa_deg
+    record["target_pa_deg"] = (
+        "all" if isinstance(pa, str) and pa.strip().lower() == "all" else list(parse_target_pa(pa))
+    )
+    record["target_p_pct"] = list(parse_target_p(request.target_p_pct))
+    if isinstance(request.band, str) and request.band.strip().isdigit():
+        record["band"] = int(request.band)
+    return record
+
+
+def _json_ready(value):
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_ready(v) for v in value]
+    return value
 
 
 def _stats_dict(stats) -> dict[str, Any]:

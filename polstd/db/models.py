@@ -27,6 +27,7 @@ from sqlalchemy import (
     ForeignKey,
     Index,
     Integer,
+    LargeBinary,
     MetaData,
     String,
     Text,
@@ -127,7 +128,12 @@ class Star(NamedRow, Base):
         String(256), default="", server_default="", comment="comma-separated flags (e.g. variable)"
     )
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
-    updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow, onupdate=utcnow)
+    updated_at: Mapped[dt.datetime] = mapped_column(
+        UTCDateTime(),
+        default=utcnow,
+        onupdate=utcnow,
+        index=True,  # indexed: the service's catalog version
+    )
 
     identifiers: Mapped[list[Identifier]] = relationship(
         back_populates="star", cascade="all, delete-orphan", passive_deletes=True
@@ -351,6 +357,12 @@ class CalibratorSet(NamedRow, Base):
     calibrator_noise_pct: Mapped[float | None] = mapped_column(Float, comment="default photometric noise, %")
     dither: Mapped[bool] = mapped_column(Boolean, default=True, comment="dithered observations by default")
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    watched: Mapped[bool] = mapped_column(
+        Boolean,
+        default=False,
+        server_default=text("false"),
+        comment="re-run its saved budgets when a fit moves",
+    )
 
     members: Mapped[list[CalibratorSetMember]] = relationship(
         back_populates="calibrator_set",
@@ -570,6 +582,19 @@ class Job(Base):
     error: Mapped[str | None] = mapped_column(Text)
     request: Mapped[dict[str, Any]] = mapped_column(JSON)
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+
+
+class JobFile(Base):
+    """A file uploaded with a job (a HONIR night, a measurement table), kept with the job in the database so
+    that whichever server claims the job can read it.  ``name`` is the client's file name, cleaned
+    (:func:`polstd.names.upload_name`): it names the file in messages, never a path."""
+
+    __tablename__ = "job_files"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(MAX_NAME_LENGTH))
+    content: Mapped[bytes] = mapped_column(LargeBinary)
 
 
 class AuditEntry(Base):

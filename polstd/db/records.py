@@ -197,6 +197,7 @@ class CalibratorSetRecord:
     dither: bool
     created_at: dt.datetime | None
     members: tuple[MemberRecord, ...] = ()
+    watched: bool = False
 
 
 @dataclass(frozen=True)

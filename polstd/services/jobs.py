@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+import json
+import tempfile
 import time
 from collections.abc import Callable
 from typing import Any
@@ -15,9 +17,13 @@ from typing import Any
 from polstd.budget.configuration import BudgetRequest
 from polstd.db.records import JobRecord
 from polstd.errors import InputError, PermissionDeniedError, PolstdError
+from polstd.names import upload_name
 from polstd.times import iso_utc
 
-JOB_KINDS = ("budget",)
+JOB_KINDS = ("budget", "night", "measurements")
+#: At most this many files in one upload, and only tables the readers know.
+MAX_UPLOAD_FILES = 100
+UPLOAD_SUFFIXES = (".csv", ".ecsv")
 #: A running job whose runner gave no sign for this long is marked failed (its server stopped).
 STALE_AFTER_S = 60.0
 #: How often a running job writes its progress and heartbeat (and looks for a cancellation).
@@ -145,6 +151,13 @@ class _Beat:
             self.last = now
             self.beat(min(self.done / self.total, 0.999))
 
+    def stage(self, stage: str, done: int, total: int) -> None:
+        """A :data:`polstd.progress.StageProgress`: an ingest's steps (progress within the current step)."""
+        now = time.monotonic()
+        if now - self.last >= BEAT_EVERY_S:
+            self.last = now
+            self.beat(min(done / max(total, 1), 0.999))
+
     def beat(self, progress: float | None) -> None:
         with self.uow.writes():
             cancelled = self.uow.jobs.beat(self.job_id, progress, dt.datetime.now(dt.UTC))
@@ -167,17 +180,152 @@ def _run_budget_job(uow, job: JobRecord, executor) -> dict[str, Any]:
     return report
 
 
-RUNNERS: dict[str, Callable[..., dict[str, Any]]] = {"budget": _run_budget_job}
+def _checked_files(files: list[tuple[str, bytes]]) -> tuple[tuple[str, bytes], ...]:
+    """The uploaded files with safe names: at least one, at most MAX_UPLOAD_FILES, distinct, tables."""
+    if not files:
+        raise InputError("no file uploaded", field="files")
+    if len(files) > MAX_UPLOAD_FILES:
+        raise InputError(f"at most {MAX_UPLOAD_FILES} files, got {len(files)}", field="files")
+    named = tuple((upload_name(name), content) for name, content in files)
+    seen: set[str] = set()
+    for name, _ in named:
+        if not name.lower().endswith(UPLOAD_SUFFIXES):
+            raise InputError(f"{name}: not a CSV or ECSV table", field="files")
+        if name.casefold() in seen:
+            raise InputError(f"{name}: uploaded twice", field="files")
+        seen.add(name.casefold())
+    return named
 
 
-def run_next_job(uow, runner: str, executor=None) -> int | None:
-    """Claim the oldest queued job and run it to its end (done, failed with the message, or cancelled);
-    returns its id, or None when nothing was queued.  A bug in a job fails that job, not the runner."""
+def _submit_upload(uow, kind: str, request: dict[str, Any], files, owner: str) -> int:
+    named = _checked_files(files)
+    with uow.writes():
+        job_id = uow.jobs.add(kind, request, owner, named)
+        uow.audit.add(
+            owner, "ingest", f"{kind} job {job_id}: {', '.join(n for n, _ in named)[:400]}", request
+        )
+        uow.commit()
+    return job_id
+
+
+def submit_night(
+    uow,
+    files: list[tuple[str, bytes]],
+    *,
+    owner: str,
+    replace: bool = False,
+    create_unknown: bool = False,
+    constants: str | None = None,
+) -> int:
+    """Queue the ingest of a HONIR night (its files: the night's photometry or reduced q/u tables) with the
+    options of ``polstd ingest honir``; returns the job id."""
+    request = {"replace": replace, "create_unknown": create_unknown, "constants": constants or None}
+    return _submit_upload(uow, "night", request, files, owner)
+
+
+def submit_measurements(
+    uow,
+    file: tuple[str, bytes],
+    *,
+    owner: str,
+    source: str | None = None,
+    reference: str | None = None,
+    p_unit: str | None = None,
+) -> int:
+    """Queue the ingest of a measurement table (``polstd ingest measurements``); returns the job id."""
+    request = {"source": source or None, "reference": reference or None, "p_unit": p_unit or None}
+    return _submit_upload(uow, "measurements", request, [file], owner)
+
+
+class _Spool:
+    """The job's files in a private folder, under their (safe) names, for the ingest functions that read
+    paths; the folder is left out of what the job reports, so messages name the files as uploaded."""
+
+    def __init__(self, uow, job_id: int):
+        self.uow, self.job_id = uow, job_id
+
+    def __enter__(self):
+        from pathlib import Path
+
+        self._folder = tempfile.TemporaryDirectory(prefix="polstd-job-")
+        self.path = Path(self._folder.name)
+        with self.uow:
+            for name, content in self.uow.jobs.files(self.job_id):
+                (self.path / name).write_bytes(content)
+        return self
+
+    def __exit__(self, exc_type, exc, traceback):
+        self._folder.cleanup()
+        if isinstance(exc, InputError) and exc.file and exc.file.startswith(str(self.path)):
+            from pathlib import Path
+
+            raise InputError(exc.reason, file=Path(exc.file).name, line=exc.line, field=exc.field) from None
+        if isinstance(exc, PolstdError) and not isinstance(exc, InputError) and str(self.path) in str(exc):
+            raise type(exc)(self.unspooled(str(exc))) from None
+
+    def unspooled(self, text: str) -> str:
+        return text.replace(str(self.path) + "/", "").replace(str(self.path), "")
+
+    def report(self, report) -> dict[str, Any]:
+        return json.loads(self.unspooled(json.dumps(report.to_dict())))
+
+
+def _run_night_job(uow, job: JobRecord, executor) -> dict[str, Any]:
+    from polstd.services.night_ingest import ingest_night
+
+    beat = _Beat(uow, job.id, 1)
+    beat.beat(0.0)
+    with _Spool(uow, job.id) as spool:
+        report = ingest_night(
+            uow,
+            spool.path,
+            create_unknown=bool(job.request.get("create_unknown")),
+            replace=bool(job.request.get("replace")),
+            constants_version=job.request.get("constants"),
+            progress=beat.stage,
+            by=job.owner,
+        )
+        return spool.report(report)
+
+
+def _run_measurements_job(uow, job: JobRecord, executor) -> dict[str, Any]:
+    from polstd.services.measurement_ingest import ingest_measurements
+
+    beat = _Beat(uow, job.id, 1)
+    beat.beat(0.0)
+    with _Spool(uow, job.id) as spool:
+        (path,) = sorted(spool.path.iterdir())
+        request = job.request
+        report = ingest_measurements(
+            uow,
+            str(path),
+            request.get("source"),
+            request.get("reference"),
+            p_unit=request.get("p_unit"),
+            progress=beat.stage,
+            by=job.owner,
+        )
+        return spool.report(report)
+
+
+RUNNERS: dict[str, Callable[..., dict[str, Any]]] = {
+    "budget": _run_budget_job,
+    "night": _run_night_job,
+    "measurements": _run_measurements_job,
+}
+
+
+def claim_next_job(uow, runner: str) -> int | None:
+    """Claim the oldest queued job for ``runner`` (None when nothing is queued)."""
     with uow.writes():
         job_id = uow.jobs.claim(runner, dt.datetime.now(dt.UTC))
         uow.commit()
-    if job_id is None:
-        return None
+    return job_id
+
+
+def execute_job(uow, job_id: int, executor=None) -> None:
+    """Run a claimed job to its end: done, failed with the message, or cancelled.  A bug in a job fails
+    that job, not the runner."""
     with uow:
         job = uow.jobs.get(job_id)
     state, result, error = "done", None, None
@@ -192,4 +340,23 @@ def run_next_job(uow, runner: str, executor=None) -> int | None:
     with uow.writes():
         uow.jobs.finish(job_id, state, result=result, error=error)
         uow.commit()
+
+
+def execute_job_at(url: str, job_id: int) -> None:
+    """:func:`execute_job` on a Dask worker: its own engine on the catalog at ``url``, the budget's chunks in
+    that worker (the server's process stays free for its pages)."""
+    from polstd.db import UnitOfWork, make_engine
+
+    engine = make_engine(url)
+    try:
+        execute_job(UnitOfWork(engine), job_id)
+    finally:
+        engine.dispose()
+
+
+def run_next_job(uow, runner: str, executor=None) -> int | None:
+    """Claim the oldest queued job and run it here (chunks on ``executor``); its id, or None."""
+    job_id = claim_next_job(uow, runner)
+    if job_id is not None:
+        execute_job(uow, job_id, executor)
     return job_id

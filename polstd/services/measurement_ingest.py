@@ -27,6 +27,7 @@ from polstd.progress import report as report_progress
 from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
 from polstd.services.star_assignment import assign_stars, plan_assignment
+from polstd.services.watched_sets import queue_watched_budgets
 
 
 @dataclass
@@ -46,6 +47,8 @@ class IngestReport:
     refit_counts: dict[str, int] = field(default_factory=dict)
     #: Refits not listed in ``refits`` (a streamed file lists at most MAX_LISTED_REFITS).
     refits_omitted: int = 0
+    #: Budget jobs queued for the watched sets this file moved (:mod:`polstd.services.watched_sets`).
+    watched_jobs: list[int] = field(default_factory=list)
     streamed: bool = False
 
     def to_dict(self) -> dict[str, Any]:
@@ -60,6 +63,7 @@ class IngestReport:
             "ignored_columns": self.ignored_columns,
             "refits": [r.to_dict() for r in self.refits],
             "refit_counts": self.refit_counts or _counts(self.refits),
+            "watched_budget_jobs": self.watched_jobs,
             "refits_omitted": self.refits_omitted,
             "streamed": self.streamed,
         }
@@ -132,10 +136,29 @@ def ingest_measurements(
     *,
     p_unit: str | None = None,
     progress: StageProgress | None = None,
+    by: str | None = None,
 ) -> IngestReport:
     """Ingest a measurement table and refit the stars it touched, in one transaction (p in percent unless
     ``p_unit="fraction"``).  A CSV file above :data:`STREAM_MIN_BYTES` is read and stored in blocks
-    (:func:`ingest_streamed`: memory bounded whatever its size)."""
+    (:func:`ingest_streamed`: memory bounded whatever its size).  Then queue the budgets of the watched sets
+    whose members' fits moved (``by``: who ingested)."""
+    report = _ingest_measurements(
+        uow, path, source_name, reference, settings, p_unit=p_unit, progress=progress
+    )
+    report.watched_jobs = queue_watched_budgets(uow, report.refits, by=by)
+    return report
+
+
+def _ingest_measurements(
+    uow,
+    path: str | Path,
+    source_name: str | None,
+    reference: str | None,
+    settings: FitSettings,
+    *,
+    p_unit: str | None,
+    progress: StageProgress | None,
+) -> IngestReport:
     factory = make_design_factory(settings.spectra_dir)
     if _large_csv(path):
         return ingest_streamed(

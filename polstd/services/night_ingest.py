@@ -36,6 +36,7 @@ from polstd.progress import StageProgress
 from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
 from polstd.services.star_assignment import assign_stars, plan_assignment
+from polstd.services.watched_sets import queue_watched_budgets
 from polstd.times import iso_utc
 
 IDENTITY_NOTE = (
@@ -61,6 +62,8 @@ class NightReport:
     refits: list[RefitSummary] = field(default_factory=list)
     #: The SHA-256 of each file (what makes a re-ingest "already ingested").
     sha256s: list[str] = field(default_factory=list)
+    #: Budget jobs queued for the watched sets this night moved (:mod:`polstd.services.watched_sets`).
+    watched_jobs: list[int] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -75,6 +78,7 @@ class NightReport:
             "combined": [c.__dict__ for c in self.combined],
             "new_stars": self.new_stars,
             "refits": [r.to_dict() for r in self.refits],
+            "watched_budget_jobs": self.watched_jobs,
         }
 
 
@@ -178,8 +182,10 @@ def ingest_night(
     constants_version: str | None = None,
     settings: FitSettings = FitSettings(),
     progress: StageProgress | None = None,
+    by: str | None = None,
 ) -> NightReport:
-    """Ingest a HONIR night (a file or a directory) and refit its stars, in one transaction."""
+    """Ingest a HONIR night (a file or a directory) and refit its stars, in one transaction; then queue the
+    budgets of the watched sets whose members' fits moved (``by``: who ingested, for the audit log)."""
     factory = make_design_factory(settings.spectra_dir)
     report = NightReport(night="", source="", files=[])
     with uow:  # the fits, computed before the write transaction (other writers do not wait for them)
@@ -193,7 +199,7 @@ def ingest_night(
             factory=factory,
             progress=progress,
         )
-    return store_or_report_conflict(
+    stored = store_or_report_conflict(
         uow,
         lambda fresh: _store_night(
             uow,
@@ -209,6 +215,8 @@ def ingest_night(
         report,
         lambda fresh: fresh.sha256s,
     )
+    stored.watched_jobs = queue_watched_budgets(uow, stored.refits, by=by)
+    return stored
 
 
 def _fits_ahead(

@@ -182,3 +182,9 @@ def show_set(uow, name: str, values: str | None = None) -> SetSummary:
     """The set's summary (its values in every band, in the value mode ``values``)."""
     with uow:
         return summarize(uow, uow.sets.get(name), values)
+
+
+def sets_containing(uow, star_name: str) -> list[str]:
+    """The names of the sets that have ``star_name`` (a canonical name) as a member."""
+    with uow:
+        return [s.name for s in uow.sets.list() if any(m.star_name == star_name for m in s.members)]

@@ -173,6 +173,8 @@ class SetSummary:
     values_by_band: dict[str, tuple[MemberValue, ...] | None]
     changes_since_budget: dict[str, Any] | None = None
     flags: dict[str, list[str]] = field(default_factory=dict)
+    #: Its saved budgets run again when a member's fit moves (:mod:`polstd.services.watched_sets`).
+    watched: bool = False
 
     def to_dict(self) -> dict:
         return {
@@ -192,6 +194,7 @@ class SetSummary:
                 for band, values in self.values_by_band.items()
             },
             "changed_since_budget": self.changes_since_budget,
+            "watched": self.watched,
         }
 
 
@@ -263,6 +266,7 @@ def summarize(uow, calibrator_set: CalibratorSetRecord, values: str | None = Non
         by_band,
         latest_run_changes(uow, calibrator_set),
         _flags(uow, calibrator_set),
+        calibrator_set.watched,
     )
 
 

@@ -8,6 +8,7 @@ published one: :meth:`FitRepository.band_values`); its class and sample are the 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from typing import Any
 
 from polstd.catalog.identifiers import normalize_identifier, normalize_text
@@ -56,6 +57,51 @@ def _sort_key(key: str):
     return value
 
 
+@dataclass(frozen=True)
+class CatalogSnapshot:
+    """Every star's listing entry in every band, and its identifiers, as of one catalog version: a server
+    lists pages from it and rebuilds it only when :meth:`StarRepository.catalog_version` changes."""
+
+    version: tuple
+    star_ids: tuple[int, ...]
+    entries: dict[str, tuple[dict[str, Any], ...]]  # band -> entries, in star_ids order
+    identifiers: tuple[tuple[int, str], ...]
+    #: (band, sort) -> the entries' order, computed on first use (a cache: the snapshot never changes)
+    orders: dict[tuple[str, str], tuple[int, ...]] = field(default_factory=dict, compare=False, repr=False)
+
+    def order(self, band: str, sort: str) -> tuple[int, ...]:
+        """Indices of the entries of ``band`` sorted by ``sort`` (``-`` first: descending; unknown last)."""
+        if (band, sort) not in self.orders:
+            entries, key = self.entries[band], sort.removeprefix("-")
+            ranked = sorted(
+                range(len(entries)), key=lambda i: _sort_key(key)(entries[i]), reverse=sort.startswith("-")
+            )
+            if sort.startswith("-"):
+                ranked.sort(key=lambda i: entries[i][key] is None)
+            self.orders[(band, sort)] = tuple(ranked)
+        return self.orders[(band, sort)]
+
+
+def catalog_snapshot(uow, previous: CatalogSnapshot | None = None) -> CatalogSnapshot:
+    """The snapshot of the catalog now (``previous`` itself when nothing changed since it)."""
+    with uow:
+        version = uow.stars.catalog_version()
+        if previous is not None and previous.version == version:
+            return previous
+        stars = uow.stars.selection_stars()
+        values = uow.fits.band_values(None, list(CGI_BANDS))
+        identifiers = tuple(uow.stars.normalized_identifiers())
+    entries = {
+        band: tuple(_entry(s, values.get(s.id, {}).get(band), band) for s in stars) for band in CGI_BANDS
+    }
+    return CatalogSnapshot(version, tuple(s.id for s in stars), entries, identifiers)
+
+
+def _matching_ids(snapshot: CatalogSnapshot, search: str) -> set[int]:
+    keys = {normalize_identifier(search), normalize_text(search)}
+    return {star_id for star_id, name in snapshot.identifiers if any(k in name for k in keys)}
+
+
 def list_stars(
     uow,
     *,
@@ -67,8 +113,10 @@ def list_stars(
     sort: str = "name",
     limit: int = 50,
     offset: int = 0,
+    snapshot: CatalogSnapshot | None = None,
 ) -> dict[str, Any]:
-    """``{"total", "offset", "limit", "band", "stars": [...]}``: one page of the matching stars."""
+    """``{"total", "offset", "limit", "band", "stars": [...]}``: one page of the matching stars (from
+    ``snapshot`` when it is current, else from a new one)."""
     band = str(band)
     _check(band, CGI_BANDS, "band")
     _check(cls, CLASSES, "class")
@@ -78,27 +126,20 @@ def list_stars(
         raise InputError(f"must be 1 to {MAX_PAGE}, got {limit}", field="limit")
     if offset < 0:
         raise InputError(f"must not be negative, got {offset}", field="offset")
-    with uow:
-        stars = uow.stars.selection_stars()
-        wanted = None
-        if search and search.strip():
-            wanted = uow.stars.search_ids([normalize_identifier(search)]) | uow.stars.search_ids(
-                [normalize_text(search)]
-            )
-        if selection:
+    snapshot = catalog_snapshot(uow, snapshot)
+    wanted = _matching_ids(snapshot, search) if search and search.strip() else None
+    if selection:
+        with uow:
             members = set(uow.selections.star_ids(selection))
-            wanted = members if wanted is None else wanted & members
-        if wanted is not None:
-            stars = [s for s in stars if s.id in wanted]
-        values = uow.fits.band_values(None, [band])
-    entries = [_entry(s, values.get(s.id, {}).get(band), band) for s in stars]
+        wanted = members if wanted is None else wanted & members
+    ids, band_entries = snapshot.star_ids, snapshot.entries[band]
     entries = [
-        e for e in entries if (cls is None or e["class"] == cls) and (sample is None or e["sample"] == sample)
+        band_entries[i]
+        for i in snapshot.order(band, sort)
+        if (wanted is None or ids[i] in wanted)
+        and (cls is None or band_entries[i]["class"] == cls)
+        and (sample is None or band_entries[i]["sample"] == sample)
     ]
-    key = sort.removeprefix("-")
-    entries.sort(key=_sort_key(key), reverse=sort.startswith("-"))
-    if sort.startswith("-"):  # unknown values last in both directions
-        entries.sort(key=lambda e: e[key] is None)
     return {
         "total": len(entries),
         "offset": offset,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Depends, Query, Request, Response
+from fastapi import APIRouter, Body, Depends, File, Form, Query, Request, Response, UploadFile
 
 from polstd.web.auth import admin, current_user, reader, uow, writer
 
@@ -29,6 +29,7 @@ def stars(
 
     return list_stars(
         uow(request),
+        snapshot=request.app.state.catalog.snapshot(uow(request)),
         search=search,
         selection=selection,
         cls=cls,
@@ -86,6 +87,23 @@ def delete_set(request: Request, name: str, user=Depends(admin)) -> Response:
 
     delete_set(uow(request), name, by=user.name)
     return Response(status_code=204)
+
+
+@router.post("/sets/{name}/watch", summary="Watch a set or stop (= polstd set watch NAME [--off])")
+def watch(
+    request: Request,
+    name: str,
+    body: Annotated[dict[str, Any], Body(examples=[{"watched": True}])],
+    user=Depends(writer),
+) -> dict[str, Any]:
+    """``{"watched": true|false}``: a watched set's saved budgets run again when an ingest moves a member's fit."""
+    from polstd.errors import InputError
+    from polstd.services.watched_sets import watch_set
+
+    watched = body.get("watched") if isinstance(body, dict) else None
+    if not isinstance(watched, bool):
+        raise InputError("true or false", field="watched")
+    return {"set": name, "watched": watch_set(uow(request), name, watched, by=user.name)}
 
 
 @router.post("/budgets", status_code=202, summary="Run a budget as a job")
@@ -151,3 +169,153 @@ def audit(request: Request, user=Depends(admin)) -> list[dict[str, Any]]:
     from polstd.services.accounts import audit_log
 
     return audit_log(uow(request))
+
+
+def _uploads(files: list[UploadFile]) -> list[tuple[str, bytes]]:
+    return [(f.filename or "", f.file.read()) for f in files]
+
+
+@router.post("/nights", status_code=202, summary="Ingest a HONIR night as a job (= polstd ingest honir)")
+def submit_night(
+    request: Request,
+    files: Annotated[list[UploadFile], File(description="the night's photometry or reduced q/u tables")],
+    replace: Annotated[bool, Form()] = False,
+    create_unknown: Annotated[bool, Form()] = False,
+    constants: Annotated[str | None, Form()] = None,
+    user=Depends(writer),
+) -> dict[str, Any]:
+    """Multipart: the files in ``files``; ``replace``, ``create_unknown``, ``constants`` as in the CLI.  The
+    finished job's ``result`` is ``polstd ingest honir ... --json``; a bad file fails the job with the CLI's
+    ``FILE:LINE: field: reason`` (the file named as uploaded) and leaves the catalog as it was."""
+    from polstd.services.jobs import submit_night as submit
+
+    job_id = submit(
+        uow(request),
+        _uploads(files),
+        owner=user.name,
+        replace=replace,
+        create_unknown=create_unknown,
+        constants=constants,
+    )
+    return {"job": job_id}
+
+
+@router.post("/ingest/measurements", status_code=202, summary="Ingest a measurement table as a job")
+def submit_measurements(
+    request: Request,
+    file: Annotated[UploadFile, File(description="a CSV or ECSV table, one row per star and band")],
+    source: Annotated[str | None, Form()] = None,
+    reference: Annotated[str | None, Form()] = None,
+    p_unit: Annotated[str | None, Form()] = None,
+    user=Depends(writer),
+) -> dict[str, Any]:
+    """= ``polstd ingest measurements FILE --source --reference --p-unit`` (the job's ``result``)."""
+    from polstd.services.jobs import submit_measurements as submit
+
+    (upload,) = _uploads([file])
+    job_id = submit(uow(request), upload, owner=user.name, source=source, reference=reference, p_unit=p_unit)
+    return {"job": job_id}
+
+
+@router.get("/nights", summary="Ingested nights (= polstd nights --json)")
+def nights(request: Request) -> list[dict[str, Any]]:
+    from polstd.services.night_ingest import list_nights
+
+    return list_nights(uow(request))
+
+
+@router.get("/nights/{night}", summary="One night (= polstd night show DATE --json)")
+def night(request: Request, night: str) -> dict[str, Any]:
+    from polstd.services.night_ingest import night_details
+
+    return night_details(uow(request), night)
+
+
+@router.get("/visibility", summary="When Roman or HONIR can observe (= polstd visibility ... --json)")
+def visibility(
+    request: Request,
+    star: Annotated[list[str] | None, Query(description="star names (repeat the parameter)")] = None,
+    set_name: Annotated[str | None, Query(alias="set")] = None,
+    selection: str | None = None,
+    observatory: str = "roman",
+    start: str | None = None,
+    end: str | None = None,
+) -> dict[str, Any]:
+    """Exactly one of ``star``, ``set`` or ``selection``; ``observatory``: roman, honir or ``LAT,LON,ELEV_M``;
+    ``start``/``end``: ISO dates (UTC; default the CGI period)."""
+    from polstd import Catalog
+    from polstd.errors import InputError
+
+    if sum(x is not None and x != [] for x in (star, set_name, selection)) != 1:
+        raise InputError("give exactly one of star, set or selection", field="star")
+    target = set_name if set_name is not None else list(star or [])
+    with Catalog.sharing(request.app.state.engine) as catalog:
+        return catalog.visibility(target, observatory, start, end, selection=selection).to_dict()
+
+
+@router.get(
+    "/sets/{name}/rolls", summary="Per date, the members' rolls and cond(X) (= polstd roll SET --json)"
+)
+def rolls(
+    request: Request,
+    name: str,
+    start: str | None = None,
+    end: str | None = None,
+    band: str = "1",
+    axis_offset_deg: float = 0.0,
+) -> dict[str, Any]:
+    from polstd.services.visibility_queries import set_roll_table
+
+    return set_roll_table(
+        uow(request), name, start=start, end=end, band=band, axis_offset_deg=axis_offset_deg
+    ).to_dict()
+
+
+def _exported(write, suffix: str) -> bytes:
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory(prefix="polstd-export-") as folder:
+        return Path(write(str(Path(folder) / f"export{suffix}"))).read_bytes()
+
+
+@router.get("/exports/corgidrp", summary="corgidrp's standard-star file (= polstd export corgidrp)")
+def export_corgidrp(
+    request: Request,
+    band: str = "1",
+    set_names: Annotated[list[str] | None, Query(alias="set")] = None,
+    values: str | None = None,
+    allow_uncalibrated: bool = False,
+) -> Response:
+    """text/csv with its provenance header; ``set`` may repeat (default: the built-in sets)."""
+    from polstd.services.exports import export_corgidrp as export
+
+    content = _exported(
+        lambda path: export(
+            uow(request), band, path, set_names, values=values, allow_uncalibrated=allow_uncalibrated
+        ),
+        ".csv",
+    )
+    return Response(
+        content,
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="polstd_corgidrp_band{band}.csv"'},
+    )
+
+
+@router.get("/exports/catalog", summary="The catalog as a table (= polstd export catalog)")
+def export_catalog(request: Request, format: str = "ecsv", selection: str | None = None) -> Response:
+    from polstd.services.exports import export_catalog as export
+
+    suffix = {"ecsv": ".ecsv", "votable": ".xml", "parquet": ".parquet"}.get(format, ".ecsv")
+    content = _exported(lambda path: export(uow(request), format, path, selection), suffix)
+    media = {
+        "ecsv": "text/plain",
+        "votable": "application/x-votable+xml",
+        "parquet": "application/vnd.apache.parquet",
+    }
+    return Response(
+        content,
+        media_type=media.get(format, "application/octet-stream"),
+        headers={"Content-Disposition": f'attachment; filename="polstd_catalog{suffix}"'},
+    )

@@ -14,7 +14,7 @@ from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from polstd.errors import DatabaseStateError, InputError, NotFoundError, PermissionDeniedError, PolstdError
-from polstd.web.auth import CSRF_COOKIE, LoginLimiter
+from polstd.web.auth import CSRF_COOKIE, CatalogCache, LoginLimiter
 
 HERE = Path(__file__).parent
 access_log = logging.getLogger("polstd.web.access")
@@ -157,6 +157,7 @@ def build_app(settings) -> FastAPI:
     )
     app.state.engine, app.state.settings, app.state.worker = engine, settings, None
     app.state.limiter = LoginLimiter(settings.login_attempts, settings.login_window_s)
+    app.state.catalog = CatalogCache()
     _install_errors(app)
     _install_access_log(app)
     app.add_middleware(UploadLimit, max_bytes=int(settings.max_upload_mb * 2**20))

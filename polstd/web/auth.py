@@ -7,6 +7,7 @@ import secrets
 import threading
 import time
 from collections import deque
+from typing import Any
 
 from fastapi import Request
 
@@ -109,3 +110,33 @@ class LoginLimiter:
     def failed(self, key: tuple[str, str]) -> None:
         with self._lock:
             self._recent(key, time.monotonic()).append(time.monotonic())
+
+
+class CatalogCache:
+    """The server's :class:`~polstd.services.star_listing.CatalogSnapshot`: its version is checked at most
+    every ``check_every_s`` (a page is at most that much behind a write), the snapshot rebuilt only when the
+    version changed."""
+
+    def __init__(self, check_every_s: float = 1.0):
+        self.check_every_s = check_every_s
+        self._snapshot: Any = None
+        self._checked = -float("inf")
+        self._lock = threading.Lock()
+
+    def snapshot(self, unit_of_work):
+        """The current snapshot.  One request at a time checks the version (and rebuilds after a write);
+        the others meanwhile get the previous snapshot instead of waiting, unless there is none yet."""
+        from polstd.services.star_listing import catalog_snapshot
+
+        due = self._snapshot is None or time.monotonic() - self._checked >= self.check_every_s
+        if not due:
+            return self._snapshot
+        if not self._lock.acquire(blocking=self._snapshot is None):
+            return self._snapshot  # another request is checking: serve the previous one
+        try:
+            if self._snapshot is None or time.monotonic() - self._checked >= self.check_every_s:
+                self._snapshot = catalog_snapshot(unit_of_work, self._snapshot)
+                self._checked = time.monotonic()
+            return self._snapshot
+        finally:
+            self._lock.release()

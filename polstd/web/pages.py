@@ -6,7 +6,7 @@ import io
 from typing import Annotated, Any
 from urllib.parse import quote, urlencode
 
-from fastapi import APIRouter, Depends, Form, Request
+from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
@@ -67,6 +67,7 @@ def catalog_page(
     page = max(page, 1)
     listing = list_stars(
         uow(request),
+        snapshot=request.app.state.catalog.snapshot(uow(request)),
         search=search or None,
         selection=selection or None,
         cls=cls or None,
@@ -104,8 +105,9 @@ def sky_map(request: Request, frame: str = "icrs", band: str = "1"):
     from polstd.services.star_listing import MAX_PAGE, list_stars
 
     stars, offset = [], 0
+    snapshot = request.app.state.catalog.snapshot(uow(request))
     while True:
-        chunk = list_stars(uow(request), band=band, limit=MAX_PAGE, offset=offset)
+        chunk = list_stars(uow(request), band=band, limit=MAX_PAGE, offset=offset, snapshot=snapshot)
         stars += chunk["stars"]
         offset += MAX_PAGE
         if offset >= chunk["total"]:
@@ -115,11 +117,11 @@ def sky_map(request: Request, frame: str = "icrs", band: str = "1"):
 
 @router.get("/stars/{name}", response_class=HTMLResponse, dependencies=[Depends(reader)])
 def star_page(request: Request, name: str):
-    from polstd.services.set_values import summarize_sets
+    from polstd.services.set_management import sets_containing
     from polstd.services.star_details import star_details
 
     details = star_details(uow(request), name)
-    member_of = [s.name for s in summarize_sets(uow(request)) if details["star"] in s.member_names]
+    member_of = sets_containing(uow(request), details["star"])
     return render(request, "star.html", {"star": details, "member_of": member_of})
 
 
@@ -266,3 +268,58 @@ def audit_page(request: Request):
 
     require(current_user(request), "admin")
     return render(request, "audit.html", {"entries": audit_log(uow(request))})
+
+
+@router.get("/nights", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def nights_page(request: Request):
+    from polstd.services.night_ingest import list_nights
+
+    return render(request, "nights.html", {"nights": list_nights(uow(request))})
+
+
+@router.get("/nights/{night}", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def night_page(request: Request, night: str):
+    from polstd.services.night_ingest import night_details
+
+    return render(request, "night.html", {"night": night_details(uow(request), night)})
+
+
+@router.post("/nights/upload")
+def upload_night_form(
+    request: Request,
+    files: Annotated[list[UploadFile], File()],
+    csrf: Annotated[str, Form()] = "",
+    replace: Annotated[bool, Form()] = False,
+    create_unknown: Annotated[bool, Form()] = False,
+    constants: Annotated[str, Form()] = "",
+):
+    from polstd.services.accounts import require
+    from polstd.services.jobs import submit_night
+
+    check_csrf(request, csrf)
+    user = current_user(request)
+    require(user, "write")
+    uploads = [(f.filename or "", f.file.read()) for f in files if f.filename]
+    job_id = submit_night(
+        uow(request),
+        uploads,
+        owner=user.name,
+        replace=replace,
+        create_unknown=create_unknown,
+        constants=constants or None,
+    )
+    return RedirectResponse(f"/jobs/{job_id}", status_code=303)
+
+
+@router.post("/sets/{name}/watch")
+def watch_form(
+    request: Request, name: str, csrf: Annotated[str, Form()] = "", watched: Annotated[bool, Form()] = False
+):
+    from polstd.services.accounts import require
+    from polstd.services.watched_sets import watch_set
+
+    check_csrf(request, csrf)
+    user = current_user(request)
+    require(user, "write")
+    watch_set(uow(request), name, watched, by=user.name)
+    return RedirectResponse(f"/sets/{quote(name, safe='')}", status_code=303)

@@ -9,7 +9,7 @@ import uuid
 
 from polstd.db import UnitOfWork
 from polstd.errors import PolstdError
-from polstd.services.jobs import fail_stale_jobs, run_next_job
+from polstd.services.jobs import claim_next_job, execute_job, execute_job_at, fail_stale_jobs
 
 log = logging.getLogger("polstd.web.jobs")
 
@@ -55,6 +55,19 @@ class JobWorker:
             return executor_for(None, s.scheduler)
         return executor_for(s.workers if s.workers > 0 else None, None)
 
+    def _run_one(self) -> int | None:
+        """Claim a job and run it: on a Dask worker when there is a cluster (the whole job, so that the
+        server's own process keeps answering), else in this thread."""
+        job_id = claim_next_job(UnitOfWork(self.engine), self.runner)
+        if job_id is None:
+            return None
+        client = getattr(self.executor, "client", None)
+        if client is None:
+            execute_job(UnitOfWork(self.engine), job_id, self.executor)
+        else:
+            client.submit(execute_job_at, self.settings.url, job_id, pure=False).result()
+        return job_id
+
     def _sweep(self) -> None:
         try:
             for job_id in fail_stale_jobs(UnitOfWork(self.engine), self.settings.stale_after_s):
@@ -77,7 +90,7 @@ class JobWorker:
                     self._sweep()
                     last_sweep = time.monotonic()
                 try:
-                    ran = run_next_job(UnitOfWork(self.engine), self.runner, self.executor)
+                    ran = self._run_one()
                 except PolstdError as exc:  # the database is busy or gone: say so, try again
                     log.warning("job thread: %s", exc)
                     ran = None

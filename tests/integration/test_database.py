@@ -19,7 +19,7 @@ from polstd.db import (
     upgrade,
 )
 from polstd.db.migrate import check
-from polstd.db.models import CalibratorSet, Identifier, SerkowskiFit, Source, Star
+from polstd.db.models import CalibratorSet, CalibratorSetMember, Identifier, SerkowskiFit, Source, Star
 from polstd.errors import DatabaseStateError, InputError, NotFoundError
 
 BUILTIN_STARS = {"TYC 3963-164-1", "TYC 3152-569-1", "Glass C", "HD 175634", "CD-75 527", "HD 98143"}
@@ -74,6 +74,7 @@ def test_migrations_down_to_base_and_up_again_preserving_user_data(db_url):
     with session_scope(engine) as session:
         assert {s.name for s in session.scalars(select(Star))} == BUILTIN_STARS | {"HD 1"}
         assert count(session, CalibratorSet) == 3
+        assert count(session, CalibratorSetMember) == 9  # no migration may copy-and-drop a parent table
     downgrade(engine, "base")
     assert set(inspect(engine).get_table_names()) <= {"alembic_version"}
     upgrade(engine, "head")

@@ -181,3 +181,22 @@ def test_fit_all_on_two_workers_stores_the_same_fits_as_in_process(cluster, sqli
         assert summaries
         engine.dispose()
     assert fits[0] == fits[1] and len(fits[0]) >= 6
+
+
+def test_a_service_job_runs_whole_on_a_dask_worker(cluster, ready_sqlite_url, monkeypatch):
+    """What ``polstd serve`` does with a cluster: the job (here a budget) runs on a worker, with its own
+    engine, and stores the CLI's JSON as its result."""
+    from helpers import cli_on
+
+    from polstd.services.jobs import claim_next_job, execute_job_at, get_job, submit_budget
+
+    engine = make_engine(ready_sqlite_url)
+    uow = UnitOfWork(engine)
+    job_id = submit_budget(uow, {"set": "fpm", "band": 1, "realizations": 3000, "seed": 11}, None)
+    assert claim_next_job(uow, "test-server") == job_id
+    cluster.client.submit(execute_job_at, ready_sqlite_url, job_id, pure=False).result()
+    job = get_job(uow, job_id)
+    engine.dispose()
+    cli = cli_on(ready_sqlite_url, monkeypatch)
+    expected = json.loads(cli("budget", "fpm", "--band", "1", "-n", "3000", "--seed", "11", "--json").stdout)
+    assert job["state"] == "done" and job["progress"] == 1.0 and job["result"] == expected

@@ -10,7 +10,8 @@ import shutil
 import pytest
 from helpers import cli_on
 
-FAST = ("-n", "2000", "--screen-n", "500", "--seed", "5")
+# A five-month period and small Monte Carlos keep the search to seconds (the full period: bench_plan.py).
+FAST = ("-n", "2000", "--screen-n", "500", "--seed", "5", "--start", "2026-11-01", "--end", "2027-03-31")
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +118,15 @@ def test_python_api_plan_is_the_cli_plan(planned):
     import polstd
 
     cli, from_cli = planned
-    plan = polstd.Catalog(cli.url).plan("fpm", band=1, realizations=2000, screen_realizations=500, seed=5)
+    plan = polstd.Catalog(cli.url).plan(
+        "fpm",
+        band=1,
+        realizations=2000,
+        screen_realizations=500,
+        seed=5,
+        start="2026-11-01",
+        end="2027-03-31",
+    )
     api = plan.to_dict()
     for key in ("members", "before", "after", "summary", "member_rolls"):
         assert api[key] == from_cli[key]

@@ -9,6 +9,7 @@ import time
 import pytest
 from fastapi.testclient import TestClient
 from helpers import cli_on
+from honir_generator import glass_c_night
 
 from polstd.db import UnitOfWork, make_engine
 from polstd.services.accounts import add_user, create_token
@@ -22,7 +23,7 @@ def service(ready_url, monkeypatch):
     engine = make_engine(ready_url)
     uow = UnitOfWork(engine)
     add_user(uow, "olga", "observer", "observer-password")
-    add_user(uow, "ada", "admin", "admin-password")
+    add_user(uow, "ada", "admin")  # tokens only (a password costs a 16 MiB scrypt)
     tokens = {name: create_token(uow, name)[1] for name in ("olga", "ada")}
     engine.dispose()
     app = create_app(ServiceSettings(url=ready_url, workers=0, job_poll_s=0.05, max_upload_mb=1.0))
@@ -182,7 +183,7 @@ def test_form_posts_need_their_csrf_token_and_logins_are_rate_limited(service):
     client.cookies.clear()
     csrf = client.get("/login").text.split('name="csrf" value="')[1].split('"')[0]
     codes = [
-        client.post("/login", data={"name": "ada", "password": "nope-nope", "csrf": csrf}).status_code
+        client.post("/login", data={"name": "nobody", "password": "nope-nope", "csrf": csrf}).status_code
         for _ in range(6)
     ]
     assert codes == [401] * 5 + [429]
@@ -233,3 +234,148 @@ def test_user_and_token_commands(new_cli):
 
     assert user_for_token(UnitOfWork(engine), token) is None
     engine.dispose()
+
+
+def test_a_honir_night_uploaded_as_a_job_is_polstd_ingest_honir(
+    service, tmp_path, sqlite_template, monkeypatch
+):
+    import shutil
+
+    client, cli, tokens = service
+    path = glass_c_night(tmp_path)
+    files = [("files", ("../../" + path.name, path.read_bytes(), "text/csv"))]
+    assert client.post("/api/v1/nights", files=files).status_code == 401
+    job = wait_for(
+        client, client.post("/api/v1/nights", files=files, headers=bearer(tokens["olga"])).json()["job"]
+    )
+    assert job["state"] == "done", job["error"]
+    result = job["result"]
+    (refit,) = result["refits"]
+    assert refit["star"] == "Glass C" and refit["changes"]["1"]["before"]["origin"] == "published"
+    assert refit["changes"]["1"]["after"]["p"] != refit["changes"]["1"]["before"]["p"]
+    # the same file through the command line, on a fresh catalog, gives the same report
+    fresh = tmp_path / "fresh.sqlite"
+    shutil.copyfile(sqlite_template, fresh)
+    expected = json.loads(
+        cli_on(f"sqlite:///{fresh}", monkeypatch)("ingest", "honir", str(path), "--json").stdout
+    )
+    assert result == json.loads(json.dumps(expected).replace(str(tmp_path) + "/", ""))
+    nights = client.get("/api/v1/nights").json()
+    assert [n["night"] for n in nights] == [result["night"]] and nights[0]["files"] == [path.name]
+    assert client.get(f"/api/v1/nights/{result['night']}").json()["source"] == result["source"]
+    again = wait_for(
+        client, client.post("/api/v1/nights", files=files, headers=bearer(tokens["olga"])).json()["job"]
+    )
+    assert again["state"] == "done" and again["result"]["already_ingested"] is True
+
+
+def test_bad_uploads_are_refused_with_the_clis_messages(service, tmp_path):
+    client, _, tokens = service
+    good = glass_c_night(tmp_path, day=2)
+    lines = good.read_text().splitlines()
+    lines[5] = lines[5].replace(lines[5].split(",")[5], "lots")  # flux_o of the fifth frame
+    broken = tmp_path / "broken.csv"
+    broken.write_text("\n".join(lines) + "\n")
+    upload = [("files", ("broken.csv", broken.read_bytes(), "text/csv"))]
+    job = wait_for(
+        client, client.post("/api/v1/nights", files=upload, headers=bearer(tokens["olga"])).json()["job"]
+    )
+    assert job["state"] == "failed" and job["error"].startswith("broken.csv:6: flux_o:"), job["error"]
+    assert client.get("/api/v1/nights").json() == []
+    for name in ("notes.txt", "..", ".hidden.csv"):
+        refused = client.post(
+            "/api/v1/nights", files=[("files", (name, b"x", "text/plain"))], headers=bearer(tokens["olga"])
+        )
+        assert refused.status_code == 422 and refused.json()["field"] == "files", name
+    twice = [("files", ("a.csv", b"x", "text/csv")), ("files", ("dir/a.csv", b"y", "text/csv"))]
+    assert (
+        "uploaded twice"
+        in client.post("/api/v1/nights", files=twice, headers=bearer(tokens["olga"])).json()["error"]
+    )
+
+
+def test_visibility_rolls_and_exports_are_the_cli_outputs(service, tmp_path):
+    client, cli, _ = service
+    window = ("--start", "2027-01-01", "--end", "2027-03-01")
+    api = client.get("/api/v1/visibility", params={"set": "fpm", "start": "2027-01-01", "end": "2027-03-01"})
+    assert api.json() == json.loads(cli("visibility", "--set", "fpm", *window, "--json").stdout)
+    honir = client.get(
+        "/api/v1/visibility",
+        params={
+            "star": ["Glass C", "HD 98143"],
+            "observatory": "honir",
+            "start": "2027-01-01",
+            "end": "2027-01-10",
+        },
+    )
+    assert honir.json() == json.loads(
+        cli(
+            "visibility",
+            "Glass C",
+            "HD 98143",
+            "--observatory",
+            "honir",
+            "--start",
+            "2027-01-01",
+            "--end",
+            "2027-01-10",
+            "--json",
+        ).stdout
+    )
+    assert client.get("/api/v1/visibility", params={"star": "Glass C", "set": "fpm"}).status_code == 422
+    rolls = client.get("/api/v1/sets/fpm/rolls", params={"start": "2027-01-01", "end": "2027-03-01"})
+    assert rolls.json() == json.loads(cli("roll", "fpm", *window, "--json").stdout)
+    csv = client.get("/api/v1/exports/corgidrp", params={"band": 1, "set": "fpm"})
+    assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
+    cli("export", "corgidrp", "--band", "1", "--set", "fpm", str(tmp_path / "corgidrp.csv"))
+    import re
+
+    def undated(text: str) -> str:  # the provenance header says when it was written, to the second
+        return re.sub(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", "TIME", text)
+
+    assert undated(csv.text) == undated((tmp_path / "corgidrp.csv").read_text()) and "TIME" in undated(
+        csv.text
+    )
+    table = client.get("/api/v1/exports/catalog", params={"format": "ecsv"})
+    assert table.status_code == 200 and "# %ECSV" in table.text and "Glass C" in table.text
+    assert client.get("/api/v1/exports/catalog", params={"format": "xls"}).status_code == 422
+
+
+def test_a_watched_sets_budgets_run_again_when_a_night_moves_a_member(service, tmp_path):
+    client, cli, tokens = service
+    olga = bearer(tokens["olga"])
+    body = {"set": "fpm", "band": 1, "realizations": 2000, "seed": 3, "values": "current", "save": True}
+    first = wait_for(client, client.post("/api/v1/budgets", json=body, headers=olga).json()["job"])["result"]
+    assert client.post("/api/v1/sets/fpm/watch", json={"watched": "yes"}, headers=olga).status_code == 422
+    assert client.post("/api/v1/sets/fpm/watch", json={"watched": True}).status_code == 401
+    assert (
+        client.post("/api/v1/sets/fpm/watch", json={"watched": True}, headers=olga).json()["watched"] is True
+    )
+    assert client.get("/api/v1/sets/fpm").json()["watched"] is True
+    night = glass_c_night(tmp_path, day=3)
+    upload = [("files", (night.name, night.read_bytes(), "text/csv"))]
+    ingest = wait_for(client, client.post("/api/v1/nights", files=upload, headers=olga).json()["job"])
+    (rerun_job,) = ingest["result"]["watched_budget_jobs"]
+    rerun = wait_for(client, rerun_job)
+    assert rerun["state"] == "done" and rerun["owner"] == "olga"
+    second = rerun["result"]
+    assert second["config"]["request"] == first["config"]["request"]
+    assert second["total"] != first["total"]  # Glass C's current Band 1 value moved
+    assert client.get(f"/api/v1/budgets/{first['id']}").json()["stale"] is True
+    assert client.get(f"/api/v1/budgets/{second['id']}").json()["stale"] is False
+    expected = json.loads(
+        cli(
+            "budget", "fpm", "--band", "1", "-n", "2000", "--seed", "3", "--values", "current", "--json"
+        ).stdout
+    )
+    stripped = []
+    for report in (second, expected):  # the request as each client asked (the CLI passes its text "20")
+        copy = json.loads(json.dumps(report))
+        copy.pop("id", None)
+        copy["config"].pop("request")
+        stripped.append(copy)
+    assert stripped[0] == stripped[1]
+    page = client.get("/sets/fpm").text
+    assert f"(run {first['id']} → {second['id']})" in page and "Stop watching" in page
+    assert cli("set", "watch", "fpm", "--off").exit_code == 0
+    assert client.get("/api/v1/sets/fpm").json()["watched"] is False

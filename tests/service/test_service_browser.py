@@ -1,6 +1,8 @@
-"""A real ``polstd serve`` (uvicorn, its jobs on a Dask LocalCluster) driven by a real headless Chromium
-(Debian's ``chromium``, through Playwright's ``executable_path``): search, a star page and its figure,
-refused writes when signed out, signing in, a budget submitted from a set page and watched to its end.
+"""A real ``polstd serve`` (uvicorn; its jobs in its job thread, ``--workers 0``: jobs on a Dask worker are
+tests/integration/test_distributed.py's) driven by a real headless Chromium (Debian's ``chromium``, through
+Playwright's ``executable_path``): search, a star page and its figure,
+refused writes when signed out, signing in, a HONIR night uploaded and its before → after predictions, a
+budget submitted from a set page and watched to its end.
 
 Screenshots of the pages go to ``$POLSTD_SCREENSHOTS`` when set (``docs/screenshots`` holds the latest).
 """
@@ -40,7 +42,7 @@ def server(ready_sqlite_url, tmp_path):
     log = (tmp_path / "serve.log").open("w")
     env = {**os.environ, "POLSTD_DB": ready_sqlite_url}
     process = subprocess.Popen(
-        [sys.executable, "-m", "polstd_cli.main", "serve", "--port", str(port), "--workers", "1"],
+        [sys.executable, "-m", "polstd_cli.main", "serve", "--port", str(port), "--workers", "0"],
         env=env,
         stdout=log,
         stderr=subprocess.STDOUT,
@@ -78,8 +80,11 @@ def _image_drawn(page, selector: str) -> bool:
 @pytest.mark.skipif(
     CHROMIUM is None and os.environ.get("CI") != "true", reason="Debian's chromium is not installed"
 )
-def test_search_star_page_sign_in_and_a_budget_watched_to_its_end(server):
+def test_search_star_page_sign_in_and_a_budget_watched_to_its_end(server, tmp_path):
+    from honir_generator import glass_c_night
     from playwright.sync_api import sync_playwright
+
+    night_file = glass_c_night(tmp_path)
 
     assert CHROMIUM is not None, "CI installs Debian's chromium"
     with sync_playwright() as playwright:
@@ -110,6 +115,19 @@ def test_search_star_page_sign_in_and_a_budget_watched_to_its_end(server):
         page.fill("input[name=password]", "observer-password")
         page.click("form.stacked button")
         assert "olga (observer)" in page.inner_text("header")
+
+        page.goto(server + "/nights")
+        page.set_input_files("#upload-night input[name=files]", str(night_file))
+        page.click("#upload-night button")
+        page.wait_for_selector("#state[data-final=true]", timeout=120_000)
+        assert page.inner_text("#state") == "done", page.inner_text("main")
+        refits = page.inner_text("#refits")
+        assert (
+            "Glass C" in refits
+            and "B1" in refits
+            and "published" not in page.inner_text("#refits td:nth-child(5)")
+        )
+        _shoot(page, "night")
 
         page.goto(server + "/sets/fpm")
         _shoot(page, "set")

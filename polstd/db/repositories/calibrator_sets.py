@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import builtins
 from collections.abc import Sequence
 
 from sqlalchemy import select
@@ -22,6 +23,7 @@ SET_COLUMNS = (
     "calibrator_noise_pct",
     "dither",
     "created_at",
+    "watched",
 )
 MEMBER_COLUMNS = ("position", "role", "star_id", "label", "p_pct", "p_err_pct", "pa_deg", "pa_err_deg")
 
@@ -94,6 +96,15 @@ class CalibratorSetRepository:
         self.session.add(calibrator_set)
         self.session.flush()
         return calibrator_set.id
+
+    def set_watched(self, set_id: int, watched: bool) -> None:
+        self.session.get(CalibratorSet, set_id).watched = watched  # type: ignore[union-attr]
+        self.session.flush()
+
+    def watched_containing(self, star_ids) -> builtins.list[CalibratorSetRecord]:
+        """The watched sets with a member among ``star_ids``."""
+        wanted = set(star_ids)
+        return [s for s in self.list() if s.watched and any(m.star_id in wanted for m in s.members)]
 
     def delete(self, set_id: int) -> None:
         """Remove a set and its members."""

@@ -9,7 +9,7 @@ from typing import Any
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from polstd.db.models import AuditEntry, Job, utcnow
+from polstd.db.models import AuditEntry, Job, JobFile, utcnow
 from polstd.db.records import AuditRecord, JobRecord
 from polstd.db.repositories.common import columns_of
 from polstd.errors import NotFoundError
@@ -26,13 +26,28 @@ class JobRepository:
     def __init__(self, session: Session):
         self.session = session
 
-    def add(self, kind: str, request: dict[str, Any], owner: str | None) -> int:
+    def add(
+        self,
+        kind: str,
+        request: dict[str, Any],
+        owner: str | None,
+        files: tuple[tuple[str, bytes], ...] = (),
+    ) -> int:
         job = Job(
             kind=kind, state="queued", progress=0.0, owner=owner, request=request, cancel_requested=False
         )
         self.session.add(job)
         self.session.flush()
+        self.session.add_all(JobFile(job_id=job.id, name=name, content=content) for name, content in files)
+        self.session.flush()
         return job.id
+
+    def files(self, job_id: int) -> builtins.list[tuple[str, bytes]]:
+        """The files uploaded with a job, in upload order."""
+        rows = self.session.execute(
+            select(JobFile.name, JobFile.content).where(JobFile.job_id == job_id).order_by(JobFile.id)
+        )
+        return [(name, bytes(content)) for name, content in rows]
 
     def get(self, job_id: int) -> JobRecord:
         job = self.session.get(Job, job_id)

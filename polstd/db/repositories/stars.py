@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, cast
 
-from sqlalchemy import Table, bindparam, delete, insert, select, update
+from sqlalchemy import Table, bindparam, delete, func, insert, select, update
 from sqlalchemy.orm import Session, selectinload
 
 from polstd.catalog.gaia import GAIA_DR3_EPOCH, GaiaQueryStar
@@ -292,6 +292,29 @@ class StarRepository:
             ).order_by(Star.id)
         ).all()
         return [SelectionStar(*r) for r in rows]
+
+    def catalog_version(self) -> tuple:
+        """What changes whenever a listing of the catalog could: the stars (count, newest id, last update),
+        their identifiers and fits (newest id and count: a refit adds a fit, a replaced night removes some).
+        One query on indexes."""
+        from polstd.db.models import SerkowskiFit
+
+        row = self.session.execute(
+            select(
+                select(func.count(Star.id)).scalar_subquery(),
+                select(func.max(Star.id)).scalar_subquery(),
+                select(func.max(Star.updated_at)).scalar_subquery(),
+                select(func.max(Identifier.id)).scalar_subquery(),
+                select(func.max(SerkowskiFit.id)).scalar_subquery(),
+                select(func.count(SerkowskiFit.id)).scalar_subquery(),
+            )
+        ).one()
+        return tuple(row)
+
+    def normalized_identifiers(self) -> list[tuple[int, str]]:
+        """(star id, normalized identifier) of every identifier."""
+        rows = self.session.execute(select(Identifier.star_id, Identifier.normalized))
+        return [(int(star_id), str(normalized)) for star_id, normalized in rows]
 
     def search_ids(self, keys: list[str]) -> set[int]:
         """Stars with an identifier (normalized) containing every one of ``keys``: LIKE with the wildcards
