@@ -20,7 +20,7 @@ from polstd.errors import InputError, PermissionDeniedError, PolstdError
 from polstd.names import upload_name
 from polstd.times import iso_utc
 
-JOB_KINDS = ("budget", "night", "measurements")
+JOB_KINDS = ("budget", "night", "measurements", "suggest")
 #: At most this many files in one upload, and only tables the readers know.
 MAX_UPLOAD_FILES = 100
 UPLOAD_SUFFIXES = (".csv", ".ecsv")
@@ -308,7 +308,48 @@ def _run_measurements_job(uow, job: JobRecord, executor) -> dict[str, Any]:
         return spool.report(report)
 
 
+def suggestion_request(body: dict[str, Any]):
+    """A SuggestionRequest from a JSON body with the names of ``polstd set suggest``'s options (``scenario``,
+    ``band``, ``selection``, ``start``, ``end``, ``top``, ``confirm``, ``realizations``, ``seed``,
+    ``max_triplets``); InputError naming a key it cannot use."""
+    from polstd.services.set_suggestion import SuggestionRequest
+
+    if not isinstance(body, dict):
+        raise InputError("the body must be a JSON object", field="body")
+    known = [f.name for f in dataclasses.fields(SuggestionRequest)]
+    for key, value in body.items():
+        if key not in known:
+            raise InputError(f"unknown suggestion option (known: {', '.join(known)})", field=key)
+        if key in ("top", "confirm", "realizations", "seed", "max_triplets") and (
+            isinstance(value, bool) or not isinstance(value, int)
+        ):
+            raise InputError(f"must be an integer, got {value!r}", field=key)
+    for key in ("scenario", "band"):
+        if key not in body:
+            raise InputError("is required", field=key)
+    return SuggestionRequest(**body)
+
+
+def submit_suggestion(uow, body: dict[str, Any], owner: str | None) -> int:
+    """Queue ``polstd set suggest`` as a job (the options checked now); returns the job id."""
+    request = suggestion_request(body)
+    with uow.writes():
+        job_id = uow.jobs.add("suggest", dataclasses.asdict(request), owner)
+        uow.audit.add(owner, "run", f"suggest job {job_id}: {request.scenario} Band {request.band}")
+        uow.commit()
+    return job_id
+
+
+def _run_suggest_job(uow, job: JobRecord, executor) -> dict[str, Any]:
+    from polstd.services.set_suggestion import run_suggestion
+
+    beat = _Beat(uow, job.id, 1)
+    beat.beat(0.0)
+    return run_suggestion(uow, suggestion_request(job.request), beat.stage)
+
+
 RUNNERS: dict[str, Callable[..., dict[str, Any]]] = {
+    "suggest": _run_suggest_job,
     "budget": _run_budget_job,
     "night": _run_night_job,
     "measurements": _run_measurements_job,

@@ -50,6 +50,7 @@ def star_details(uow, name: str, spectra_dir: str | None = None) -> dict[str, An
         star = uow.stars.get(name)
         fit = uow.fits.current([star.id]).get(star.id)
         measurements = uow.measurements.of_stars([star.id])[star.id]
+        history = uow.fits.history(star.id)
     has_model = fit is not None and fit.method == "serkowski" and fit.q_max is not None
     factory = make_design_factory(spectra_dir) if has_model else None
     teff = estimate_teff(star.bp_rp, star.spectral_type).teff_k
@@ -84,4 +85,19 @@ def star_details(uow, name: str, spectra_dir: str | None = None) -> dict[str, An
         "flags": [f for f in star.flags.split(",") if f],
         "measurements": rows,
         "fit": fit_record_dict(fit, star.name),
+        "fit_history": [_history_entry(f) for f in history],
+    }
+
+
+def _history_entry(fit) -> dict[str, Any]:
+    """One of a star's fits, newest first (``polstd star --json``'s ``fit_history``)."""
+    return {
+        "fit_id": fit.id,
+        "created_at": iso_utc(fit.created_at),
+        "method": fit.method,
+        "status": fit.status,
+        "is_current": fit.is_current,
+        "p_max": fit.p_max,
+        "lambda_max_nm": fit.lambda_max_nm,
+        "n_meas": fit.n_meas,
     }

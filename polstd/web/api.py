@@ -319,3 +319,17 @@ def export_catalog(request: Request, format: str = "ecsv", selection: str | None
         media_type=media.get(format, "application/octet-stream"),
         headers={"Content-Disposition": f'attachment; filename="polstd_catalog{suffix}"'},
     )
+
+
+@router.post("/suggest", status_code=202, summary="Rank triplets as a job (= polstd set suggest --json)")
+def suggest(
+    request: Request,
+    body: Annotated[dict[str, Any], Body(examples=[{"scenario": "fpm", "band": 1, "confirm": 20}])],
+) -> dict[str, Any]:
+    """The body: ``polstd set suggest``'s options by name (``scenario``, ``band``, ``selection``, ``start``,
+    ``end``, ``top``, ``confirm``, ``realizations``, ``seed``, ``max_triplets``); the job's ``result`` is the
+    command's JSON.  Saving a suggestion as a set is ``POST /sets``."""
+    from polstd.services.jobs import submit_suggestion
+
+    user = current_user(request)
+    return {"job": submit_suggestion(uow(request), body, None if user is None else user.name)}

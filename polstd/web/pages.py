@@ -133,6 +133,17 @@ def star_figure(request: Request, name: str):
     return _svg(serkowski_figure(star_details(uow(request), name)))
 
 
+@router.get("/stars/{name}/visibility.svg", dependencies=[Depends(reader)])
+def star_visibility(request: Request, name: str, observatory: str = "roman"):
+    """Roman's windows (or HONIR's hours per night) for the star over the CGI period."""
+    from polstd import Catalog
+    from polstd.services.star_details import star_details
+
+    canonical = star_details(uow(request), name)["star"]
+    with Catalog.sharing(request.app.state.engine) as catalog:
+        return _svg(catalog.visibility([canonical], observatory).plot())
+
+
 @router.get("/sets", response_class=HTMLResponse, dependencies=[Depends(reader)])
 def sets_page(request: Request, left: str = "", right: str = ""):
     from polstd.services.set_values import summarize_sets

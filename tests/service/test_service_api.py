@@ -65,6 +65,9 @@ def test_stars_and_sets_are_the_cli_objects(service):
     assert star.json() == json.loads(cli("star", "HD 175634", "--json").stdout)
     assert client.get("/api/v1/sets").json() == json.loads(cli("sets", "--json").stdout)
     assert client.get("/api/v1/sets/FPM").json()["set"] == "fpm"
+    for observatory in ("roman", "honir"):
+        figure = client.get("/stars/Glass%20C/visibility.svg", params={"observatory": observatory})
+        assert figure.status_code == 200 and figure.text.lstrip().startswith("<?xml")
     missing = client.get("/api/v1/stars/No%20Such%20Star")
     assert missing.status_code == 404 and "No Such Star" in missing.json()["error"]
 
@@ -379,3 +382,49 @@ def test_a_watched_sets_budgets_run_again_when_a_night_moves_a_member(service, t
     assert f"(run {first['id']} → {second['id']})" in page and "Stop watching" in page
     assert cli("set", "watch", "fpm", "--off").exit_code == 0
     assert client.get("/api/v1/sets/fpm").json()["watched"] is False
+
+
+def test_a_suggestion_job_is_polstd_set_suggest(service):
+    client, cli, _ = service
+    body = {"scenario": "fpm", "band": 1, "top": 2, "confirm": 2, "realizations": 1000, "seed": 4}
+    job = wait_for(client, client.post("/api/v1/suggest", json=body).json()["job"])
+    expected = cli(
+        "set",
+        "suggest",
+        "--scenario",
+        "fpm",
+        "--band",
+        "1",
+        "--top",
+        "2",
+        "--confirm",
+        "2",
+        "-n",
+        "1000",
+        "--seed",
+        "4",
+        "--json",
+    )
+    if expected.exit_code == 0:
+        result, reference = job["result"], json.loads(expected.stdout)
+        for report in (result, reference):  # how long the screening took differs run to run
+            report.pop("screening_seconds", None)
+            report.pop("total_seconds", None)
+        assert job["state"] == "done" and result == reference
+    else:  # the built-in pool may be too small: the same one-line error
+        assert job["state"] == "failed" and job["error"] == expected.stderr.strip().removeprefix("error: ")
+    bad = client.post("/api/v1/suggest", json={"scenario": "fpm", "band": 1, "confirm": "many"})
+    assert bad.status_code == 422 and bad.json()["field"] == "confirm"
+
+
+def test_a_private_service_needs_an_account_to_read(ready_sqlite_url):
+    engine = make_engine(ready_sqlite_url)
+    add_user(UnitOfWork(engine), "rita", "observer")
+    token = create_token(UnitOfWork(engine), "rita")[1]
+    engine.dispose()
+    app = create_app(ServiceSettings(url=ready_sqlite_url, workers=0, private=True))
+    with TestClient(app, base_url="http://127.0.0.1") as client:
+        assert client.get("/api/v1/stars").status_code == 401
+        assert client.get("/", headers={"accept": "text/html"}).status_code == 401
+        assert client.get("/login").status_code == 200  # the way in stays open
+        assert client.get("/api/v1/stars", headers=bearer(token)).json()["total"] >= 6

@@ -99,7 +99,7 @@ def test_search_star_page_sign_in_and_a_budget_watched_to_its_end(server, tmp_pa
         page.click("#stars a:text('Glass C')")
         assert page.inner_text("h1") == "Glass C"
         assert _image_drawn(page, "#serkowski")
-        assert "B1" in page.inner_text("#predictions")
+        assert "B1" in page.inner_text("#predictions") and "published" in page.inner_text("#fit-history")
         _shoot(page, "star")
 
         page.goto(server + "/sets/fpm")
