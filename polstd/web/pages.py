@@ -117,12 +117,15 @@ def sky_map(request: Request, frame: str = "icrs", band: str = "1"):
 
 @router.get("/stars/{name}", response_class=HTMLResponse, dependencies=[Depends(reader)])
 def star_page(request: Request, name: str):
+    from polstd.services.night_ingest import list_nights
     from polstd.services.set_management import sets_containing
     from polstd.services.star_details import star_details
 
     details = star_details(uow(request), name)
     member_of = sets_containing(uow(request), details["star"])
-    return render(request, "star.html", {"star": details, "member_of": member_of})
+    sources = {m["source"] for m in details["measurements"]}
+    nights = [n for n in list_nights(uow(request)) if n["source"] in sources]
+    return render(request, "star.html", {"star": details, "member_of": member_of, "nights": nights})
 
 
 @router.get("/stars/{name}/figure.svg", dependencies=[Depends(reader)])
@@ -334,3 +337,34 @@ def watch_form(
     require(user, "write")
     watch_set(uow(request), name, watched, by=user.name)
     return RedirectResponse(f"/sets/{quote(name, safe='')}", status_code=303)
+
+
+@router.get("/ingest", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def ingest_page(request: Request):
+    return render(request, "ingest.html", {})
+
+
+@router.post("/ingest/measurements")
+def upload_measurements_form(
+    request: Request,
+    file: Annotated[UploadFile, File()],
+    csrf: Annotated[str, Form()] = "",
+    source: Annotated[str, Form()] = "",
+    reference: Annotated[str, Form()] = "",
+    p_unit: Annotated[str, Form()] = "",
+):
+    from polstd.services.accounts import require
+    from polstd.services.jobs import submit_measurements
+
+    check_csrf(request, csrf)
+    user = current_user(request)
+    require(user, "write")
+    job_id = submit_measurements(
+        uow(request),
+        (file.filename or "", file.file.read()),
+        owner=user.name,
+        source=source or None,
+        reference=reference or None,
+        p_unit=p_unit or None,
+    )
+    return RedirectResponse(f"/jobs/{job_id}", status_code=303)

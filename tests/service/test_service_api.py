@@ -428,3 +428,41 @@ def test_a_private_service_needs_an_account_to_read(ready_sqlite_url):
         assert client.get("/", headers={"accept": "text/html"}).status_code == 401
         assert client.get("/login").status_code == 200  # the way in stays open
         assert client.get("/api/v1/stars", headers=bearer(token)).json()["total"] >= 6
+
+
+def test_a_measurement_table_uploaded_as_a_job_is_polstd_ingest_measurements(
+    service, tmp_path, sqlite_template, monkeypatch
+):
+    import shutil
+
+    client, _, tokens = service
+    table = tmp_path / "survey.csv"
+    table.write_text(
+        "star,ra,dec,filter,p,p_err,pa,pa_err,reference\n"
+        "Glass C,165.798,-77.351,V,6.70,0.05,127.0,0.3,survey\n"
+        "Survey 1,10.0,-70.0,R,1.20,0.05,40.0,1.2,survey\n"
+    )
+    upload = {"file": ("survey.csv", table.read_bytes(), "text/csv")}
+    olga = bearer(tokens["olga"])
+    assert client.post("/api/v1/ingest/measurements", files=upload).status_code == 401
+    job = wait_for(
+        client, client.post("/api/v1/ingest/measurements", files=upload, headers=olga).json()["job"]
+    )
+    assert job["state"] == "done", job["error"]
+    fresh = tmp_path / "fresh.sqlite"
+    shutil.copyfile(sqlite_template, fresh)
+    cli = cli_on(f"sqlite:///{fresh}", monkeypatch)
+    expected = json.loads(cli("ingest", "measurements", str(table), "--json").stdout)
+    assert job["result"] == json.loads(json.dumps(expected).replace(str(tmp_path) + "/", ""))
+    bad = tmp_path / "bad.csv"
+    bad.write_text(table.read_text().replace("1.20,0.05", "1.20,-3"))
+    failed = wait_for(
+        client,
+        client.post(
+            "/api/v1/ingest/measurements",
+            files={"file": ("bad.csv", bad.read_bytes(), "text/csv")},
+            headers=olga,
+        ).json()["job"],
+    )
+    assert failed["state"] == "failed" and failed["error"].startswith("bad.csv:3: p_err:"), failed["error"]
+    assert client.get("/ingest").status_code == 200
