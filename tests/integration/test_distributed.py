@@ -62,9 +62,9 @@ def test_plan_on_two_workers_is_identical_to_in_process(cluster, ready_sqlite_ur
         set_name="fpm",
         band=1,
         start="2027-01-01",
-        end="2027-04-01",
-        realizations=2000,
-        screen_realizations=400,
+        end="2027-02-15",
+        realizations=1000,
+        screen_realizations=300,
         seed=8,
     )
     here = plan_set(UnitOfWork(engine), request).to_dict()

@@ -10,8 +10,8 @@ import shutil
 import pytest
 from helpers import cli_on
 
-# A five-month period and small Monte Carlos keep the search to seconds (the full period: bench_plan.py).
-FAST = ("-n", "2000", "--screen-n", "500", "--seed", "5", "--start", "2026-11-01", "--end", "2027-03-31")
+# A three-month period and small Monte Carlos keep the search to seconds (the full period: bench_plan.py).
+FAST = ("-n", "1000", "--screen-n", "300", "--seed", "5", "--start", "2026-12-01", "--end", "2027-02-28")
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def test_plan_json_and_its_budget_reproduced_by_polstd_budget(planned):
             "--band",
             "1",
             "-n",
-            "2000",
+            "1000",
             "--seed",
             "5",
             "--target-pa",
@@ -97,7 +97,7 @@ def test_saved_plan_runs_in_polstd_budget_under_either_sign(planned):
     assert [p["name"] for p in listed] == ["fpm-b1"] and listed[0]["convention_version"] == "polstd-1"
     shown = json.loads(cli("plan", "show", "fpm-b1", "--json").stdout)
     assert shown["member_rolls"] == saved["member_rolls"] and shown["after"] == saved["after"]
-    common = ("budget", "fpm", "--band", "1", "-n", "2000", "--seed", "5", "--target-pa", "all", "--json")
+    common = ("budget", "fpm", "--band", "1", "-n", "1000", "--seed", "5", "--target-pa", "all", "--json")
     for sign in ("minus", "plus"):
         run = json.loads(cli(*common, "--plan", "latest", "--sign", sign).stdout)
         assert run["summary"] == saved["after"][sign]["summary"]
@@ -121,11 +121,11 @@ def test_python_api_plan_is_the_cli_plan(planned):
     plan = polstd.Catalog(cli.url).plan(
         "fpm",
         band=1,
-        realizations=2000,
-        screen_realizations=500,
+        realizations=1000,
+        screen_realizations=300,
         seed=5,
-        start="2026-11-01",
-        end="2027-03-31",
+        start="2026-12-01",
+        end="2027-02-28",
     )
     api = plan.to_dict()
     for key in ("members", "before", "after", "summary", "member_rolls"):

@@ -28,12 +28,15 @@ def test_closed_form_alignment_roll_is_the_grid_minimum():
         )
 
 
-def test_suggestion_finds_the_planted_triplet_and_screening_ranks_like_the_monte_carlo(ready_engine):
-    with session_scope(ready_engine) as session:
+def test_suggestion_finds_the_planted_triplet_and_screening_ranks_like_the_monte_carlo(ready_sqlite_url):
+    # The ranking is the core's (the database only hands over the pool): one backend is enough.
+    engine = make_engine(ready_sqlite_url)
+    with session_scope(engine) as session:
         add_pool(session, 8, 16, planted=True, selection="pool")
     result = suggest_sets(
-        UnitOfWork(ready_engine), "fpm", 1, selection="pool", top=5, confirm=30, realizations=20_000
+        UnitOfWork(engine), "fpm", 1, selection="pool", top=5, confirm=30, realizations=20_000
     )
+    engine.dispose()
     best = result["suggestions"][0]
     assert (best["weak"], best["polarized"]) == ("Planted W", ["Planted A", "Planted B"])
     assert best["total_rmse_pp"] < result["builtin"]["total_rmse_pp"]

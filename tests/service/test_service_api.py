@@ -19,7 +19,18 @@ from polstd.web import ServiceSettings, create_app
 @pytest.fixture
 def service(ready_url, monkeypatch):
     """``(client, cli, tokens)``: the service on a ready catalog (jobs in its own thread), the CLI on the same
-    database, and bearer tokens of an observer and an admin."""
+    database, and bearer tokens of an observer and an admin; on SQLite and PostgreSQL."""
+    yield from _service(ready_url, monkeypatch)
+
+
+@pytest.fixture
+def http_service(ready_sqlite_url, monkeypatch):
+    """The same on SQLite only, for what the HTTP layer does whatever the backend (forms, limits, files,
+    figures, exports)."""
+    yield from _service(ready_sqlite_url, monkeypatch)
+
+
+def _service(ready_url, monkeypatch):
     engine = make_engine(ready_url)
     uow = UnitOfWork(engine)
     add_user(uow, "olga", "observer", "observer-password")
@@ -45,8 +56,8 @@ def wait_for(client, job_id: int, timeout_s: float = 60.0) -> dict:
     raise AssertionError(f"job {job_id} did not finish: {job}")
 
 
-def test_health_schema_and_docs_page_need_no_internet(service):
-    client, _, _ = service
+def test_health_schema_and_docs_page_need_no_internet(http_service):
+    client, _, _ = http_service
     health = client.get("/healthz").json()
     assert health["ok"] and health["database"]["current"] and health["jobs"]["running"]
     schema = client.get("/api/openapi.json").json()
@@ -72,8 +83,8 @@ def test_stars_and_sets_are_the_cli_objects(service):
     assert missing.status_code == 404 and "No Such Star" in missing.json()["error"]
 
 
-def test_catalog_search_filters_sorting_and_sql_metacharacters(service):
-    client, _, _ = service
+def test_catalog_search_filters_sorting_and_sql_metacharacters(http_service):
+    client, _, _ = http_service
     everything = client.get("/api/v1/stars", params={"limit": 500}).json()
     assert everything["total"] == len(everything["stars"]) >= 6
     found = client.get("/api/v1/stars", params={"search": "HD175634"}).json()
@@ -149,8 +160,8 @@ def test_writes_need_the_right_role_and_are_audited(service):
     assert client.post("/api/v1/sets", json=new_set, headers=bearer(tokens["olga"])).status_code == 401
 
 
-def test_jobs_can_be_cancelled_by_their_owner_or_an_admin(service):
-    client, _, tokens = service
+def test_jobs_can_be_cancelled_by_their_owner_or_an_admin(http_service):
+    client, _, tokens = http_service
     body = {"set": "fpm", "band": 1, "realizations": 5_000_000, "seed": 1}
     job_id = client.post("/api/v1/budgets", json=body, headers=bearer(tokens["olga"])).json()["job"]
     assert client.delete(f"/api/v1/jobs/{job_id}").status_code == 401
@@ -161,8 +172,8 @@ def test_jobs_can_be_cancelled_by_their_owner_or_an_admin(service):
     assert [j["id"] for j in mine] == [job_id]
 
 
-def test_form_posts_need_their_csrf_token_and_logins_are_rate_limited(service):
-    client, _, _ = service
+def test_form_posts_need_their_csrf_token_and_logins_are_rate_limited(http_service):
+    client, _, _ = http_service
     assert client.post("/sets/fpm/budget", data={"band": "1"}).status_code == 403
     login_page = client.get("/login")
     csrf = login_page.text.split('name="csrf" value="')[1].split('"')[0]
@@ -192,8 +203,8 @@ def test_form_posts_need_their_csrf_token_and_logins_are_rate_limited(service):
     assert codes == [401] * 5 + [429]
 
 
-def test_oversized_requests_get_413(service):
-    client, _, _ = service
+def test_oversized_requests_get_413(http_service):
+    client, _, _ = http_service
     big = client.post(
         "/api/v1/budgets",
         content=b"{" + b" " * (2 << 20) + b"}",
@@ -272,8 +283,8 @@ def test_a_honir_night_uploaded_as_a_job_is_polstd_ingest_honir(
     assert again["state"] == "done" and again["result"]["already_ingested"] is True
 
 
-def test_bad_uploads_are_refused_with_the_clis_messages(service, tmp_path):
-    client, _, tokens = service
+def test_bad_uploads_are_refused_with_the_clis_messages(http_service, tmp_path):
+    client, _, tokens = http_service
     good = glass_c_night(tmp_path, day=2)
     lines = good.read_text().splitlines()
     lines[5] = lines[5].replace(lines[5].split(",")[5], "lots")  # flux_o of the fifth frame
@@ -297,8 +308,8 @@ def test_bad_uploads_are_refused_with_the_clis_messages(service, tmp_path):
     )
 
 
-def test_visibility_rolls_and_exports_are_the_cli_outputs(service, tmp_path):
-    client, cli, _ = service
+def test_visibility_rolls_and_exports_are_the_cli_outputs(http_service, tmp_path):
+    client, cli, _ = http_service
     window = ("--start", "2027-01-01", "--end", "2027-03-01")
     api = client.get("/api/v1/visibility", params={"set": "fpm", "start": "2027-01-01", "end": "2027-03-01"})
     assert api.json() == json.loads(cli("visibility", "--set", "fpm", *window, "--json").stdout)
@@ -384,8 +395,8 @@ def test_a_watched_sets_budgets_run_again_when_a_night_moves_a_member(service, t
     assert client.get("/api/v1/sets/fpm").json()["watched"] is False
 
 
-def test_a_suggestion_job_is_polstd_set_suggest(service):
-    client, cli, _ = service
+def test_a_suggestion_job_is_polstd_set_suggest(http_service):
+    client, cli, _ = http_service
     body = {"scenario": "fpm", "band": 1, "top": 2, "confirm": 2, "realizations": 1000, "seed": 4}
     job = wait_for(client, client.post("/api/v1/suggest", json=body).json()["job"])
     expected = cli(
@@ -431,11 +442,11 @@ def test_a_private_service_needs_an_account_to_read(ready_sqlite_url):
 
 
 def test_a_measurement_table_uploaded_as_a_job_is_polstd_ingest_measurements(
-    service, tmp_path, sqlite_template, monkeypatch
+    http_service, tmp_path, sqlite_template, monkeypatch
 ):
     import shutil
 
-    client, _, tokens = service
+    client, _, tokens = http_service
     table = tmp_path / "survey.csv"
     table.write_text(
         "star,ra,dec,filter,p,p_err,pa,pa_err,reference\n"

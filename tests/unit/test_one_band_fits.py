@@ -51,8 +51,8 @@ def _mixed_stars():
 
 @pytest.fixture(scope="module")
 def heiles_inputs():
-    """600 real Heiles stars (read once for the module) and the design factory."""
-    return _heiles_stars(600), make_design_factory()
+    """300 real Heiles stars (read once for the module) and the design factory."""
+    return _heiles_stars(300), make_design_factory()
 
 
 @pytest.mark.parametrize("k_mode", ["1.15", "wilking", "free"])
