@@ -53,6 +53,8 @@ PHOTOMETRY_COLUMNS = [
 REDUCED_COLUMNS = ["object", "date_obs", "band", "set", "q", "q_err", "u", "u_err"]
 INSTRUMENT, TELESCOPE, SITE = "HONIR", "Kanata 1.5-m", "Higashi-Hiroshima Observatory"
 REDUCED_CONSTANTS = "reduced-input"
+#: The files of a night folder that are read (and the only uploads the service accepts).
+TABLE_SUFFIXES = (".csv", ".ecsv")
 
 
 @dataclass
@@ -276,7 +278,7 @@ def night_files(path: str | Path) -> list[Path]:
     """The file, or the CSV/ECSV files of a directory (sorted)."""
     path = Path(path)
     if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".csv", ".ecsv") and p.is_file())
+        files = sorted(p for p in path.iterdir() if p.suffix.lower() in TABLE_SUFFIXES and p.is_file())
         if not files:
             raise InputError("no .csv or .ecsv files in the night directory", file=str(path))
         return files

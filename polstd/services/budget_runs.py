@@ -134,10 +134,11 @@ class SavedRunSummary:
         return dict(self.__dict__)
 
 
-def list_saved_runs(uow) -> list[SavedRunSummary]:
-    """Saved runs, newest first, each marked stale when a member's value has moved by more than 1σ."""
+def list_saved_runs(uow, set_name: str | None = None) -> list[SavedRunSummary]:
+    """Saved runs (of ``set_name`` when given), newest first, each marked stale when a member's value has
+    moved by more than 1σ."""
     with uow:
-        runs = uow.budget_runs.list()
+        runs = uow.budget_runs.list(set_name)
         stale = {r.id: any(c.stale for c in run_staleness(uow, r)) for r in runs}
     return [
         SavedRunSummary(

@@ -17,36 +17,47 @@ from typing import Any
 from polstd.budget.configuration import BudgetRequest
 from polstd.db.records import JobRecord
 from polstd.errors import InputError, PermissionDeniedError, PolstdError
+from polstd.honir.night_files import TABLE_SUFFIXES
 from polstd.names import upload_name
 from polstd.times import iso_utc
 
-JOB_KINDS = ("budget", "night", "measurements", "suggest")
-#: At most this many files in one upload, and only tables the readers know.
+#: At most this many files in one upload (only tables the readers know: TABLE_SUFFIXES).
 MAX_UPLOAD_FILES = 100
-UPLOAD_SUFFIXES = (".csv", ".ecsv")
 #: A running job whose runner gave no sign for this long is marked failed (its server stopped).
 STALE_AFTER_S = 60.0
 #: How often a running job writes its progress and heartbeat (and looks for a cancellation).
 BEAT_EVERY_S = 0.5
 #: The budget options a job accepts besides those of BudgetRequest: ``save`` (store it as a budget run).
 _BUDGET_EXTRA = ("save",)
-_TUPLE_FIELDS = ("roll_offsets_deg", "member_dates", "target_p_pct", "target_pa_deg", "member_rolls_deg")
 
 
 class JobCancelled(Exception):
     """Raised inside a running job when its owner or an admin cancelled it."""
 
 
-def _budget_fields() -> dict[str, dataclasses.Field]:
-    return {f.name: f for f in dataclasses.fields(BudgetRequest)}
+def _json_object(body) -> dict[str, Any]:
+    if not isinstance(body, dict):
+        raise InputError("the body must be a JSON object", field="body")
+    return body
+
+
+def _check_body(values: dict[str, Any], required: dict[str, str], integers: tuple[str, ...]) -> None:
+    """InputError for a missing required key (``required``: key → the name the client knows it by) or a
+    count that is not an integer."""
+    for key, label in required.items():
+        if key not in values:
+            raise InputError("is required", field=label)
+    for key in integers:
+        if key in values and (isinstance(values[key], bool) or not isinstance(values[key], int)):
+            raise InputError(f"must be an integer, got {values[key]!r}", field=key)
 
 
 def budget_request(body: dict[str, Any]) -> tuple[BudgetRequest, bool]:
     """A BudgetRequest from a JSON body whose keys are those of the budget JSON (``set``, ``band``,
-    ``realizations``, ``seed`` and the names of its ``config``); InputError naming a key it cannot use."""
-    if not isinstance(body, dict):
-        raise InputError("the body must be a JSON object", field="body")
-    fields = _budget_fields()
+    ``realizations``, ``seed`` and the names of its ``config``), and ``save``; InputError naming a key it
+    cannot use."""
+    body = _json_object(body)
+    fields = {f.name for f in dataclasses.fields(BudgetRequest)}
     values: dict[str, Any] = {}
     for key, value in body.items():
         name = "set_name" if key == "set" else key
@@ -58,12 +69,7 @@ def budget_request(body: dict[str, Any]) -> tuple[BudgetRequest, bool]:
         if isinstance(value, list):
             value = tuple(tuple(v) if isinstance(v, list) else v for v in value)
         values[name] = value
-    for key in ("set_name", "band"):
-        if key not in values:
-            raise InputError("is required", field="set" if key == "set_name" else key)
-    for key in ("realizations", "seed"):
-        if key in values and (isinstance(values[key], bool) or not isinstance(values[key], int)):
-            raise InputError(f"must be an integer, got {values[key]!r}", field=key)
+    _check_body(values, {"set_name": "set", "band": "band"}, ("realizations", "seed"))
     save = body.get("save", False)
     if not isinstance(save, bool):
         raise InputError(f"must be true or false, got {save!r}", field="save")
@@ -141,22 +147,30 @@ class _Beat:
     """The progress callback of a running job: writes progress and heartbeat every BEAT_EVERY_S, and stops
     the job (JobCancelled) when a cancellation was asked for."""
 
-    def __init__(self, uow, job_id: int, total: int):
+    def __init__(self, uow, job_id: int, total: int = 1):
         self.uow, self.job_id, self.total, self.done, self.last = uow, job_id, max(total, 1), 0, 0.0
 
+    @classmethod
+    def start(cls, uow, job_id: int, total: int = 1) -> _Beat:
+        """The callback of a job that starts now (its first heartbeat, at progress 0)."""
+        beat = cls(uow, job_id, total)
+        beat.beat(0.0)
+        return beat
+
     def __call__(self, k: int) -> None:
+        """A realizations callback (the budget's chunks): ``k`` more done."""
         self.done += k
-        now = time.monotonic()
-        if now - self.last >= BEAT_EVERY_S:
-            self.last = now
-            self.beat(min(self.done / self.total, 0.999))
+        self._throttled(self.done / self.total)
 
     def stage(self, stage: str, done: int, total: int) -> None:
         """A :data:`polstd.progress.StageProgress`: an ingest's steps (progress within the current step)."""
+        self._throttled(done / max(total, 1))
+
+    def _throttled(self, fraction: float) -> None:
         now = time.monotonic()
         if now - self.last >= BEAT_EVERY_S:
             self.last = now
-            self.beat(min(done / max(total, 1), 0.999))
+            self.beat(min(fraction, 0.999))
 
     def beat(self, progress: float | None) -> None:
         with self.uow.writes():
@@ -169,13 +183,10 @@ class _Beat:
 def _run_budget_job(uow, job: JobRecord, executor) -> dict[str, Any]:
     from polstd.services.budget_runs import execute_budget, prepare_budget, runs_in, save_budget_report
 
-    body = {k: v for k, v in job.request.items() if k != "save"}
-    request, _ = budget_request(body)
+    request, save = budget_request(job.request)
     prepared = prepare_budget(uow, request)
-    beat = _Beat(uow, job.id, runs_in(prepared))
-    beat.beat(0.0)
-    report = execute_budget(prepared, beat, executor)
-    if job.request.get("save"):
+    report = execute_budget(prepared, _Beat.start(uow, job.id, runs_in(prepared)), executor)
+    if save:
         report["id"] = save_budget_report(uow, report)
     return report
 
@@ -189,7 +200,7 @@ def _checked_files(files: list[tuple[str, bytes]]) -> tuple[tuple[str, bytes], .
     named = tuple((upload_name(name), content) for name, content in files)
     seen: set[str] = set()
     for name, _ in named:
-        if not name.lower().endswith(UPLOAD_SUFFIXES):
+        if not name.lower().endswith(TABLE_SUFFIXES):
             raise InputError(f"{name}: not a CSV or ECSV table", field="files")
         if name.casefold() in seen:
             raise InputError(f"{name}: uploaded twice", field="files")
@@ -225,16 +236,18 @@ def submit_night(
 
 def submit_measurements(
     uow,
-    file: tuple[str, bytes],
+    files: list[tuple[str, bytes]],
     *,
     owner: str,
     source: str | None = None,
     reference: str | None = None,
     p_unit: str | None = None,
 ) -> int:
-    """Queue the ingest of a measurement table (``polstd ingest measurements``); returns the job id."""
+    """Queue the ingest of one measurement table (``polstd ingest measurements``); returns the job id."""
+    if len(files) > 1:
+        raise InputError(f"one table at a time, got {len(files)}", field="file")
     request = {"source": source or None, "reference": reference or None, "p_unit": p_unit or None}
-    return _submit_upload(uow, "measurements", request, [file], owner)
+    return _submit_upload(uow, "measurements", request, files, owner)
 
 
 class _Spool:
@@ -273,8 +286,7 @@ class _Spool:
 def _run_night_job(uow, job: JobRecord, executor) -> dict[str, Any]:
     from polstd.services.night_ingest import ingest_night
 
-    beat = _Beat(uow, job.id, 1)
-    beat.beat(0.0)
+    beat = _Beat.start(uow, job.id)
     with _Spool(uow, job.id) as spool:
         report = ingest_night(
             uow,
@@ -291,8 +303,7 @@ def _run_night_job(uow, job: JobRecord, executor) -> dict[str, Any]:
 def _run_measurements_job(uow, job: JobRecord, executor) -> dict[str, Any]:
     from polstd.services.measurement_ingest import ingest_measurements
 
-    beat = _Beat(uow, job.id, 1)
-    beat.beat(0.0)
+    beat = _Beat.start(uow, job.id)
     with _Spool(uow, job.id) as spool:
         (path,) = sorted(spool.path.iterdir())
         request = job.request
@@ -314,19 +325,16 @@ def suggestion_request(body: dict[str, Any]):
     ``max_triplets``); InputError naming a key it cannot use."""
     from polstd.services.set_suggestion import SuggestionRequest
 
-    if not isinstance(body, dict):
-        raise InputError("the body must be a JSON object", field="body")
+    body = _json_object(body)
     known = [f.name for f in dataclasses.fields(SuggestionRequest)]
-    for key, value in body.items():
+    for key in body:
         if key not in known:
             raise InputError(f"unknown suggestion option (known: {', '.join(known)})", field=key)
-        if key in ("top", "confirm", "realizations", "seed", "max_triplets") and (
-            isinstance(value, bool) or not isinstance(value, int)
-        ):
-            raise InputError(f"must be an integer, got {value!r}", field=key)
-    for key in ("scenario", "band"):
-        if key not in body:
-            raise InputError("is required", field=key)
+    _check_body(
+        body,
+        {"scenario": "scenario", "band": "band"},
+        ("top", "confirm", "realizations", "seed", "max_triplets"),
+    )
     return SuggestionRequest(**body)
 
 
@@ -343,8 +351,7 @@ def submit_suggestion(uow, body: dict[str, Any], owner: str | None) -> int:
 def _run_suggest_job(uow, job: JobRecord, executor) -> dict[str, Any]:
     from polstd.services.set_suggestion import run_suggestion
 
-    beat = _Beat(uow, job.id, 1)
-    beat.beat(0.0)
+    beat = _Beat.start(uow, job.id)
     return run_suggestion(uow, suggestion_request(job.request), beat.stage)
 
 
@@ -393,11 +400,3 @@ def execute_job_at(url: str, job_id: int) -> None:
         execute_job(UnitOfWork(engine), job_id)
     finally:
         engine.dispose()
-
-
-def run_next_job(uow, runner: str, executor=None) -> int | None:
-    """Claim the oldest queued job and run it here (chunks on ``executor``); its id, or None."""
-    job_id = claim_next_job(uow, runner)
-    if job_id is not None:
-        execute_job(uow, job_id, executor)
-    return job_id

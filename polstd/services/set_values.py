@@ -200,7 +200,7 @@ class SetSummary:
 
 def latest_run_changes(uow, calibrator_set: CalibratorSetRecord) -> dict[str, Any] | None:
     """The set's current values against those of its last saved budget (None when it has none)."""
-    runs = [r for r in uow.budget_runs.list() if r.set_name.casefold() == calibrator_set.name.casefold()]
+    runs = uow.budget_runs.list(calibrator_set.name)
     if not runs:
         return None
     run = runs[0]

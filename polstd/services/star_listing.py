@@ -69,6 +69,11 @@ class CatalogSnapshot:
     #: (band, sort) -> the entries' order, computed on first use (a cache: the snapshot never changes)
     orders: dict[tuple[str, str], tuple[int, ...]] = field(default_factory=dict, compare=False, repr=False)
 
+    def stars(self, band: str) -> tuple[dict[str, Any], ...]:
+        """Every star's entry in ``band`` (InputError for a band that is not a CGI band)."""
+        _check(str(band), CGI_BANDS, "band")
+        return self.entries[str(band)]
+
     def order(self, band: str, sort: str) -> tuple[int, ...]:
         """Indices of the entries of ``band`` sorted by ``sort`` (``-`` first: descending; unknown last)."""
         if (band, sort) not in self.orders:

@@ -36,19 +36,17 @@ def queue_watched_budgets(uow, refits, *, by: str | None = None) -> list[int]:
     job ids (none when no watched set is touched)."""
     from polstd.services.jobs import submit_budget
 
-    moved = {r.star for r in refits if r.became_current}
+    moved = {r.star for r in refits if r.became_current}  # canonical names, as the members'
     if not moved:
         return []
     with uow:
-        ids = {i for i in (uow.stars.find_id(name) for name in moved) if i is not None}
-        watched = uow.sets.watched_containing(ids)
-        runs = uow.budget_runs.list() if watched else []
+        touched = [s for s in uow.sets.watched() if any(m.star_name in moved for m in s.members)]
+        runs = {s.name: uow.budget_runs.list(s.name) for s in touched}
     jobs = []
-    for calibrator_set in watched:
+    for calibrator_set in touched:
         newest: dict[str, Any] = {}
-        for run in runs:  # newest first
-            if run.set_name.casefold() == calibrator_set.name.casefold():
-                newest.setdefault(run.band, run)
+        for run in runs[calibrator_set.name]:  # newest first
+            newest.setdefault(run.band, run)
         for run in newest.values():
             body = _rerun_body(run)
             if body is not None:

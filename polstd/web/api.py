@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, File, Form, Query, Request, Response, UploadFile
 
-from polstd.web.auth import admin, current_user, reader, uow, writer
+from polstd.web.auth import admin, catalog_snapshot, current_user, job_owner, reader, uow, uploaded, writer
 
 router = APIRouter(dependencies=[Depends(reader)])
 
@@ -29,7 +29,7 @@ def stars(
 
     return list_stars(
         uow(request),
-        snapshot=request.app.state.catalog.snapshot(uow(request)),
+        snapshot=catalog_snapshot(request),
         search=search,
         selection=selection,
         cls=cls,
@@ -116,13 +116,10 @@ def submit_budget(
     """The body: ``set``, ``band``, ``realizations``, ``seed`` and any option by its name in the budget JSON's
     ``config``; ``"save": true`` stores the run (an account is needed for that).  → ``{"job": ID}``; the
     finished job's ``result`` is ``polstd budget ... --json`` for the same inputs."""
-    from polstd.services.accounts import require
     from polstd.services.jobs import submit_budget as submit
 
-    user = current_user(request)
-    if isinstance(body, dict) and body.get("save"):
-        require(user, "write")
-    return {"job": submit(uow(request), body, None if user is None else user.name)}
+    owner = job_owner(request, isinstance(body, dict) and bool(body.get("save")))
+    return {"job": submit(uow(request), body, owner)}
 
 
 @router.get("/budgets", summary="Saved budget runs (= polstd budget list --json)")
@@ -171,10 +168,6 @@ def audit(request: Request, user=Depends(admin)) -> list[dict[str, Any]]:
     return audit_log(uow(request))
 
 
-def _uploads(files: list[UploadFile]) -> list[tuple[str, bytes]]:
-    return [(f.filename or "", f.file.read()) for f in files]
-
-
 @router.post("/nights", status_code=202, summary="Ingest a HONIR night as a job (= polstd ingest honir)")
 def submit_night(
     request: Request,
@@ -191,7 +184,7 @@ def submit_night(
 
     job_id = submit(
         uow(request),
-        _uploads(files),
+        uploaded(files),
         owner=user.name,
         replace=replace,
         create_unknown=create_unknown,
@@ -212,8 +205,9 @@ def submit_measurements(
     """= ``polstd ingest measurements FILE --source --reference --p-unit`` (the job's ``result``)."""
     from polstd.services.jobs import submit_measurements as submit
 
-    (upload,) = _uploads([file])
-    job_id = submit(uow(request), upload, owner=user.name, source=source, reference=reference, p_unit=p_unit)
+    job_id = submit(
+        uow(request), uploaded([file]), owner=user.name, source=source, reference=reference, p_unit=p_unit
+    )
     return {"job": job_id}
 
 
@@ -331,5 +325,4 @@ def suggest(
     command's JSON.  Saving a suggestion as a set is ``POST /sets``."""
     from polstd.services.jobs import submit_suggestion
 
-    user = current_user(request)
-    return {"job": submit_suggestion(uow(request), body, None if user is None else user.name)}
+    return {"job": submit_suggestion(uow(request), body, job_owner(request, save=False))}

@@ -1,4 +1,5 @@
-"""Who is asking: a bearer token (API) or a session cookie (browser), and the CSRF check of form posts."""
+"""What a request brings with it: who is asking (a bearer token or a session cookie) and may they, the CSRF
+check of form posts, its unit of work, the server's catalog snapshot and the uploaded files."""
 
 from __future__ import annotations
 
@@ -64,6 +65,25 @@ def admin(request: Request):
     user = current_user(request)
     require(user, "admin")
     return user
+
+
+def job_owner(request: Request, save: bool) -> str | None:
+    """Who submits a budget or a suggestion (None: anonymous): anyone may run one, saving what it makes
+    needs an account (an observer or an admin)."""
+    user = current_user(request)
+    if save:
+        require(user, "write")
+    return None if user is None else user.name
+
+
+def catalog_snapshot(request: Request):
+    """The server's current catalog snapshot (:class:`CatalogCache`)."""
+    return request.app.state.catalog.snapshot(uow(request))
+
+
+def uploaded(files) -> list[tuple[str, bytes]]:
+    """(client file name, content) of each uploaded file; a form's empty file field is not a file."""
+    return [(f.filename, f.file.read()) for f in files if f.filename]
 
 
 def csrf_token(request: Request) -> str:

@@ -11,7 +11,19 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
 from polstd.errors import PolstdError
-from polstd.web.auth import SESSION_COOKIE, check_csrf, csrf_token, current_user, reader, uow
+from polstd.web.auth import (
+    SESSION_COOKIE,
+    admin,
+    catalog_snapshot,
+    check_csrf,
+    csrf_token,
+    current_user,
+    job_owner,
+    reader,
+    uow,
+    uploaded,
+    writer,
+)
 
 router = APIRouter()
 PAGE_SIZE = 50
@@ -30,8 +42,7 @@ def _templates(request: Request) -> Jinja2Templates:
 
 
 def render(request: Request, template: str, context: dict[str, Any], status_code: int = 200) -> HTMLResponse:
-    user = current_user(request)
-    base = {"user": user, "csrf": csrf_token(request), "path": request.url.path}
+    base = {"user": current_user(request), "csrf": csrf_token(request)}
     return _templates(request).TemplateResponse(
         request, template, {**base, **context}, status_code=status_code
     )
@@ -67,7 +78,7 @@ def catalog_page(
     page = max(page, 1)
     listing = list_stars(
         uow(request),
-        snapshot=request.app.state.catalog.snapshot(uow(request)),
+        snapshot=catalog_snapshot(request),
         search=search or None,
         selection=selection or None,
         cls=cls or None,
@@ -102,17 +113,8 @@ def catalog_page(
 @router.get("/sky.svg", dependencies=[Depends(reader)])
 def sky_map(request: Request, frame: str = "icrs", band: str = "1"):
     from polstd.plots import candidates_sky_figure
-    from polstd.services.star_listing import MAX_PAGE, list_stars
 
-    stars, offset = [], 0
-    snapshot = request.app.state.catalog.snapshot(uow(request))
-    while True:
-        chunk = list_stars(uow(request), band=band, limit=MAX_PAGE, offset=offset, snapshot=snapshot)
-        stars += chunk["stars"]
-        offset += MAX_PAGE
-        if offset >= chunk["total"]:
-            break
-    return _svg(candidates_sky_figure(stars, frame=frame))
+    return _svg(candidates_sky_figure(catalog_snapshot(request).stars(band), frame=frame))
 
 
 @router.get("/stars/{name}", response_class=HTMLResponse, dependencies=[Depends(reader)])
@@ -165,7 +167,7 @@ def set_page(request: Request, name: str):
     from polstd.services.set_management import show_set
 
     summary = show_set(uow(request), name)
-    runs = [r for r in list_saved_runs(uow(request)) if r.set_name.casefold() == summary.name.casefold()]
+    runs = list_saved_runs(uow(request), summary.name)
     return render(request, "set.html", {"set": summary, "runs": runs})
 
 
@@ -180,13 +182,10 @@ def run_budget_form(
     target_pa: Annotated[str, Form()] = "30",
     save: Annotated[bool, Form()] = False,
 ):
-    from polstd.services.accounts import require
     from polstd.services.jobs import submit_budget
 
     check_csrf(request, csrf)
-    user = current_user(request)
-    if save:
-        require(user, "write")
+    owner = job_owner(request, save)
     target = target_pa.strip()
     body = {
         "set": name,
@@ -196,7 +195,7 @@ def run_budget_form(
         "save": save,
         "target_pa_deg": target if target == "all" else float(target),
     }
-    job_id = submit_budget(uow(request), body, None if user is None else user.name)
+    job_id = submit_budget(uow(request), body, owner)
     return RedirectResponse(f"/jobs/{job_id}", status_code=303)
 
 
@@ -278,9 +277,9 @@ def logout_form(request: Request, csrf: Annotated[str, Form()] = ""):
 
 @router.get("/admin/audit", response_class=HTMLResponse)
 def audit_page(request: Request):
-    from polstd.services.accounts import audit_log, require
+    from polstd.services.accounts import audit_log
 
-    require(current_user(request), "admin")
+    admin(request)
     return render(request, "audit.html", {"entries": audit_log(uow(request))})
 
 
@@ -307,16 +306,13 @@ def upload_night_form(
     create_unknown: Annotated[bool, Form()] = False,
     constants: Annotated[str, Form()] = "",
 ):
-    from polstd.services.accounts import require
     from polstd.services.jobs import submit_night
 
     check_csrf(request, csrf)
-    user = current_user(request)
-    require(user, "write")
-    uploads = [(f.filename or "", f.file.read()) for f in files if f.filename]
+    user = writer(request)
     job_id = submit_night(
         uow(request),
-        uploads,
+        uploaded(files),
         owner=user.name,
         replace=replace,
         create_unknown=create_unknown,
@@ -329,12 +325,10 @@ def upload_night_form(
 def watch_form(
     request: Request, name: str, csrf: Annotated[str, Form()] = "", watched: Annotated[bool, Form()] = False
 ):
-    from polstd.services.accounts import require
     from polstd.services.watched_sets import watch_set
 
     check_csrf(request, csrf)
-    user = current_user(request)
-    require(user, "write")
+    user = writer(request)
     watch_set(uow(request), name, watched, by=user.name)
     return RedirectResponse(f"/sets/{quote(name, safe='')}", status_code=303)
 
@@ -353,15 +347,13 @@ def upload_measurements_form(
     reference: Annotated[str, Form()] = "",
     p_unit: Annotated[str, Form()] = "",
 ):
-    from polstd.services.accounts import require
     from polstd.services.jobs import submit_measurements
 
     check_csrf(request, csrf)
-    user = current_user(request)
-    require(user, "write")
+    user = writer(request)
     job_id = submit_measurements(
         uow(request),
-        (file.filename or "", file.file.read()),
+        uploaded([file]),
         owner=user.name,
         source=source or None,
         reference=reference or None,

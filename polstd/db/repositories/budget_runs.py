@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from polstd.db.models import BudgetRun
@@ -56,12 +56,12 @@ class BudgetRunRepository:
         self.session.flush()
         return run.id
 
-    def list(self) -> list[BudgetRunRecord]:
-        """Saved budget runs, newest first."""
-        return [
-            BudgetRunRecord(**columns_of(r, RUN_COLUMNS))
-            for r in self.session.scalars(select(BudgetRun).order_by(BudgetRun.id.desc()))
-        ]
+    def list(self, set_name: str | None = None) -> list[BudgetRunRecord]:
+        """Saved budget runs, newest first (those of ``set_name``, any case, when given)."""
+        query = select(BudgetRun).order_by(BudgetRun.id.desc())
+        if set_name is not None:
+            query = query.where(func.lower(BudgetRun.set_name) == set_name.lower())
+        return [BudgetRunRecord(**columns_of(r, RUN_COLUMNS)) for r in self.session.scalars(query)]
 
     def get(self, run_id: int) -> BudgetRunRecord:
         """A saved run by id; NotFoundError when there is none."""

@@ -101,10 +101,14 @@ class CalibratorSetRepository:
         self.session.get(CalibratorSet, set_id).watched = watched  # type: ignore[union-attr]
         self.session.flush()
 
-    def watched_containing(self, star_ids) -> builtins.list[CalibratorSetRecord]:
-        """The watched sets with a member among ``star_ids``."""
-        wanted = set(star_ids)
-        return [s for s in self.list() if s.watched and any(m.star_id in wanted for m in s.members)]
+    def watched(self) -> builtins.list[CalibratorSetRecord]:
+        """The watched sets."""
+        return [
+            set_record(s)
+            for s in self.session.scalars(
+                self._query().where(CalibratorSet.watched).order_by(CalibratorSet.name)
+            )
+        ]
 
     def delete(self, set_id: int) -> None:
         """Remove a set and its members."""

@@ -316,15 +316,6 @@ class StarRepository:
         rows = self.session.execute(select(Identifier.star_id, Identifier.normalized))
         return [(int(star_id), str(normalized)) for star_id, normalized in rows]
 
-    def search_ids(self, keys: list[str]) -> set[int]:
-        """Stars with an identifier (normalized) containing every one of ``keys``: LIKE with the wildcards
-        of the keys escaped, as bound parameters."""
-        query = select(Identifier.star_id).distinct()
-        for key in keys:
-            escaped = key.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
-            query = query.where(Identifier.normalized.like(f"%{escaped}%", escape="\\"))
-        return set(self.session.scalars(query))
-
     def neighbours(self) -> list[NeighbourRecord]:
         rows = self.session.execute(
             select(
