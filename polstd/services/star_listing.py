@@ -120,8 +120,9 @@ def list_stars(
     offset: int = 0,
     snapshot: CatalogSnapshot | None = None,
 ) -> dict[str, Any]:
-    """``{"total", "offset", "limit", "band", "stars": [...]}``: one page of the matching stars (from
-    ``snapshot`` when it is current, else from a new one)."""
+    """``{"total", "offset", "limit", "band", "stars": [...]}``: one page of the matching stars, from
+    ``snapshot`` (its holder keeps it current, e.g. with :func:`catalog_snapshot` at its own pace), else from
+    a snapshot made now."""
     band = str(band)
     _check(band, CGI_BANDS, "band")
     _check(cls, CLASSES, "class")
@@ -131,7 +132,8 @@ def list_stars(
         raise InputError(f"must be 1 to {MAX_PAGE}, got {limit}", field="limit")
     if offset < 0:
         raise InputError(f"must not be negative, got {offset}", field="offset")
-    snapshot = catalog_snapshot(uow, snapshot)
+    if snapshot is None:
+        snapshot = catalog_snapshot(uow)
     wanted = _matching_ids(snapshot, search) if search and search.strip() else None
     if selection:
         with uow:
