@@ -416,14 +416,12 @@ def test_a_suggestion_job_is_polstd_set_suggest(http_service):
         "4",
         "--json",
     )
-    if expected.exit_code == 0:
-        result, reference = job["result"], json.loads(expected.stdout)
-        for report in (result, reference):  # how long the screening took differs run to run
-            report.pop("screening_seconds", None)
-            report.pop("total_seconds", None)
-        assert job["state"] == "done" and result == reference
-    else:  # the built-in pool may be too small: the same one-line error
-        assert job["state"] == "failed" and job["error"] == expected.stderr.strip().removeprefix("error: ")
+    assert expected.exit_code == 0 and job["state"] == "done", job["error"]  # the built-in pool: one triplet
+    result, reference = job["result"], json.loads(expected.stdout)
+    for report in (result, reference):  # how long the screening took differs run to run
+        report.pop("screening_seconds")
+        report.pop("total_seconds")
+    assert result == reference and result["triplets"] == 1
     bad = client.post("/api/v1/suggest", json={"scenario": "fpm", "band": 1, "confirm": "many"})
     assert bad.status_code == 422 and bad.json()["field"] == "confirm"
 
