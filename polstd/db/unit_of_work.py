@@ -20,11 +20,13 @@ from importlib import import_module
 from typing import TYPE_CHECKING
 
 from sqlalchemy import Connection, Engine
-from sqlalchemy.orm import Session
 
 from polstd.db.locking import as_conflict, begin_connection, translated_conflicts
+from polstd.db.repositories.common import DatabaseAccess
 
 if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
+
     from polstd.db.repositories.accounts import AccountRepository
     from polstd.db.repositories.budget_runs import BudgetRunRepository
     from polstd.db.repositories.calibrator_sets import CalibratorSetRepository
@@ -81,7 +83,7 @@ class UnitOfWork:
         on_wait: Callable[[str], None] | None = None,
     ):
         self.engine = engine
-        self.session: Session | None = None
+        self._access: DatabaseAccess | None = None
         self._depth = 0
         self._committed = False
         self._repositories: dict[str, object] = {}
@@ -107,14 +109,10 @@ class UnitOfWork:
         if self._depth > 1:
             return self
         write, self._write = self._write, False
-        self.session = Session(
-            bind=begin_connection(
-                self.engine, write=write, timeout_s=self.lock_timeout_s, on_wait=self.on_wait
-            ),
-            expire_on_commit=False,
-            autoflush=True,
-            join_transaction_mode="rollback_only",
+        connection = begin_connection(
+            self.engine, write=write, timeout_s=self.lock_timeout_s, on_wait=self.on_wait
         )
+        self._access = DatabaseAccess(connection, _orm_session)
         self._committed = False
         self._repositories = {}
         return self
@@ -123,32 +121,40 @@ class UnitOfWork:
         # Only called for attributes not found normally: the repositories, built on first use in a session.
         if name not in REPOSITORIES:
             raise AttributeError(f"UnitOfWork has no attribute {name!r}")
-        if self.__dict__.get("session") is None:
+        access = self.__dict__.get("_access")
+        if access is None:
             raise RuntimeError(f"uow.{name} outside 'with uow:'")
         repositories = self.__dict__["_repositories"]
         if name not in repositories:
             module, cls = REPOSITORIES[name]
-            repositories[name] = getattr(import_module(module), cls)(self.session)
+            repositories[name] = getattr(import_module(module), cls)(access)
         return repositories[name]
+
+    @property
+    def session(self) -> Session | None:
+        """The ORM session of the open block (made on first use; None outside ``with uow:``)."""
+        return None if self._access is None else self._access.session
 
     def __exit__(self, exc_type, exc, traceback) -> None:
         self._depth -= 1
         if self._depth > 0:
             return
-        session, self.session = self.session, None
-        if session is None:
+        access, self._access = self._access, None
+        if access is None:
             return
-        connection = session.bind  # the connection begun in __enter__ (usable even after a failed flush)
+        connection, session = access.connection, access.session_if_open
         assert isinstance(connection, Connection)
         try:
             if exc_type is None and self._committed:
                 with translated_conflicts():
-                    session.commit()
+                    if session is not None:
+                        session.commit()
                     connection.commit()
-            else:
+            elif session is not None:
                 session.rollback()
         finally:
-            session.close()
+            if session is not None:
+                session.close()
             if connection.in_transaction():
                 connection.rollback()
             connection.close()
@@ -158,13 +164,23 @@ class UnitOfWork:
 
     def commit(self) -> None:
         """Commit when the outermost block ends (an inner block's commit is the outer block's)."""
-        if self.session is None:
+        if self._access is None:
             raise RuntimeError("commit() outside 'with uow:'")
         if self._depth == 1:
-            self.session.flush()  # a conflict raised here is translated by __exit__
+            self.flush()  # a conflict raised here is translated by __exit__
             self._committed = True
         # Inside a nested block: the outer block decides.
 
     def flush(self) -> None:
-        if self.session is not None:
-            self.session.flush()
+        session = None if self._access is None else self._access.session_if_open
+        if session is not None:
+            session.flush()
+
+
+def _orm_session(connection: Connection) -> Session:
+    # Imported here: a unit of work that only reads tables never loads the ORM.
+    from sqlalchemy.orm import Session
+
+    return Session(
+        bind=connection, expire_on_commit=False, autoflush=True, join_transaction_mode="rollback_only"
+    )

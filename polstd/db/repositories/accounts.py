@@ -5,10 +5,10 @@ from __future__ import annotations
 import datetime as dt
 
 from sqlalchemy import select, update
-from sqlalchemy.orm import Session
 
 from polstd.db.models import ApiToken, User, WebSession, utcnow
 from polstd.db.records import UserRecord, WebSessionRecord
+from polstd.db.repositories.common import Repository
 from polstd.errors import InputError, NotFoundError
 
 
@@ -23,11 +23,8 @@ def _record(user: User) -> UserRecord:
     )
 
 
-class AccountRepository:
+class AccountRepository(Repository):
     """Accounts by name; tokens and sessions by the hash of their secret."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def _user(self, name: str) -> User:
         user = self.session.scalars(select(User).where(User.name == name)).first()

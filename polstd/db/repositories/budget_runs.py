@@ -1,15 +1,14 @@
-"""Saved budget runs."""
+"""Saved budget runs (Core statements on :data:`polstd.db.tables.budget_runs`: listings load no ORM)."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import func, select
-from sqlalchemy.orm import Session
+from sqlalchemy import func, insert, select
 
-from polstd.db.models import BudgetRun
 from polstd.db.records import BudgetRunRecord
-from polstd.db.repositories.common import columns_of
+from polstd.db.repositories.common import Repository, columns_of
+from polstd.db.tables import budget_runs
 from polstd.errors import NotFoundError
 
 RUN_COLUMNS = (
@@ -25,11 +24,8 @@ RUN_COLUMNS = (
 )
 
 
-class BudgetRunRepository:
+class BudgetRunRepository(Repository):
     """Budget runs with their full configuration and results."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def add(
         self,
@@ -43,29 +39,29 @@ class BudgetRunRepository:
         results: dict[str, Any],
     ) -> int:
         """Store a budget run; returns its id."""
-        run = BudgetRun(
-            set_name=set_name,
-            band=band,
-            seed=seed,
-            realizations=realizations,
-            code_version=code_version,
-            config=config,
-            results=results,
+        inserted = self.core.execute(
+            insert(budget_runs).values(
+                set_name=set_name,
+                band=band,
+                seed=seed,
+                realizations=realizations,
+                code_version=code_version,
+                config=config,
+                results=results,
+            )
         )
-        self.session.add(run)
-        self.session.flush()
-        return run.id
+        return int(inserted.inserted_primary_key[0])
 
     def list(self, set_name: str | None = None) -> list[BudgetRunRecord]:
         """Saved budget runs, newest first (those of ``set_name``, any case, when given)."""
-        query = select(BudgetRun).order_by(BudgetRun.id.desc())
+        query = select(budget_runs).order_by(budget_runs.c.id.desc())
         if set_name is not None:
-            query = query.where(func.lower(BudgetRun.set_name) == set_name.lower())
-        return [BudgetRunRecord(**columns_of(r, RUN_COLUMNS)) for r in self.session.scalars(query)]
+            query = query.where(func.lower(budget_runs.c.set_name) == set_name.lower())
+        return [BudgetRunRecord(**columns_of(row, RUN_COLUMNS)) for row in self.core.execute(query)]
 
     def get(self, run_id: int) -> BudgetRunRecord:
         """A saved run by id; NotFoundError when there is none."""
-        run = self.session.get(BudgetRun, run_id)
-        if run is None:
+        row = self.core.execute(select(budget_runs).where(budget_runs.c.id == run_id)).first()
+        if row is None:
             raise NotFoundError(f"no saved budget run with id {run_id} (see 'polstd budget list')")
-        return BudgetRunRecord(**columns_of(run, RUN_COLUMNS))
+        return BudgetRunRecord(**columns_of(row, RUN_COLUMNS))

@@ -1,17 +1,17 @@
-"""Calibrator sets and their members."""
+"""Calibrator sets and their members (Core statements on :mod:`polstd.db.tables`: listings load no ORM)."""
 
 from __future__ import annotations
 
 import builtins
 from collections.abc import Sequence
 
-from sqlalchemy import select
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy import delete, insert, select, update
 
-from polstd.db.models import CalibratorSet, CalibratorSetMember
 from polstd.db.records import CalibratorSetRecord, MemberRecord
-from polstd.db.repositories.common import columns_of
+from polstd.db.repositories.common import Repository, columns_of
+from polstd.db.tables import calibrator_set_members, calibrator_sets, stars
 from polstd.errors import NotFoundError
+from polstd.names import check_name
 
 SET_COLUMNS = (
     "id",
@@ -27,39 +27,48 @@ SET_COLUMNS = (
 )
 MEMBER_COLUMNS = ("position", "role", "star_id", "label", "p_pct", "p_err_pct", "pa_deg", "pa_err_deg")
 
-
-def set_record(s: CalibratorSet) -> CalibratorSetRecord:
-    members = tuple(
-        MemberRecord(
-            **columns_of(m, MEMBER_COLUMNS),
-            star_name=m.star.name if m.star else None,
-            ra_deg=m.star.ra_deg if m.star else None,
-            dec_deg=m.star.dec_deg if m.star else None,
-        )
-        for m in s.members
+_MEMBERS = (
+    select(
+        calibrator_set_members.c.set_id,
+        *(calibrator_set_members.c[name] for name in MEMBER_COLUMNS),
+        stars.c.name.label("star_name"),
+        stars.c.ra_deg,
+        stars.c.dec_deg,
     )
-    return CalibratorSetRecord(**columns_of(s, SET_COLUMNS), members=members)
+    .outerjoin(stars, stars.c.id == calibrator_set_members.c.star_id)
+    .order_by(calibrator_set_members.c.set_id, calibrator_set_members.c.position)
+)
 
 
-class CalibratorSetRepository:
+class CalibratorSetRepository(Repository):
     """Calibrator sets (the built-in ones included)."""
 
-    def __init__(self, session: Session):
-        self.session = session
-
-    def _query(self):
-        return select(CalibratorSet).options(
-            selectinload(CalibratorSet.members).selectinload(CalibratorSetMember.star)
-        )
+    def _records(self, *conditions) -> list[CalibratorSetRecord]:
+        found = self.core.execute(
+            select(calibrator_sets)
+            .where(*conditions)
+            .order_by(calibrator_sets.c.builtin.desc(), calibrator_sets.c.name)
+        ).all()
+        members: dict[int, list[MemberRecord]] = {row.id: [] for row in found}
+        ids = list(members)
+        if ids:
+            for row in self.core.execute(_MEMBERS.where(calibrator_set_members.c.set_id.in_(ids))):
+                members[row.set_id].append(
+                    MemberRecord(
+                        **columns_of(row, MEMBER_COLUMNS),
+                        star_name=row.star_name,
+                        ra_deg=row.ra_deg,
+                        dec_deg=row.dec_deg,
+                    )
+                )
+        return [
+            CalibratorSetRecord(**columns_of(row, SET_COLUMNS), members=tuple(members[row.id]))
+            for row in found
+        ]
 
     def list(self) -> list[CalibratorSetRecord]:
         """All sets with their members, built-in first, then by name."""
-        return [
-            set_record(s)
-            for s in self.session.scalars(
-                self._query().order_by(CalibratorSet.builtin.desc(), CalibratorSet.name)
-            )
-        ]
+        return self._records()
 
     def get(self, name: str) -> CalibratorSetRecord:
         """The set called ``name`` (case-insensitive); NotFoundError naming the known sets."""
@@ -72,7 +81,7 @@ class CalibratorSetRepository:
 
     def names(self) -> set[str]:
         """Case-folded names of every set."""
-        return {n.casefold() for n in self.session.scalars(select(CalibratorSet.name))}
+        return {n.casefold() for n in self.core.scalars(select(calibrator_sets.c.name))}
 
     def add(
         self,
@@ -84,33 +93,44 @@ class CalibratorSetRepository:
         description: str | None = None,
     ) -> int:
         """Store a user set (weak first); returns its id."""
-        calibrator_set = CalibratorSet(
-            name=name, scenario=scenario, band=band, description=description, builtin=False, dither=True
-        )
-        for position, star_id in enumerate(star_ids, start=1):
-            calibrator_set.members.append(
-                CalibratorSetMember(
-                    position=position, star_id=star_id, role="weak" if position == 1 else "polarized"
-                )
+        inserted = self.core.execute(
+            insert(calibrator_sets).values(
+                name=check_name(name, field="set name"),
+                scenario=scenario,
+                band=band,
+                description=description,
+                builtin=False,
+                dither=True,
             )
-        self.session.add(calibrator_set)
-        self.session.flush()
-        return calibrator_set.id
+        )
+        set_id = int(inserted.inserted_primary_key[0])
+        if not star_ids:
+            return set_id
+        self.core.execute(
+            insert(calibrator_set_members),
+            [
+                {
+                    "set_id": set_id,
+                    "position": position,
+                    "star_id": star_id,
+                    "role": "weak" if position == 1 else "polarized",
+                }
+                for position, star_id in enumerate(star_ids, start=1)
+            ],
+        )
+        return set_id
 
     def set_watched(self, set_id: int, watched: bool) -> None:
-        self.session.get(CalibratorSet, set_id).watched = watched  # type: ignore[union-attr]
-        self.session.flush()
+        self.core.execute(
+            update(calibrator_sets).where(calibrator_sets.c.id == set_id).values(watched=watched)
+        )
 
     def watched(self) -> builtins.list[CalibratorSetRecord]:
-        """The watched sets."""
-        return [
-            set_record(s)
-            for s in self.session.scalars(
-                self._query().where(CalibratorSet.watched).order_by(CalibratorSet.name)
-            )
-        ]
+        """The watched sets, by name."""
+        return sorted(self._records(calibrator_sets.c.watched), key=lambda s: s.name)
 
     def delete(self, set_id: int) -> None:
         """Remove a set and its members."""
-        self.session.delete(self.session.get(CalibratorSet, set_id))
-        self.session.flush()
+        # The members go with it on every backend: their foreign key is ON DELETE CASCADE (SQLite's foreign keys
+        # are on for every polstd connection).
+        self.core.execute(delete(calibrator_sets).where(calibrator_sets.c.id == set_id))

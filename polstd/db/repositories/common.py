@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from sqlalchemy import insert
@@ -18,12 +18,66 @@ def chunks(values: list, size: int = CHUNK) -> Iterator[list]:
 
 
 def columns_of(row, names: tuple[str, ...]) -> dict[str, Any]:
-    """The named attributes of an ORM object."""
+    """The named attributes of an ORM object or a Core row."""
     return {name: getattr(row, name) for name in names}
 
 
+class DatabaseAccess:
+    """A unit of work's connection, and its ORM session, made when a repository first needs it.
+
+    Reads written against :mod:`polstd.db.tables` run on :attr:`core`: the connection while there is no
+    session (a listing never loads the ORM), the session once there is one, flushed first so that they see its
+    pending changes."""
+
+    def __init__(self, connection, session_factory: Callable[[Any], Any]):
+        self.connection = connection
+        self._session_factory = session_factory
+        self._session = None
+
+    @property
+    def session(self):
+        if self._session is None:
+            self._session = self._session_factory(self.connection)
+        return self._session
+
+    @property
+    def session_if_open(self):
+        return self._session
+
+    @property
+    def core(self):
+        if self._session is None:
+            return self.connection
+        self._session.flush()  # a Core statement on a session is not autoflushed; nothing to do when clean
+        return self._session
+
+
+class Repository:
+    """Base of the repositories: built on a unit of work's :class:`DatabaseAccess`, or on an ORM session (a
+    script or a test that holds one)."""
+
+    def __init__(self, access):
+        self._access = access
+
+    @property
+    def session(self):
+        """The ORM session (made on first use)."""
+        access = self._access
+        return access.session if isinstance(access, DatabaseAccess) else access
+
+    @property
+    def core(self):
+        """Where Core statements run: the connection, or the session once the unit of work has one."""
+        access = self._access
+        if isinstance(access, DatabaseAccess):
+            return access.core
+        access.flush()
+        return access
+
+
 def bulk_insert(session, model, rows: list[dict[str, Any]]) -> None:
-    """Insert ``rows`` into ``model``'s table as one executemany.
+    """Insert ``rows`` into ``model``'s table (an ORM class or a :mod:`polstd.db.tables` table) as one
+    executemany.
 
     The ORM groups a bulk insert by which values are None (it leaves those columns out, so that their
     defaults apply), and a batch whose rows differ runs as thousands of statements.  Here every row gets
@@ -34,14 +88,18 @@ def bulk_insert(session, model, rows: list[dict[str, Any]]) -> None:
     keys: dict[str, None] = {}
     for row in rows:
         keys.update(dict.fromkeys(row))
-    columns = model.__table__.columns
+    table = getattr(model, "__table__", model)
+    columns = table.columns
     defaults = {
         key: _default_value(columns[key].default)
         for key in keys
         if key in columns and columns[key].default is not None
     }
     uniform = [{k: (row.get(k) if row.get(k) is not None else defaults.get(k)) for k in keys} for row in rows]
-    session.execute(insert(model).execution_options(render_nulls=True), uniform)
+    statement = insert(model)
+    if table is not model:  # the ORM's bulk insert: it must not leave the None columns out
+        statement = statement.execution_options(render_nulls=True)
+    session.execute(statement, uniform)
 
 
 def _default_value(default) -> Any:

@@ -1,15 +1,17 @@
-"""Serkowski fits and published predictions, with their band predictions (history kept, one current per star)."""
+"""Serkowski fits and published predictions, with their band predictions (history kept, one current per star).
+
+Core statements on :mod:`polstd.db.tables` (listings load no ORM)."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from sqlalchemy import select, update
-from sqlalchemy.orm import Session, selectinload
 
-from polstd.db.models import BandPrediction, SerkowskiFit, Star, utcnow
 from polstd.db.records import BandValue, FitRecord, PredictionRecord
-from polstd.db.repositories.common import bulk_insert, chunks, columns_of
+from polstd.db.repositories.common import Repository, bulk_insert, chunks, columns_of
+from polstd.db.tables import band_predictions, sources, stars, utcnow
+from polstd.db.tables import fits as fits_table
 
 FIT_COLUMNS = (
     "id",
@@ -43,48 +45,51 @@ FIT_COLUMNS = (
 PREDICTION_COLUMNS = ("band", "p", "p_err", "p_err_cov", "pa", "pa_err", "q", "u")
 
 
-def fit_record(fit: SerkowskiFit) -> FitRecord:
-    return FitRecord(
-        **columns_of(fit, FIT_COLUMNS),
-        source_name=fit.source.name if fit.source else None,
-        predictions=tuple(
-            PredictionRecord(**columns_of(p, PREDICTION_COLUMNS))
-            for p in sorted(fit.predictions, key=lambda p: p.band)
-        ),
-    )
+_FITS = select(*(fits_table.c[name] for name in FIT_COLUMNS), sources.c.name.label("source_name")).outerjoin(
+    sources, sources.c.id == fits_table.c.source_id
+)
 
 
-class FitRepository:
+class FitRepository(Repository):
     """Fits and their predictions."""
 
-    def __init__(self, session: Session):
-        self.session = session
-
     def _fits(self, *conditions, order=None) -> list[FitRecord]:
-        query = (
-            select(SerkowskiFit)
-            .where(*conditions)
-            .options(selectinload(SerkowskiFit.predictions), selectinload(SerkowskiFit.source))
-        )
+        query = _FITS.where(*conditions)
         if order is not None:
             query = query.order_by(*order)
-        return [fit_record(f) for f in self.session.scalars(query)]
+        found = self.core.execute(query).all()
+        predictions: dict[int, list[PredictionRecord]] = {row.id: [] for row in found}
+        for chunk in chunks(list(predictions)):
+            for row in self.core.execute(
+                select(band_predictions)
+                .where(band_predictions.c.fit_id.in_(chunk))
+                .order_by(band_predictions.c.band)
+            ):
+                predictions[row.fit_id].append(PredictionRecord(**columns_of(row, PREDICTION_COLUMNS)))
+        return [
+            FitRecord(
+                **columns_of(row, FIT_COLUMNS),
+                source_name=row.source_name,
+                predictions=tuple(predictions[row.id]),
+            )
+            for row in found
+        ]
 
     def current(self, star_ids) -> dict[int, FitRecord]:
         """The current fit of each star that has one, with its predictions."""
         out = {}
         for chunk in chunks([int(i) for i in star_ids]):
             out.update(
-                {f.star_id: f for f in self._fits(SerkowskiFit.star_id.in_(chunk), SerkowskiFit.is_current)}
+                {f.star_id: f for f in self._fits(fits_table.c.star_id.in_(chunk), fits_table.c.is_current)}
             )
         return out
 
     def history(self, star_id: int) -> list[FitRecord]:
         """Every fit of a star, newest first."""
-        return self._fits(SerkowskiFit.star_id == star_id, order=(SerkowskiFit.id.desc(),))
+        return self._fits(fits_table.c.star_id == star_id, order=(fits_table.c.id.desc(),))
 
     def by_id(self, fit_id: int) -> FitRecord | None:
-        found = self._fits(SerkowskiFit.id == fit_id)
+        found = self._fits(fits_table.c.id == fit_id)
         return found[0] if found else None
 
     def newest_published(self, star_ids) -> dict[int, FitRecord]:
@@ -92,9 +97,9 @@ class FitRepository:
         out = {}
         for chunk in chunks([int(i) for i in star_ids]):
             for f in self._fits(
-                SerkowskiFit.star_id.in_(chunk),
-                SerkowskiFit.method == "published",
-                order=(SerkowskiFit.created_at, SerkowskiFit.id),
+                fits_table.c.star_id.in_(chunk),
+                fits_table.c.method == "published",
+                order=(fits_table.c.created_at, fits_table.c.id),
             ):
                 out[f.star_id] = f
         return out
@@ -106,41 +111,43 @@ class FitRepository:
         ids = None if star_ids is None else [int(i) for i in star_ids]
         out: dict[int, dict[str, BandValue]] = {} if ids is None else {i: {} for i in ids}
         columns = (
-            SerkowskiFit.star_id,
-            BandPrediction.band,
-            BandPrediction.p,
-            BandPrediction.p_err,
-            BandPrediction.pa,
-            BandPrediction.pa_err,
-            SerkowskiFit.method,
-            SerkowskiFit.id,
+            fits_table.c.star_id,
+            band_predictions.c.band,
+            band_predictions.c.p,
+            band_predictions.c.p_err,
+            band_predictions.c.pa,
+            band_predictions.c.pa_err,
+            fits_table.c.method,
+            fits_table.c.id,
         )
         for chunk in [None] if ids is None else chunks(ids):
-            stars = [] if chunk is None else [SerkowskiFit.star_id.in_(chunk)]
+            of_stars = [] if chunk is None else [fits_table.c.star_id.in_(chunk)]
             published = (
                 select(*columns)
-                .join(SerkowskiFit)
-                .where(*stars, SerkowskiFit.method == "published", BandPrediction.band.in_(list(bands)))
-                .order_by(SerkowskiFit.created_at, SerkowskiFit.id)
+                .select_from(band_predictions.join(fits_table))
+                .where(
+                    *of_stars, fits_table.c.method == "published", band_predictions.c.band.in_(list(bands))
+                )
+                .order_by(fits_table.c.created_at, fits_table.c.id)
             )
             current = (
                 select(*columns)
-                .join(SerkowskiFit)
-                .where(*stars, SerkowskiFit.is_current, BandPrediction.band.in_(list(bands)))
+                .select_from(band_predictions.join(fits_table))
+                .where(*of_stars, fits_table.c.is_current, band_predictions.c.band.in_(list(bands)))
             )
             for query in (
                 published,
                 current,
             ):  # later rows win: current over published, newest published last
-                for row in self.session.execute(query):
+                for row in self.core.execute(query):
                     out.setdefault(row[0], {})[row[1]] = BandValue(*row[2:])
         return out
 
     def current_flags(self) -> dict[int, str]:
         """Every star's current fit's flags (whole table)."""
         return dict(
-            self.session.execute(
-                select(SerkowskiFit.star_id, SerkowskiFit.flags).where(SerkowskiFit.is_current)
+            self.core.execute(
+                select(fits_table.c.star_id, fits_table.c.flags).where(fits_table.c.is_current)
             ).all()
         )
 
@@ -148,47 +155,47 @@ class FitRepository:
         """Bulk-insert fits (and their predictions); a fit with ``is_current`` replaces its star's current fit."""
         if not fits:
             return []
-        stars = [f["star_id"] for f in fits]
-        if len(set(stars)) != len(stars):
+        fitted_stars = [f["star_id"] for f in fits]
+        if len(set(fitted_stars)) != len(fitted_stars):
             raise ValueError("insert takes at most one fit per star")
         for chunk in chunks([f["star_id"] for f in fits if f["is_current"]]):
-            self.session.execute(
-                update(SerkowskiFit)
-                .where(SerkowskiFit.star_id.in_(chunk), SerkowskiFit.is_current)
+            self.core.execute(
+                update(fits_table)
+                .where(fits_table.c.star_id.in_(chunk), fits_table.c.is_current)
                 .values(is_current=False)
             )
         now = utcnow()
-        bulk_insert(self.session, SerkowskiFit, [{"created_at": now, **f} for f in fits])
+        bulk_insert(self.core, fits_table, [{"created_at": now, **f} for f in fits])
         # One fit per star in a batch, all stamped ``now``: that pair identifies the new rows on every backend
         # (cheaper than an ordered RETURNING for thousands of rows).
         by_star = {}
-        for chunk in chunks(stars):
+        for chunk in chunks(fitted_stars):
             by_star.update(
                 {
                     star_id: fit_id
-                    for fit_id, star_id in self.session.execute(
-                        select(SerkowskiFit.id, SerkowskiFit.star_id).where(
-                            SerkowskiFit.star_id.in_(chunk), SerkowskiFit.created_at == now
+                    for fit_id, star_id in self.core.execute(
+                        select(fits_table.c.id, fits_table.c.star_id).where(
+                            fits_table.c.star_id.in_(chunk), fits_table.c.created_at == now
                         )
                     )
                 }
             )
-        ids = [by_star[star_id] for star_id in stars]
+        ids = [by_star[star_id] for star_id in fitted_stars]
         rows = [
             {"fit_id": fit_id, **p} for fit_id, preds in zip(ids, predictions, strict=True) for p in preds
         ]
         if rows:
-            bulk_insert(self.session, BandPrediction, rows)
+            bulk_insert(self.core, band_predictions, rows)
         return ids
 
     def star_inputs(self, star_ids) -> dict[int, tuple]:
         """(name, BP−RP, spectral type, object type) of each star: what a refit needs besides the measurements."""
         out = {}
         for chunk in chunks([int(i) for i in star_ids]):
-            for row in self.session.execute(
-                select(Star.id, Star.name, Star.bp_rp, Star.spectral_type, Star.object_type).where(
-                    Star.id.in_(chunk)
-                )
+            for row in self.core.execute(
+                select(
+                    stars.c.id, stars.c.name, stars.c.bp_rp, stars.c.spectral_type, stars.c.object_type
+                ).where(stars.c.id.in_(chunk))
             ):
                 out[row[0]] = tuple(row[1:])
         return out

@@ -3,20 +3,16 @@
 from __future__ import annotations
 
 from sqlalchemy import select
-from sqlalchemy.orm import Session
 
 from polstd.db.models import HonirConstants
 from polstd.db.records import HonirConstantsRecord
-from polstd.db.repositories.common import columns_of
+from polstd.db.repositories.common import Repository, columns_of
 
 CONSTANT_COLUMNS = ("version", "band", "efficiency", "q_inst", "u_inst", "pa_zero_deg", "note", "created_at")
 
 
-class HonirConstantsRepository:
+class HonirConstantsRepository(Repository):
     """Rows of the constants table, one per version and band."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def version(self, version: str | None = None) -> list[HonirConstantsRecord]:
         """Rows of one version (default: the newest), by band; empty when there are none."""

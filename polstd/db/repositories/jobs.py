@@ -7,11 +7,10 @@ import datetime as dt
 from typing import Any
 
 from sqlalchemy import select, update
-from sqlalchemy.orm import Session
 
 from polstd.db.models import AuditEntry, Job, JobFile, utcnow
 from polstd.db.records import AuditRecord, JobRecord
-from polstd.db.repositories.common import columns_of
+from polstd.db.repositories.common import Repository, columns_of
 from polstd.errors import NotFoundError
 
 JOB_COLUMNS = tuple(JobRecord.__dataclass_fields__)
@@ -20,11 +19,8 @@ AUDIT_COLUMNS = tuple(AuditRecord.__dataclass_fields__)
 FINISHED_STATES = ("done", "failed", "cancelled")
 
 
-class JobRepository:
+class JobRepository(Repository):
     """Jobs by id; a runner claims the oldest queued job with one conditional UPDATE."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def add(
         self,
@@ -115,11 +111,8 @@ class JobRepository:
         return stale
 
 
-class AuditRepository:
+class AuditRepository(Repository):
     """The audit log, newest first."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def add(
         self, user_name: str | None, action: str, obj: str, details: dict[str, Any] | None = None

@@ -5,11 +5,10 @@ from __future__ import annotations
 from typing import Any
 
 from sqlalchemy import select
-from sqlalchemy.orm import Session
 
 from polstd.db.models import InstrumentConvention, Plan
 from polstd.db.records import ConventionRecord, PlanRecord
-from polstd.db.repositories.common import columns_of
+from polstd.db.repositories.common import Repository, columns_of
 from polstd.errors import InputError, NotFoundError
 
 PLAN_COLUMNS = (
@@ -27,11 +26,8 @@ PLAN_COLUMNS = (
 CONVENTION_COLUMNS = ("version", "created_at", "sign", "axis_offset_deg", "description", "sources")
 
 
-class PlanRepository:
+class PlanRepository(Repository):
     """Plans by name; the conventions by version (the newest is current)."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def check_name_free(self, name: str) -> None:
         """InputError (field ``save``) when a plan of that name exists."""

@@ -5,17 +5,14 @@ from __future__ import annotations
 from typing import Any
 
 from sqlalchemy import insert, select
-from sqlalchemy.orm import Session
 
 from polstd.db.models import Selection, SelectionMember
+from polstd.db.repositories.common import Repository
 from polstd.errors import NotFoundError
 
 
-class SelectionRepository:
+class SelectionRepository(Repository):
     """Named selections and their members."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def save(self, name: str, criteria: dict[str, Any], members: list[dict[str, Any]]) -> int:
         """Store (or replace) a named selection; returns its id."""

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 from sqlalchemy import delete, insert, select
-from sqlalchemy.orm import Session
 
 from polstd.catalog.simbad import SimbadObject
 from polstd.db.models import SimbadObject as SimbadRow
 from polstd.db.models import utcnow
-from polstd.db.repositories.common import chunks
+from polstd.db.repositories.common import Repository, chunks
 
 CACHED_FIELDS = (
     "main_id",
@@ -24,11 +23,8 @@ CACHED_FIELDS = (
 )
 
 
-class SimbadCacheRepository:
+class SimbadCacheRepository(Repository):
     """The ``simbad_objects`` table."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def get(self, keys) -> dict[str, SimbadObject]:
         """Cached answers for the normalized names ``keys``."""

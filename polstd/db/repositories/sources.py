@@ -6,7 +6,7 @@ import datetime as dt
 from typing import Any
 
 from sqlalchemy import delete, insert, select, update
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy.orm import selectinload
 
 from polstd.catalog.identifiers import normalize_identifier
 from polstd.db.models import Measurement, Source, SourceFile
@@ -16,7 +16,7 @@ from polstd.db.records import (
     SourceFileRecord,
     SourceRecord,
 )
-from polstd.db.repositories.common import bulk_insert, chunks, columns_of
+from polstd.db.repositories.common import Repository, bulk_insert, chunks, columns_of
 from polstd.polarimetry.fit_inputs import FIT_KINDS, FitInput, FitMeasurement
 
 SOURCE_COLUMNS = (
@@ -82,11 +82,8 @@ def measurement_record(m: Measurement, with_names: bool) -> MeasurementRecord:
     return MeasurementRecord(**columns_of(m, MEASUREMENT_COLUMNS), **names)
 
 
-class SourceRepository:
+class SourceRepository(Repository):
     """Sources and the files they were ingested from."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def by_name(self, name: str) -> SourceRecord | None:
         source = self.session.scalars(
@@ -147,11 +144,8 @@ class SourceRepository:
         ]
 
 
-class MeasurementRepository:
+class MeasurementRepository(Repository):
     """Measurements of stars."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def insert(self, rows: list[dict[str, Any]]) -> None:
         """Bulk-insert measurements (column values as in the schema)."""

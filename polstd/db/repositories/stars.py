@@ -5,14 +5,14 @@ from __future__ import annotations
 from typing import Any, cast
 
 from sqlalchemy import Table, bindparam, delete, func, insert, select, update
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy.orm import selectinload
 
 from polstd.catalog.gaia import GAIA_DR3_EPOCH, GaiaQueryStar
 from polstd.catalog.identifiers import closest_identifiers, normalize_identifier
 from polstd.catalog.simbad import StarIdentity
 from polstd.db.models import GaiaNeighbour, Identifier, Star, utcnow
 from polstd.db.records import MatcherSnapshot, NeighbourRecord, SelectionStar, StarRecord
-from polstd.db.repositories.common import bulk_insert, chunks, columns_of
+from polstd.db.repositories.common import Repository, bulk_insert, chunks, columns_of
 from polstd.errors import NotFoundError
 
 STAR_COLUMNS = (
@@ -44,11 +44,8 @@ def star_record(star: Star) -> StarRecord:
     return StarRecord(**columns_of(star, STAR_COLUMNS), identifiers=tuple(i.name for i in star.identifiers))
 
 
-class StarRepository:
+class StarRepository(Repository):
     """Stars and their identifiers."""
-
-    def __init__(self, session: Session):
-        self.session = session
 
     def find_id(self, name: str) -> int | None:
         """The id of the star one of whose identifiers normalizes like ``name``."""
