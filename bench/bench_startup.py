@@ -4,6 +4,10 @@ Issue 11's target: ``polstd --help`` and ``polstd sets`` within 1.5× of that ba
 ``--repeat`` times in a fresh interpreter (after one warm-up run, so the file cache is warm for all of them)
 and the median wall time is printed with its ratio to the baseline's median.  ``polstd sets`` runs on a
 temporary SQLite catalog created before the timing.  Run with ``python bench/bench_startup.py``.
+
+Two reference lines show where the floor is: a one-option Typer command beside SQLAlchemy (Typer ≥ 0.29
+validates every option with pydantic, which the baseline does not import), and the same with numpy, rich and
+the Core tables that a listing cannot do without.
 """
 
 from __future__ import annotations
@@ -29,6 +33,14 @@ def _median_seconds(command: list[str], env: dict[str, str], repeat: int) -> flo
     return statistics.median(times)
 
 
+#: A Typer command with one option, given: what any polstd command costs before doing anything.
+TYPER_FLOOR = "import sqlalchemy, typer\ndef main(db: str = typer.Option('x')):\n    pass\ntyper.run(main)\n"
+#: The same, with what the set listing needs: numpy (set values), rich (the table) and the schema's tables.
+LISTING_FLOOR = TYPER_FLOOR.replace(
+    "import sqlalchemy, typer", "import sqlalchemy, typer, numpy, rich.table, polstd.db.tables"
+)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeat", type=int, default=7)
@@ -42,6 +54,8 @@ def main() -> None:
         label = 'python -c "import sqlalchemy, typer"'
         print(f"{label:42s} {baseline:10.3f} {1.0:10.2f}  (baseline)")
         for label, command in (
+            ("floor: one-option Typer command", [sys.executable, "-c", TYPER_FLOOR, "--db", "y"]),
+            ("floor: + numpy, rich, Core tables", [sys.executable, "-c", LISTING_FLOOR, "--db", "y"]),
             ("polstd --help", [polstd, "--help"]),
             ("polstd sets", [polstd, "sets"]),
             ("polstd budget --help", [polstd, "budget", "--help"]),
@@ -49,7 +63,8 @@ def main() -> None:
         ):
             seconds = _median_seconds(command, env, args.repeat)
             ratio = seconds / baseline
-            print(f"{label:42s} {seconds:10.3f} {ratio:10.2f}  {'met' if ratio <= 1.5 else 'NOT met'}")
+            verdict = "(reference)" if label.startswith("floor") else "met" if ratio <= 1.5 else "NOT met"
+            print(f"{label:42s} {seconds:10.3f} {ratio:10.2f}  {verdict}")
 
 
 if __name__ == "__main__":

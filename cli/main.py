@@ -6,26 +6,45 @@ from typing import Annotated
 
 import typer
 
-from polstd.execution import keep_freed_memory
-from polstd_cli import (
-    budget,
-    catalogs,
-    db,
-    export,
-    fitting,
-    gaia,
-    honir,
-    plans,
-    resolve,
-    select,
-    service,
-    sets,
-    visibility,
-)
-from polstd_cli.support import PolstdGroup, State
+from polstd_cli.support import LazyCommand, LazyCommandGroup, State
+
+#: Every command and sub-app, in the order ``polstd --help`` lists them: the module that defines it is imported
+#: only when the command runs (or when the whole list is shown), so ``polstd sets`` does not load the budget,
+#: the catalogs or the web service.
+COMMANDS = {
+    "db": LazyCommand("polstd_cli.db", "app"),
+    "budget": LazyCommand("polstd_cli.budget", "app"),
+    # 'ingest catalog' and 'ingest honir' are registered on the ingest sub-app by their modules.
+    "ingest": LazyCommand(
+        "polstd_cli.fitting", "ingest_app", also=("polstd_cli.catalogs", "polstd_cli.honir")
+    ),
+    "sets": LazyCommand("polstd_cli.sets", "sets_command"),
+    "set": LazyCommand("polstd_cli.sets", "set_app"),
+    "export": LazyCommand("polstd_cli.export", "app"),
+    "fit": LazyCommand("polstd_cli.fitting", "fit_command"),
+    "star": LazyCommand("polstd_cli.fitting", "star_command"),
+    "honir": LazyCommand("polstd_cli.honir", "honir_app"),
+    "nights": LazyCommand("polstd_cli.honir", "nights_command"),
+    "select": LazyCommand("polstd_cli.select", "select_command", command_class="CutsHelpCommand"),
+    "gaia": LazyCommand("polstd_cli.gaia", "app"),
+    "resolve": LazyCommand("polstd_cli.resolve", "app"),
+    "visibility": LazyCommand("polstd_cli.visibility", "visibility_command"),
+    "roll": LazyCommand("polstd_cli.visibility", "roll_command"),
+    # 'plan SET' is registered on the plan sub-app by polstd_cli.plans.
+    "plan": LazyCommand("polstd_cli.visibility", "plan_app", also=("polstd_cli.plans",)),
+    "night": LazyCommand("polstd_cli.honir", "night_app"),
+    "serve": LazyCommand("polstd_cli.service", "serve_command"),
+    "user": LazyCommand("polstd_cli.service", "user_app"),
+    "token": LazyCommand("polstd_cli.service", "token_app"),
+}
+
+
+class RootGroup(LazyCommandGroup):
+    lazy_commands = COMMANDS
+
 
 app = typer.Typer(
-    cls=PolstdGroup,
+    cls=RootGroup,
     rich_markup_mode=None,
     no_args_is_help=True,
     add_completion=False,
@@ -68,32 +87,10 @@ def root(
     ctx.obj = State(db_url=db_url)
 
 
-app.add_typer(db.app, name="db")
-app.add_typer(budget.app, name="budget")
-del catalogs  # registers 'ingest catalog' on the ingest sub-app
-app.add_typer(fitting.ingest_app, name="ingest")
-app.command("sets")(sets.sets_command)
-app.add_typer(sets.set_app, name="set")
-app.add_typer(export.app, name="export")
-app.command("fit")(fitting.fit_command)
-app.command("star")(fitting.star_command)
-app.add_typer(honir.honir_app, name="honir")
-app.command("nights")(honir.nights_command)
-app.command("select", cls=select.CutsHelpCommand)(select.select_command)
-app.add_typer(gaia.app, name="gaia")
-app.add_typer(resolve.app, name="resolve")
-app.command("visibility")(visibility.visibility_command)
-app.command("roll")(visibility.roll_command)
-del plans  # registers 'plan SET' on the plan sub-app
-app.add_typer(visibility.plan_app, name="plan")
-app.add_typer(honir.night_app, name="night")
-app.command("serve")(service.serve_command)
-app.add_typer(service.user_app, name="user")
-app.add_typer(service.token_app, name="token")
-
-
 def main() -> None:
     """Console-script entry point."""
+    from polstd.execution import keep_freed_memory
+
     keep_freed_memory()
     app(prog_name="polstd")
 

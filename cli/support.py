@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Annotated, Any
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar
 
 import typer
 from rich.console import Console
@@ -129,6 +130,55 @@ class PolstdGroup(TyperGroup):
         if standalone_mode:
             sys.exit(code)
         return code
+
+
+@dataclass(frozen=True)
+class LazyCommand:
+    """A command or sub-app of the root group, by module and attribute (imported when first needed).
+
+    ``also``: modules that register commands on the sub-app when imported; ``command_class``: the name, in the
+    same module, of the command's Click class."""
+
+    module: str
+    attribute: str
+    also: tuple[str, ...] = ()
+    command_class: str | None = None
+
+    def build(self, name: str) -> Any:
+        """The Click command Typer makes of it, named ``name``."""
+        from importlib import import_module
+
+        module = import_module(self.module)
+        for other in self.also:
+            import_module(other)
+        target = getattr(module, self.attribute)
+        # Converted through a one-command Typer app with the root's settings (public API only); the callback
+        # keeps it a group, so that the command is found under its name.
+        holder = typer.Typer(rich_markup_mode=None, add_completion=False, pretty_exceptions_enable=False)
+        holder.callback()(lambda: None)
+        if isinstance(target, typer.Typer):
+            holder.add_typer(target, name=name)
+        else:
+            cls = getattr(module, self.command_class) if self.command_class else None
+            holder.command(name, cls=cls)(target)
+        return typer.main.get_command(holder).commands[name]  # type: ignore[attr-defined]
+
+
+class LazyCommandGroup(PolstdGroup):
+    """The root group: its commands are :class:`LazyCommand` entries, built when one is run or listed."""
+
+    lazy_commands: ClassVar[Mapping[str, LazyCommand]] = MappingProxyType({})
+
+    def list_commands(self, ctx) -> list[str]:
+        return [
+            *self.lazy_commands,
+            *(name for name in super().list_commands(ctx) if name not in self.lazy_commands),
+        ]
+
+    def get_command(self, ctx, cmd_name: str):
+        if cmd_name not in self.commands and cmd_name in self.lazy_commands:
+            self.commands[cmd_name] = self.lazy_commands[cmd_name].build(cmd_name)
+        return super().get_command(ctx, cmd_name)
 
 
 class DefaultCommandGroup(PolstdGroup):

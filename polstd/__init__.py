@@ -26,12 +26,6 @@ The names are imported when first used, so ``import polstd`` stays fast.
 """
 
 from importlib import import_module
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("polstd")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0+unknown"
 
 _EXPORTS = {
     "Catalog": "polstd.api.catalog",
@@ -51,7 +45,20 @@ _EXPORTS = {
 __all__ = ["__version__", *_EXPORTS]
 
 
+def _installed_version() -> str:
+    # importlib.metadata costs 20 ms: read when the version is first asked for, not at import.
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("polstd")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "0+unknown"
+
+
 def __getattr__(name: str):
+    if name == "__version__":
+        value = globals()["__version__"] = _installed_version()
+        return value
     if name in _EXPORTS:
         value = getattr(import_module(_EXPORTS[name]), name)
         globals()[name] = value  # resolved once: later lookups do not come here

@@ -12,14 +12,17 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import platformdirs
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError
-from sqlalchemy.orm import Session, sessionmaker
 
 from polstd.errors import InputError
+
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
 
 ENV_VAR = "POLSTD_DB"
 SQLITE_BUSY_TIMEOUT_MS = 30_000
@@ -113,6 +116,8 @@ def _user_failure(context, *, url):
 @contextmanager
 def session_scope(engine: Engine) -> Iterator[Session]:
     """A session in one transaction: committed on success, rolled back on any error."""
+    from sqlalchemy.orm import sessionmaker  # here: an engine that only reads tables never loads the ORM
+
     factory = sessionmaker(engine, expire_on_commit=False)
     with factory.begin() as session:
         yield session

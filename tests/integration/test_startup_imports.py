@@ -1,0 +1,56 @@
+"""Start-up (issue 11): each command loads only what it needs, and the lazily built command tree is complete."""
+
+import json
+import subprocess
+import sys
+
+from typer.testing import CliRunner
+
+from polstd_cli.main import COMMANDS, app
+
+#: What ``polstd sets`` must not load: the ORM, the mapped classes, the other commands, the service, astropy.
+NOT_FOR_A_LISTING = (
+    "sqlalchemy.orm",
+    "polstd.db.models",
+    "polstd_cli.budget",
+    "polstd_cli.honir",
+    "polstd.web",
+    "astropy",
+    "alembic",
+)
+
+
+def test_sets_reads_the_catalog_without_the_orm(cli, ready_sqlite_url):
+    # A saved budget makes the listing compare the set with it (the run and the fits are read with Core too).
+    assert cli("budget", "fpm", "--band", "1", "-n", "2000", "--save").exit_code == 0
+    in_process = json.loads(cli("sets", "--json").stdout)
+    code = (
+        "import json, sys\n"
+        "from typer.testing import CliRunner\n"
+        "from polstd_cli.main import app\n"
+        f"result = CliRunner().invoke(app, ['--db', {ready_sqlite_url!r}, 'sets', '--json'])\n"
+        "assert result.exit_code == 0, result.output\n"
+        f"loaded = [m for m in {NOT_FOR_A_LISTING!r} if m in sys.modules]\n"
+        "print(json.dumps({'loaded': loaded, 'sets': json.loads(result.stdout)}))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    answer = json.loads(run.stdout)
+    assert answer["loaded"] == []
+    assert answer["sets"] == in_process  # the same listing as a process that has loaded everything
+    fpm = next(s for s in answer["sets"] if s["set"] == "fpm")
+    assert fpm["changed_since_budget"]["run"] >= 1
+
+
+def test_every_command_of_the_lazy_tree_is_listed_and_builds():
+    result = CliRunner().invoke(app, ["--help"])
+    assert result.exit_code == 0
+    listed = [line.split()[0] for line in result.stdout.split("Commands:")[1].splitlines() if line.strip()]
+    assert listed == list(COMMANDS)
+    for name in COMMANDS:
+        help_text = CliRunner().invoke(app, [name, "--help"])
+        assert help_text.exit_code == 0, (name, help_text.output)
+    # Sub-commands that other modules register on a sub-app are there too.
+    ingest = CliRunner().invoke(app, ["ingest", "--help"]).stdout
+    assert all(word in ingest for word in ("measurements", "catalog", "honir"))
+    plan = CliRunner().invoke(app, ["plan", "--help"]).stdout
+    assert all(word in plan for word in ("run", "list", "show", "conventions", "honir"))
