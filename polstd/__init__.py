@@ -42,6 +42,8 @@ _EXPORTS = {
     "NotFoundError": "polstd.errors",
 }
 
+__version__: str  # read from the package metadata when first asked for (see __getattr__)
+
 __all__ = ["__version__", *_EXPORTS]
 
 

@@ -39,8 +39,9 @@ class BudgetRunRepository(Repository):
         results: dict[str, Any],
     ) -> int:
         """Store a budget run; returns its id."""
-        inserted = self.core.execute(
-            insert(budget_runs).values(
+        inserted_id = self.core.execute(
+            insert(budget_runs)
+            .values(
                 set_name=set_name,
                 band=band,
                 seed=seed,
@@ -49,8 +50,9 @@ class BudgetRunRepository(Repository):
                 config=config,
                 results=results,
             )
-        )
-        return int(inserted.inserted_primary_key[0])
+            .returning(budget_runs.c.id)
+        ).scalar_one()
+        return int(inserted_id)
 
     def list(self, set_name: str | None = None) -> list[BudgetRunRecord]:
         """Saved budget runs, newest first (those of ``set_name``, any case, when given)."""

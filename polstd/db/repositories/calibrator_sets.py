@@ -93,8 +93,9 @@ class CalibratorSetRepository(Repository):
         description: str | None = None,
     ) -> int:
         """Store a user set (weak first); returns its id."""
-        inserted = self.core.execute(
-            insert(calibrator_sets).values(
+        inserted_id = self.core.execute(
+            insert(calibrator_sets)
+            .values(
                 name=check_name(name, field="set name"),
                 scenario=scenario,
                 band=band,
@@ -102,8 +103,9 @@ class CalibratorSetRepository(Repository):
                 builtin=False,
                 dither=True,
             )
-        )
-        set_id = int(inserted.inserted_primary_key[0])
+            .returning(calibrator_sets.c.id)
+        ).scalar_one()
+        set_id = int(inserted_id)
         if not star_ids:
             return set_id
         self.core.execute(

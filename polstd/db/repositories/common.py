@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import insert
+
+if TYPE_CHECKING:
+    from sqlalchemy import Connection
+    from sqlalchemy.orm import Session
 
 #: IN-list size that stays below every backend's bound-parameter limit.
 CHUNK = 900
@@ -60,13 +64,13 @@ class Repository:
         self._access = access
 
     @property
-    def session(self):
+    def session(self) -> Session:
         """The ORM session (made on first use)."""
         access = self._access
         return access.session if isinstance(access, DatabaseAccess) else access
 
     @property
-    def core(self):
+    def core(self) -> Connection | Session:
         """Where Core statements run: the connection, or the session once the unit of work has one."""
         access = self._access
         if isinstance(access, DatabaseAccess):
