@@ -27,6 +27,9 @@ MAX_UPLOAD_FILES = 100
 STALE_AFTER_S = 60.0
 #: How often a running job writes its progress and heartbeat (and looks for a cancellation).
 BEAT_EVERY_S = 0.5
+#: How often a running job's keep-alive writes its heartbeat when the job itself reports nothing (a long
+#: screening step, a big fit): well inside STALE_AFTER_S, so that a silent job is never taken for a dead one.
+KEEP_ALIVE_EVERY_S = STALE_AFTER_S / 6
 #: The budget options a job accepts besides those of BudgetRequest: ``save`` (store it as a budget run).
 _BUDGET_EXTRA = ("save",)
 
@@ -371,14 +374,47 @@ def claim_next_job(uow, runner: str) -> int | None:
     return job_id
 
 
-def execute_job(uow, job_id: int, executor=None) -> None:
+class _KeepAlive:
+    """A thread that writes a running job's heartbeat every ``every_s`` until the job ends, whatever the job
+    reports (progress, and the cancellation checks, still come from the job's own callbacks)."""
+
+    def __init__(self, engine, job_id: int, every_s: float):
+        import threading
+
+        self.engine, self.job_id, self.every_s = engine, job_id, every_s
+        self.stopped = threading.Event()
+        self.thread = threading.Thread(target=self._run, name=f"polstd-job-{job_id}-alive", daemon=True)
+
+    def __enter__(self) -> _KeepAlive:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stopped.set()
+        self.thread.join()
+
+    def _run(self) -> None:
+        from polstd.db import UnitOfWork
+
+        while not self.stopped.wait(self.every_s):
+            uow = UnitOfWork(self.engine, lock_timeout_s=self.every_s)
+            try:
+                with uow.writes():
+                    uow.jobs.beat(self.job_id, None, dt.datetime.now(dt.UTC))
+                    uow.commit()
+            except PolstdError:
+                continue  # a writer held the database for the whole period: the next beat tries again
+
+
+def execute_job(uow, job_id: int, executor=None, *, keep_alive_s: float = KEEP_ALIVE_EVERY_S) -> None:
     """Run a claimed job to its end: done, failed with the message, or cancelled.  A bug in a job fails
-    that job, not the runner."""
+    that job, not the runner.  Its heartbeat is kept every ``keep_alive_s`` while it runs."""
     with uow:
         job = uow.jobs.get(job_id)
     state, result, error = "done", None, None
     try:
-        result = RUNNERS[job.kind](uow, job, executor)
+        with _KeepAlive(uow.engine, job_id, keep_alive_s):
+            result = RUNNERS[job.kind](uow, job, executor)
     except JobCancelled:
         state, error = "cancelled", "cancelled while running"
     except PolstdError as exc:

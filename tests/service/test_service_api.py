@@ -233,6 +233,37 @@ def test_a_job_whose_server_stopped_fails_and_a_job_is_claimed_once(ready_url):
     engine.dispose()
 
 
+def test_a_long_silent_job_keeps_its_heartbeat(ready_url, monkeypatch):
+    """A job that reports nothing for longer than the stale threshold (a long screening step) is not taken for
+    a dead one: its keep-alive writes the heartbeat while it runs."""
+    import datetime as dt
+    import time
+
+    from polstd.services import jobs
+    from polstd.services.jobs import execute_job, fail_stale_jobs, get_job, submit_budget
+
+    engine = make_engine(ready_url)
+    uow = UnitOfWork(engine)
+    job_id = submit_budget(uow, {"set": "fpm", "band": 1}, None)
+    with uow.writes():
+        uow.jobs.claim("server-1", dt.datetime.now(dt.UTC))
+        uow.commit()
+    swept: list[list[int]] = []
+
+    def silent_job(job_uow, job, executor):
+        for _ in range(4):  # 1.2 s without a word, against a 0.5 s threshold swept by another server
+            time.sleep(0.3)
+            swept.append(fail_stale_jobs(UnitOfWork(engine), stale_after_s=0.5))
+        return {"answer": 42}
+
+    monkeypatch.setitem(jobs.RUNNERS, "budget", silent_job)
+    execute_job(uow, job_id, keep_alive_s=0.1)
+    assert swept == [[], [], [], []]
+    job = get_job(uow, job_id)
+    assert job["state"] == "done" and job["result"] == {"answer": 42}
+    engine.dispose()
+
+
 def test_user_and_token_commands(new_cli):
     assert new_cli("user", "add", "ann", "--role", "guest").exit_code == 1
     assert new_cli("user", "add", "ann", "--role", "observer").exit_code == 0
