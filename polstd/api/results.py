@@ -4,6 +4,7 @@ are percentage points of LPF, given the unit ``%``."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -238,10 +239,11 @@ class VisibilityResult:
             },
         )
 
-    def plot(self, ax=None):
-        """Roman windows per star (or hours per night from a ground site); returns the figure."""
+    def plot(self, ax=None, *, observed_nights: Sequence[str] = ()):
+        """Roman windows per star (or hours per night from a ground site, with the ``observed_nights``, ISO
+        dates, drawn as a strip); returns the figure."""
         from polstd.plots import ground_hours_figure, roman_visibility_figure
 
         if self.figure_source is not None:
             return roman_visibility_figure(self.figure_source, ax=ax)
-        return ground_hours_figure(self.data, ax=ax)
+        return ground_hours_figure(self.data, ax=ax, observed_nights=observed_nights)

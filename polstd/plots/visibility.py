@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -59,9 +60,15 @@ def roman_visibility_figure(visibility, ax=None):
     return figure
 
 
-def ground_hours_figure(data: dict[str, Any], ax=None):
-    """Hours observable per night against date, runs of nights with ≥ 1 h shaded."""
+def ground_hours_figure(data: dict[str, Any], ax=None, *, observed_nights: Sequence[str] = ()):
+    """Hours observable per night against date, runs of nights with ≥ 1 h shaded; ``observed_nights`` (ISO
+    local dates, e.g. the star's ingested HONIR nights) drawn as a strip of ticks along the bottom."""
     figure, (axes,) = figure_and_axes(ax, figsize=(10.0, 3.6))
+    if observed_nights:
+        dates = sorted(dt.date.fromisoformat(n) for n in observed_nights)
+        axes.plot(
+            dates, [0.0] * len(dates), "|", color="black", ms=14, mew=2, label="observed (HONIR nights)"
+        )
     for star in data["stars"]:
         nights = [dt.date.fromisoformat(d) for d in star["hours_per_night"]]
         axes.plot(nights, list(star["hours_per_night"].values()), lw=1, label=star["star"])
@@ -69,11 +76,14 @@ def ground_hours_figure(data: dict[str, Any], ax=None):
             axes.axvspan(
                 dt.date.fromisoformat(start), dt.date.fromisoformat(end), color="tab:green", alpha=0.05
             )
+    # Hours are ≥ 0: room below zero for the strip of observed nights, and a readable axis when a star is never
+    # up at night (all zeros).
+    axes.set_ylim(-0.6, max(axes.get_ylim()[1], 1.0))
     axes.set_ylabel("hours observable per night")
     axes.set_xlabel("night (local date at its start)")
     axes.set_title(
         f"{data['observatory']}: altitude ≥ {data['constraints']['min_altitude_deg']:.0f}°, "
         f"astronomical night, Moon ≥ {data['constraints']['min_moon_separation_deg']:.0f}°"
     )
-    place_legend(axes, len(data["stars"]))
+    place_legend(axes, len(data["stars"]) + bool(observed_nights))
     return figure

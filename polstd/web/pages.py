@@ -6,7 +6,7 @@ import io
 from typing import Annotated, Any
 from urllib.parse import quote, urlencode
 
-from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Query, Request, UploadFile
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
@@ -119,15 +119,21 @@ def sky_map(request: Request, frame: str = "icrs", band: str = "1"):
 
 @router.get("/stars/{name}", response_class=HTMLResponse, dependencies=[Depends(reader)])
 def star_page(request: Request, name: str):
-    from polstd.services.night_ingest import list_nights
     from polstd.services.set_management import sets_containing
     from polstd.services.star_details import star_details
 
     details = star_details(uow(request), name)
     member_of = sets_containing(uow(request), details["star"])
-    sources = {m["source"] for m in details["measurements"]}
-    nights = [n for n in list_nights(uow(request)) if n["source"] in sources]
+    nights = _observed_nights(request, details)
     return render(request, "star.html", {"star": details, "member_of": member_of, "nights": nights})
+
+
+def _observed_nights(request: Request, details: dict[str, Any]) -> list[dict[str, Any]]:
+    """The ingested HONIR nights that measured the star (``details``: its ``polstd star --json``)."""
+    from polstd.services.night_ingest import list_nights
+
+    sources = {m["source"] for m in details["measurements"]}
+    return [n for n in list_nights(uow(request)) if n["source"] in sources]
 
 
 @router.get("/stars/{name}/figure.svg", dependencies=[Depends(reader)])
@@ -140,13 +146,15 @@ def star_figure(request: Request, name: str):
 
 @router.get("/stars/{name}/visibility.svg", dependencies=[Depends(reader)])
 def star_visibility(request: Request, name: str, observatory: str = "roman"):
-    """Roman's windows (or HONIR's hours per night) for the star over the CGI period."""
+    """Roman's windows (or HONIR's hours per night, with the nights that observed it) over the CGI period."""
     from polstd import Catalog
     from polstd.services.star_details import star_details
 
-    canonical = star_details(uow(request), name)["star"]
+    details = star_details(uow(request), name)
+    observed = [n["night"] for n in _observed_nights(request, details)] if observatory == "honir" else []
     with Catalog.sharing(request.app.state.engine) as catalog:
-        return _svg(catalog.visibility([canonical], observatory).plot())
+        result = catalog.visibility([details["star"]], observatory)
+        return _svg(result.plot(observed_nights=observed))
 
 
 @router.get("/sets", response_class=HTMLResponse, dependencies=[Depends(reader)])
@@ -162,13 +170,16 @@ def sets_page(request: Request, left: str = "", right: str = ""):
 
 
 @router.get("/sets/{name}", response_class=HTMLResponse, dependencies=[Depends(reader)])
-def set_page(request: Request, name: str):
+def set_page(
+    request: Request, name: str, created: bool = False, warning: Annotated[list[str] | None, Query()] = None
+):
     from polstd.services.budget_runs import list_saved_runs
     from polstd.services.set_management import show_set
 
     summary = show_set(uow(request), name)
     runs = list_saved_runs(uow(request), summary.name)
-    return render(request, "set.html", {"set": summary, "runs": runs})
+    context = {"set": summary, "runs": runs, "created": created, "warnings": warning or []}
+    return render(request, "set.html", context)
 
 
 @router.post("/sets/{name}/budget", dependencies=[Depends(reader)])
@@ -331,6 +342,49 @@ def watch_form(
     user = writer(request)
     watch_set(uow(request), name, watched, by=user.name)
     return RedirectResponse(f"/sets/{quote(name, safe='')}", status_code=303)
+
+
+@router.post("/sets/create")
+def create_set_form(
+    request: Request,
+    csrf: Annotated[str, Form()] = "",
+    name: Annotated[str, Form()] = "",
+    scenario: Annotated[str, Form()] = "fpm",
+    band: Annotated[str, Form()] = "1",
+    weak: Annotated[str, Form()] = "",
+    polarized_1: Annotated[str, Form()] = "",
+    polarized_2: Annotated[str, Form()] = "",
+    description: Annotated[str, Form()] = "",
+    force: Annotated[bool, Form()] = False,
+):
+    """``polstd set create`` from the sets page (an observer or an admin); its warnings on the new set's page."""
+    from polstd.services.set_management import create_set_from
+
+    check_csrf(request, csrf)
+    user = writer(request)
+    body = {
+        "name": name,
+        "scenario": scenario,
+        "band": band,
+        "weak": weak,
+        "polarized": [polarized_1, polarized_2],
+        "description": description or None,
+        "force": force,
+    }
+    created = create_set_from(uow(request), body, by=user.name)
+    warnings = "".join(f"&warning={quote(w, safe='')}" for w in created["warnings"])
+    return RedirectResponse(f"/sets/{quote(created['name'], safe='')}?created=1{warnings}", status_code=303)
+
+
+@router.post("/sets/{name}/delete")
+def delete_set_form(request: Request, name: str, csrf: Annotated[str, Form()] = ""):
+    """Delete a user set (an admin, as ``DELETE /api/v1/sets/NAME``)."""
+    from polstd.services.set_management import delete_set
+
+    check_csrf(request, csrf)
+    user = admin(request)
+    delete_set(uow(request), name, by=user.name)
+    return RedirectResponse("/sets", status_code=303)
 
 
 @router.get("/ingest", response_class=HTMLResponse, dependencies=[Depends(reader)])

@@ -79,6 +79,7 @@ def test_stars_and_sets_are_the_cli_objects(service):
     for observatory in ("roman", "honir"):
         figure = client.get("/stars/Glass%20C/visibility.svg", params={"observatory": observatory})
         assert figure.status_code == 200 and figure.text.lstrip().startswith("<?xml")
+        assert "observed (HONIR nights)" not in figure.text  # no night ingested yet: no strip
     missing = client.get("/api/v1/stars/No%20Such%20Star")
     assert missing.status_code == 404 and "No Such Star" in missing.json()["error"]
 
@@ -203,6 +204,45 @@ def test_form_posts_need_their_csrf_token_and_logins_are_rate_limited(http_servi
     assert codes == [401] * 5 + [429]
 
 
+def _page_csrf(client, path: str, **kwargs) -> str:
+    return client.get(path, **kwargs).text.split('name="csrf" value="')[1].split('"')[0]
+
+
+def test_sets_are_created_and_deleted_from_the_pages(service):
+    client, cli, tokens = service
+    members = {"weak": "TYC 3963-164-1", "polarized_1": "TYC 3152-569-1", "polarized_2": "Glass C"}
+    anonymous = client.post("/sets/create", data={"csrf": _page_csrf(client, "/sets"), "name": "x", **members})
+    assert anonymous.status_code == 401 and "sign in" in anonymous.text.lower()
+    assert 'id="create-set"' in client.get("/sets").text and "disabled" in client.get("/sets").text
+    csrf = _page_csrf(client, "/login")
+    assert client.post("/login", data={"name": "olga", "password": "observer-password", "csrf": csrf}).is_success
+    created = client.post(
+        "/sets/create",
+        data={"csrf": _page_csrf(client, "/sets"), "name": "mine", "scenario": "fpm", "band": "1", **members},
+        follow_redirects=False,
+    )
+    assert created.status_code == 303 and created.headers["location"].startswith("/sets/mine?created=1")
+    page = client.get(created.headers["location"]).text
+    assert 'id="created"' in page and "Glass C" in page and 'id="delete-set"' not in page  # olga is no admin
+    listed = {s["set"]: s for s in json.loads(cli("sets", "--json").stdout)}
+    assert [m["name"] for m in listed["mine"]["members"]] == list(members.values())
+    assert listed["mine"] == client.get("/api/v1/sets/mine").json()
+    refused = client.post("/sets/create", data={"csrf": _page_csrf(client, "/sets"), "name": "mine", **members})
+    assert refused.status_code == 422 and "already" in refused.text  # the CLI's message, on the error page
+    assert client.post("/sets/mine/delete", data={"csrf": _page_csrf(client, "/sets/mine")}).status_code == 403
+    client.cookies.clear()
+    as_admin = bearer(tokens["ada"])
+    admin_page = client.get("/sets/mine", headers=as_admin).text
+    assert 'id="delete-set"' in admin_page
+    csrf = admin_page.split('name="csrf" value="')[1].split('"')[0]
+    deleted = client.post("/sets/mine/delete", data={"csrf": csrf}, headers=as_admin, follow_redirects=False)
+    assert deleted.status_code == 303 and deleted.headers["location"] == "/sets"
+    assert "mine" not in {s["set"] for s in json.loads(cli("sets", "--json").stdout)}
+    assert 'id="delete-set"' not in client.get("/sets/fpm", headers=as_admin).text  # built-in sets stay
+    audit = client.get("/admin/audit", headers=as_admin).text
+    assert "set mine" in audit and "delete" in audit
+
+
 def test_oversized_requests_get_413(http_service):
     client, _, _ = http_service
     big = client.post(
@@ -308,6 +348,10 @@ def test_a_honir_night_uploaded_as_a_job_is_polstd_ingest_honir(
     nights = client.get("/api/v1/nights").json()
     assert [n["night"] for n in nights] == [result["night"]] and nights[0]["files"] == [path.name]
     assert client.get(f"/api/v1/nights/{result['night']}").json()["source"] == result["source"]
+    # the star page: the night is listed, and drawn as the strip of the HONIR figure
+    assert f'href="/nights/{result["night"]}"' in client.get("/stars/Glass%20C").text
+    strip = client.get("/stars/Glass%20C/visibility.svg", params={"observatory": "honir"}).text
+    assert "observed (HONIR nights)" in strip
     again = wait_for(
         client, client.post("/api/v1/nights", files=files, headers=bearer(tokens["olga"])).json()["job"]
     )
