@@ -211,11 +211,15 @@ def _page_csrf(client, path: str, **kwargs) -> str:
 def test_sets_are_created_and_deleted_from_the_pages(service):
     client, cli, tokens = service
     members = {"weak": "TYC 3963-164-1", "polarized_1": "TYC 3152-569-1", "polarized_2": "Glass C"}
-    anonymous = client.post("/sets/create", data={"csrf": _page_csrf(client, "/sets"), "name": "x", **members})
+    anonymous = client.post(
+        "/sets/create", data={"csrf": _page_csrf(client, "/sets"), "name": "x", **members}
+    )
     assert anonymous.status_code == 401 and "sign in" in anonymous.text.lower()
     assert 'id="create-set"' in client.get("/sets").text and "disabled" in client.get("/sets").text
     csrf = _page_csrf(client, "/login")
-    assert client.post("/login", data={"name": "olga", "password": "observer-password", "csrf": csrf}).is_success
+    assert client.post(
+        "/login", data={"name": "olga", "password": "observer-password", "csrf": csrf}
+    ).is_success
     created = client.post(
         "/sets/create",
         data={"csrf": _page_csrf(client, "/sets"), "name": "mine", "scenario": "fpm", "band": "1", **members},
@@ -227,9 +231,13 @@ def test_sets_are_created_and_deleted_from_the_pages(service):
     listed = {s["set"]: s for s in json.loads(cli("sets", "--json").stdout)}
     assert [m["name"] for m in listed["mine"]["members"]] == list(members.values())
     assert listed["mine"] == client.get("/api/v1/sets/mine").json()
-    refused = client.post("/sets/create", data={"csrf": _page_csrf(client, "/sets"), "name": "mine", **members})
+    refused = client.post(
+        "/sets/create", data={"csrf": _page_csrf(client, "/sets"), "name": "mine", **members}
+    )
     assert refused.status_code == 422 and "already" in refused.text  # the CLI's message, on the error page
-    assert client.post("/sets/mine/delete", data={"csrf": _page_csrf(client, "/sets/mine")}).status_code == 403
+    assert (
+        client.post("/sets/mine/delete", data={"csrf": _page_csrf(client, "/sets/mine")}).status_code == 403
+    )
     client.cookies.clear()
     as_admin = bearer(tokens["ada"])
     admin_page = client.get("/sets/mine", headers=as_admin).text
