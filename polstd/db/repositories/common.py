@@ -80,13 +80,13 @@ class Repository:
 
 
 def bulk_insert(session, model, rows: list[dict[str, Any]]) -> None:
-    """Insert ``rows`` into ``model``'s table (an ORM class or a :mod:`polstd.db.tables` table) as one
-    executemany.
+    """Insert ``rows`` into ``model``'s table (an ORM class or a :mod:`polstd.db.tables` table) as one Core
+    executemany (``session``: a session, flushed first, or a connection).
 
-    The ORM groups a bulk insert by which values are None (it leaves those columns out, so that their
-    defaults apply), and a batch whose rows differ runs as thousands of statements.  Here every row gets
-    the same keys, a missing or None value takes the column's default as the ORM would give it, and the
-    NULLs that remain are sent as NULLs (``render_nulls``)."""
+    Every row gets the same keys, and a missing or None value the column's default (evaluated once for the
+    batch), so that the batch is one statement: the ORM's bulk insert grouped rows by which values were None
+    (leaving those columns out for their defaults) and ran a varied batch as thousands of statements, and
+    its per-row bookkeeping cost more than the insert itself."""
     if not rows:
         return
     keys: dict[str, None] = {}
@@ -100,10 +100,9 @@ def bulk_insert(session, model, rows: list[dict[str, Any]]) -> None:
         if key in columns and columns[key].default is not None
     }
     uniform = [{k: (row.get(k) if row.get(k) is not None else defaults.get(k)) for k in keys} for row in rows]
-    statement = insert(model)
-    if table is not model:  # the ORM's bulk insert: it must not leave the None columns out
-        statement = statement.execution_options(render_nulls=True)
-    session.execute(statement, uniform)
+    if hasattr(session, "flush"):
+        session.flush()  # a Core statement on a session is not autoflushed: pending rows it may refer to go first
+    session.execute(insert(table), uniform)
 
 
 def _default_value(default) -> Any:

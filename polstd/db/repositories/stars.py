@@ -175,8 +175,8 @@ class StarRepository(Repository):
     def add_identifiers(self, rows: list[dict[str, Any]]) -> None:
         """Bulk-insert identifiers (star_id, name); the normalized form is computed here."""
         if rows:
-            self.session.execute(
-                insert(Identifier),
+            self.core.execute(
+                insert(Identifier.__table__),
                 [
                     {
                         "star_id": r["star_id"],
