@@ -50,6 +50,12 @@ class IngestReport:
     #: Budget jobs queued for the watched sets this file moved (:mod:`polstd.services.watched_sets`).
     watched_jobs: list[int] = field(default_factory=list)
     streamed: bool = False
+    #: The stars, not listed in ``refits``, whose current fit this file moved (the watched sets see them too).
+    unlisted_moved: set[str] = field(default_factory=set, repr=False)
+
+    def moved_stars(self) -> set[str]:
+        """Every star (canonical name) whose current fit this file moved, listed or not."""
+        return {r.star for r in self.refits if r.became_current} | self.unlisted_moved
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -145,7 +151,7 @@ def ingest_measurements(
     report = _ingest_measurements(
         uow, path, source_name, reference, settings, p_unit=p_unit, progress=progress
     )
-    report.watched_jobs = queue_watched_budgets(uow, report.refits, by=by)
+    report.watched_jobs = queue_watched_budgets(uow, report.moved_stars(), by=by)
     return report
 
 
@@ -368,8 +374,9 @@ def _refit_in_blocks(uow, star_ids: list[int], settings, factory, *, progress, r
         summaries = refit_in(uow, star_ids[first : first + REFIT_BLOCK_STARS], settings, factory)
         for summary in summaries:
             counts[summary.status] = counts.get(summary.status, 0) + 1
-        room = MAX_LISTED_REFITS - len(report.refits)
-        report.refits += summaries[: max(room, 0)]
+        listed = max(MAX_LISTED_REFITS - len(report.refits), 0)
+        report.refits += summaries[:listed]
+        report.unlisted_moved |= {r.star for r in summaries[listed:] if r.became_current}
         report_progress(progress, "fitting", min(first + REFIT_BLOCK_STARS, len(star_ids)), len(star_ids))
     report.refit_counts = counts
     report.refits_omitted = len(star_ids) - len(report.refits)

@@ -215,7 +215,9 @@ def ingest_night(
         report,
         lambda fresh: fresh.sha256s,
     )
-    stored.watched_jobs = queue_watched_budgets(uow, stored.refits, by=by)
+    stored.watched_jobs = queue_watched_budgets(
+        uow, {r.star for r in stored.refits if r.became_current}, by=by
+    )
     return stored
 
 

@@ -9,6 +9,7 @@ repeated exactly and are left stale, not guessed.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from typing import Any
 
 
@@ -31,12 +32,11 @@ def _rerun_body(run) -> dict[str, Any] | None:
     return body
 
 
-def queue_watched_budgets(uow, refits, *, by: str | None = None) -> list[int]:
-    """Queue the budget jobs of the watched sets whose members' current fits ``refits`` moved; returns the
-    job ids (none when no watched set is touched)."""
+def queue_watched_budgets(uow, moved: Collection[str], *, by: str | None = None) -> list[int]:
+    """Queue the budget jobs of the watched sets with a member among ``moved`` (the canonical names of the
+    stars whose current fit an ingest moved); returns the job ids (none when no watched set is touched)."""
     from polstd.services.jobs import submit_budget
 
-    moved = {r.star for r in refits if r.became_current}  # canonical names, as the members'
     if not moved:
         return []
     with uow:

@@ -106,3 +106,24 @@ def test_the_guessed_unit_is_checked_over_the_whole_file(ready_sqlite_url, tmp_p
     assert table_contents(engine) == before
     report = ingest_measurements(UnitOfWork(engine), tmp_path / "frac.csv", p_unit="fraction")
     assert report.streamed and report.measurements == 20
+
+
+def test_a_watched_set_sees_a_refit_the_streamed_report_does_not_list(
+    cli, ready_sqlite_url, tmp_path, small_blocks, monkeypatch
+):
+    """A streamed file lists its first MAX_LISTED_REFITS refits only: a watched set's member refitted beyond
+    them still has its set's saved budgets queued again."""
+    assert cli("budget", "fpm", "--band", "1", "-n", "2000", "--save").exit_code == 0
+    assert cli("set", "watch", "fpm").exit_code == 0
+    rows = _rows(6, 2) + ["Glass C,,,V,6.9,0.05,127,0.3,stream", "Glass C,,,R,6.7,0.05,127,0.3,stream"]
+    path = _write(tmp_path / "with_a_member.csv", rows)
+    monkeypatch.setattr(measurement_ingest, "MAX_LISTED_REFITS", 0)
+    engine = make_engine(ready_sqlite_url)
+    uow = UnitOfWork(engine)
+    report = ingest_measurements(uow, path)
+    assert report.streamed and report.refits == [] and "Glass C" in report.moved_stars()
+    (job_id,) = report.watched_jobs
+    with uow:
+        job = uow.jobs.get(job_id)
+    assert job.kind == "budget" and job.request["set"] == "fpm" and job.state == "queued"
+    engine.dispose()
