@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import func, insert, select
+from sqlalchemy import func, select
 
 from polstd.db.records import BudgetRunRecord
-from polstd.db.repositories.common import Repository, columns_of
+from polstd.db.repositories.common import Repository, columns_of, insert_one
 from polstd.db.tables import budget_runs
 from polstd.errors import NotFoundError
 
@@ -39,20 +39,17 @@ class BudgetRunRepository(Repository):
         results: dict[str, Any],
     ) -> int:
         """Store a budget run; returns its id."""
-        inserted_id = self.core.execute(
-            insert(budget_runs)
-            .values(
-                set_name=set_name,
-                band=band,
-                seed=seed,
-                realizations=realizations,
-                code_version=code_version,
-                config=config,
-                results=results,
-            )
-            .returning(budget_runs.c.id)
-        ).scalar_one()
-        return int(inserted_id)
+        return insert_one(
+            self.core,
+            budget_runs,
+            set_name=set_name,
+            band=band,
+            seed=seed,
+            realizations=realizations,
+            code_version=code_version,
+            config=config,
+            results=results,
+        )
 
     def list(self, set_name: str | None = None) -> list[BudgetRunRecord]:
         """Saved budget runs, newest first (those of ``set_name``, any case, when given)."""

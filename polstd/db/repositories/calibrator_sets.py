@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from sqlalchemy import delete, insert, select, update
 
 from polstd.db.records import CalibratorSetRecord, MemberRecord
-from polstd.db.repositories.common import Repository, columns_of
+from polstd.db.repositories.common import Repository, columns_of, insert_one
 from polstd.db.tables import calibrator_set_members, calibrator_sets, stars
 from polstd.errors import NotFoundError
 from polstd.names import check_name
@@ -93,19 +93,16 @@ class CalibratorSetRepository(Repository):
         description: str | None = None,
     ) -> int:
         """Store a user set (weak first); returns its id."""
-        inserted_id = self.core.execute(
-            insert(calibrator_sets)
-            .values(
-                name=check_name(name, field="set name"),
-                scenario=scenario,
-                band=band,
-                description=description,
-                builtin=False,
-                dither=True,
-            )
-            .returning(calibrator_sets.c.id)
-        ).scalar_one()
-        set_id = int(inserted_id)
+        set_id = insert_one(
+            self.core,
+            calibrator_sets,
+            name=check_name(name, field="set name"),
+            scenario=scenario,
+            band=band,
+            description=description,
+            builtin=False,
+            dither=True,
+        )
         if not star_ids:
             return set_id
         self.core.execute(

@@ -79,6 +79,12 @@ class Repository:
         return access
 
 
+def insert_one(executor, table, **values: Any) -> int:
+    """Insert one row into ``table`` (a :mod:`polstd.db.tables` table); returns its id (RETURNING, on every
+    backend)."""
+    return int(executor.execute(insert(table).values(**values).returning(table.c.id)).scalar_one())
+
+
 def bulk_insert(session, model, rows: list[dict[str, Any]]) -> None:
     """Insert ``rows`` into ``model``'s table (an ORM class or a :mod:`polstd.db.tables` table) as one Core
     executemany (``session``: a session, flushed first, or a connection).
