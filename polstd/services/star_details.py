@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from polstd.polarimetry.band_designs import DesignFactory
 from polstd.polarimetry.serkowski import band_average_serkowski, k_of_lambda
 from polstd.polarimetry.spectra import estimate_teff
 from polstd.polarimetry.star_fits import FitMeasurement, make_design_factory
@@ -40,24 +41,28 @@ def _measurement_entry(m) -> dict[str, Any]:
     }
 
 
-def star_details(uow, name: str, spectra_dir: str | None = None) -> dict[str, Any]:
+def star_details(
+    uow, name: str, spectra_dir: str | None = None, *, factory: DesignFactory | None = None
+) -> dict[str, Any]:
     """Everything about a star, JSON-ready (percent, degrees, nm).
 
     Measurements carry, when the star has a current Serkowski fit, the
-    band-averaged model q and u at that measurement (``model_q``, ``model_u``).
+    band-averaged model q and u at that measurement (``model_q``, ``model_u``), computed with ``factory``
+    (a server keeps one, with its filters and spectra loaded) or a new one.
     """
     with uow:
         star = uow.stars.get(name)
-        fit = uow.fits.current([star.id]).get(star.id)
         measurements = uow.measurements.of_stars([star.id])[star.id]
         history = uow.fits.history(star.id)
+    fit = next((f for f in history if f.is_current), None)
     has_model = fit is not None and fit.method == "serkowski" and fit.q_max is not None
-    factory = make_design_factory(spectra_dir) if has_model else None
+    if has_model and factory is None:
+        factory = make_design_factory(spectra_dir)
     teff = estimate_teff(star.bp_rp, star.spectral_type).teff_k
     rows = []
     for m in measurements:
         entry = _measurement_entry(m)
-        if fit is not None and factory is not None:
+        if has_model and fit is not None and factory is not None:
             entry["model_q"], entry["model_u"] = _model_at(
                 fit, factory.design(teff, m.filter_name, m.wavelength_nm)
             )

@@ -6,7 +6,17 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, File, Form, Query, Request, Response, UploadFile
 
-from polstd.web.auth import admin, catalog_snapshot, current_user, job_owner, reader, uow, uploaded, writer
+from polstd.web.auth import (
+    admin,
+    catalog_snapshot,
+    current_user,
+    design_factory,
+    job_owner,
+    reader,
+    uow,
+    uploaded,
+    writer,
+)
 
 router = APIRouter(dependencies=[Depends(reader)])
 
@@ -45,7 +55,7 @@ def stars(
 def star(request: Request, name: str) -> dict[str, Any]:
     from polstd.services.star_details import star_details
 
-    return star_details(uow(request), name)
+    return star_details(uow(request), name, factory=design_factory(request))
 
 
 @router.get("/sets", summary="The calibrator sets (= polstd sets --json)")

@@ -158,6 +158,7 @@ def build_app(settings) -> FastAPI:
     app.state.engine, app.state.settings, app.state.worker = engine, settings, None
     app.state.limiter = LoginLimiter(settings.login_attempts, settings.login_window_s)
     app.state.catalog = CatalogCache()
+    app.state.design_factory = None  # made on first use (polstd.web.auth.design_factory)
     _install_errors(app)
     _install_access_log(app)
     app.add_middleware(UploadLimit, max_bytes=int(settings.max_upload_mb * 2**20))

@@ -76,6 +76,17 @@ def job_owner(request: Request, save: bool) -> str | None:
     return None if user is None else user.name
 
 
+def design_factory(request: Request):
+    """The server's band-design factory (filters, spectra and band weights loaded once per process, not per
+    star page)."""
+    state = request.app.state
+    if state.design_factory is None:
+        from polstd.polarimetry.star_fits import make_design_factory
+
+        state.design_factory = make_design_factory()
+    return state.design_factory
+
+
 def catalog_snapshot(request: Request):
     """The server's current catalog snapshot (:class:`CatalogCache`)."""
     return request.app.state.catalog.snapshot(uow(request))

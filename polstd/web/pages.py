@@ -18,6 +18,7 @@ from polstd.web.auth import (
     check_csrf,
     csrf_token,
     current_user,
+    design_factory,
     job_owner,
     reader,
     uow,
@@ -122,7 +123,7 @@ def star_page(request: Request, name: str):
     from polstd.services.set_management import sets_containing
     from polstd.services.star_details import star_details
 
-    details = star_details(uow(request), name)
+    details = star_details(uow(request), name, factory=design_factory(request))
     member_of = sets_containing(uow(request), details["star"])
     nights = _observed_nights(request, details)
     return render(request, "star.html", {"star": details, "member_of": member_of, "nights": nights})
@@ -141,7 +142,7 @@ def star_figure(request: Request, name: str):
     from polstd.plots import serkowski_figure
     from polstd.services.star_details import star_details
 
-    return _svg(serkowski_figure(star_details(uow(request), name)))
+    return _svg(serkowski_figure(star_details(uow(request), name, factory=design_factory(request))))
 
 
 @router.get("/stars/{name}/visibility.svg", dependencies=[Depends(reader)])
@@ -150,7 +151,7 @@ def star_visibility(request: Request, name: str, observatory: str = "roman"):
     from polstd import Catalog
     from polstd.services.star_details import star_details
 
-    details = star_details(uow(request), name)
+    details = star_details(uow(request), name, factory=design_factory(request))
     observed = [n["night"] for n in _observed_nights(request, details)] if observatory == "honir" else []
     with Catalog.sharing(request.app.state.engine) as catalog:
         result = catalog.visibility([details["star"]], observatory)

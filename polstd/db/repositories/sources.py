@@ -9,6 +9,7 @@ from sqlalchemy import delete, insert, select, update
 from sqlalchemy.orm import selectinload
 
 from polstd.catalog.identifiers import normalize_identifier
+from polstd.db import tables
 from polstd.db.models import Measurement, Source, SourceFile
 from polstd.db.records import (
     MeasurementRecord,
@@ -77,9 +78,22 @@ def source_record(source: Source) -> SourceRecord:
     )
 
 
-def measurement_record(m: Measurement, with_names: bool) -> MeasurementRecord:
-    names: dict[str, Any] = {"star_name": m.star.name, "source_name": m.source.name} if with_names else {}
+def measurement_record(m, with_names: bool) -> MeasurementRecord:
+    """The record of a row of :data:`_MEASUREMENTS` (its star's and source's names when ``with_names``)."""
+    names: dict[str, Any] = {"star_name": m.star_name, "source_name": m.source_name} if with_names else {}
     return MeasurementRecord(**columns_of(m, MEASUREMENT_COLUMNS), **names)
+
+
+#: Measurements with the names of their stars and sources (Core: a star page reads them without the ORM).
+_MEASUREMENTS = (
+    select(
+        *(tables.measurements.c[name] for name in MEASUREMENT_COLUMNS),
+        tables.stars.c.name.label("star_name"),
+        tables.sources.c.name.label("source_name"),
+    )
+    .join(tables.stars, tables.stars.c.id == tables.measurements.c.star_id)
+    .join(tables.sources, tables.sources.c.id == tables.measurements.c.source_id)
+)
 
 
 class SourceRepository(Repository):
@@ -157,26 +171,23 @@ class MeasurementRepository(Repository):
     ) -> dict[int, list[MeasurementRecord]]:
         """Measurements of the stars grouped by star (only of ``kinds`` when given), in id order."""
         grouped: dict[int, list[MeasurementRecord]] = {int(i): [] for i in star_ids}
+        table = tables.measurements
         for chunk in chunks(list(grouped)):
-            query = select(Measurement).where(Measurement.star_id.in_(chunk)).order_by(Measurement.id)
+            query = _MEASUREMENTS.where(table.c.star_id.in_(chunk)).order_by(table.c.id)
             if kinds is not None:
-                query = query.where(Measurement.kind.in_(kinds))
-            if with_names:
-                query = query.options(selectinload(Measurement.source), selectinload(Measurement.star))
-            for m in self.session.scalars(query):
+                query = query.where(table.c.kind.in_(kinds))
+            for m in self.core.execute(query):
                 grouped[m.star_id].append(measurement_record(m, with_names))
         return grouped
 
     def of_source(self, source_id: int) -> list[MeasurementRecord]:
         """A source's measurements with their stars' names."""
+        table = tables.measurements
         return [
             measurement_record(m, True)
-            for m in self.session.scalars(
-                select(Measurement)
-                .where(Measurement.source_id == source_id)
-                .options(selectinload(Measurement.star), selectinload(Measurement.source))
-                .order_by(
-                    Measurement.star_id, Measurement.filter_name, Measurement.kind, Measurement.set_number
+            for m in self.core.execute(
+                _MEASUREMENTS.where(table.c.source_id == source_id).order_by(
+                    table.c.star_id, table.c.filter_name, table.c.kind, table.c.set_number
                 )
             )
         ]

@@ -5,11 +5,11 @@ from __future__ import annotations
 from typing import Any, cast
 
 from sqlalchemy import Table, bindparam, delete, func, insert, select, update
-from sqlalchemy.orm import selectinload
 
 from polstd.catalog.gaia import GAIA_DR3_EPOCH, GaiaQueryStar
 from polstd.catalog.identifiers import closest_identifiers, normalize_identifier
 from polstd.catalog.simbad import StarIdentity
+from polstd.db import tables
 from polstd.db.models import GaiaNeighbour, Identifier, Star, utcnow
 from polstd.db.records import MatcherSnapshot, NeighbourRecord, SelectionStar, StarRecord
 from polstd.db.repositories.common import Repository, bulk_insert, chunks, columns_of
@@ -40,8 +40,8 @@ STAR_COLUMNS = (
 )
 
 
-def star_record(star: Star) -> StarRecord:
-    return StarRecord(**columns_of(star, STAR_COLUMNS), identifiers=tuple(i.name for i in star.identifiers))
+#: A star's columns (Core: a star page reads them without the ORM).
+_STARS = select(*(tables.stars.c[name] for name in STAR_COLUMNS))
 
 
 class StarRepository(Repository):
@@ -49,8 +49,9 @@ class StarRepository(Repository):
 
     def find_id(self, name: str) -> int | None:
         """The id of the star one of whose identifiers normalizes like ``name``."""
-        return self.session.scalars(
-            select(Identifier.star_id).where(Identifier.normalized == normalize_identifier(name))
+        identifiers = tables.identifiers
+        return self.core.scalars(
+            select(identifiers.c.star_id).where(identifiers.c.normalized == normalize_identifier(name))
         ).one_or_none()
 
     def find(self, name: str) -> StarRecord | None:
@@ -73,15 +74,18 @@ class StarRepository(Repository):
     def by_ids(self, star_ids) -> list[StarRecord]:
         """Stars with their identifiers, in id order."""
         out = []
+        stars, identifiers = tables.stars, tables.identifiers
         for chunk in chunks(sorted({int(i) for i in star_ids})):
+            names: dict[int, list[str]] = {i: [] for i in chunk}
+            for star_id, name in self.core.execute(
+                select(identifiers.c.star_id, identifiers.c.name)
+                .where(identifiers.c.star_id.in_(chunk))
+                .order_by(identifiers.c.id)
+            ):
+                names[star_id].append(name)
             out += [
-                star_record(s)
-                for s in self.session.scalars(
-                    select(Star)
-                    .where(Star.id.in_(chunk))
-                    .options(selectinload(Star.identifiers))
-                    .order_by(Star.id)
-                )
+                StarRecord(**columns_of(row, STAR_COLUMNS), identifiers=tuple(names[row.id]))
+                for row in self.core.execute(_STARS.where(stars.c.id.in_(chunk)).order_by(stars.c.id))
             ]
         return out
 
