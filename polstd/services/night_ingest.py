@@ -11,6 +11,7 @@ night's measurements in the same transaction.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -385,11 +386,13 @@ def list_constants(uow) -> list[dict]:
 # ---- nights ----------------------------------------------------------------------------------------------
 
 
-def list_nights(uow) -> list[dict]:
-    """Ingested nights, newest first."""
-    out = []
+def list_nights(uow, *, sources: Collection[str] | None = None) -> list[dict]:
+    """Ingested nights, newest first (only those of the ``sources``, by name, when given: a star's)."""
+    out: list[dict] = []
+    if sources is not None and not sources:
+        return out
     with uow:
-        for source in uow.sources.nights():
+        for source in uow.sources.nights(sources):
             stars, sets = uow.measurements.counts_of_source(source.id)
             out.append(
                 {

@@ -123,18 +123,19 @@ def star_page(request: Request, name: str):
     from polstd.services.set_management import sets_containing
     from polstd.services.star_details import star_details
 
-    details = star_details(uow(request), name, factory=design_factory(request))
-    member_of = sets_containing(uow(request), details["star"])
-    nights = _observed_nights(request, details)
+    page_uow = uow(request)
+    with page_uow:  # one transaction (one connection) for the whole page
+        details = star_details(page_uow, name, factory=design_factory(request))
+        member_of = sets_containing(page_uow, details["star"])
+        nights = _observed_nights(page_uow, details)
     return render(request, "star.html", {"star": details, "member_of": member_of, "nights": nights})
 
 
-def _observed_nights(request: Request, details: dict[str, Any]) -> list[dict[str, Any]]:
+def _observed_nights(page_uow, details: dict[str, Any]) -> list[dict[str, Any]]:
     """The ingested HONIR nights that measured the star (``details``: its ``polstd star --json``)."""
     from polstd.services.night_ingest import list_nights
 
-    sources = {m["source"] for m in details["measurements"]}
-    return [n for n in list_nights(uow(request)) if n["source"] in sources]
+    return list_nights(page_uow, sources={m["source"] for m in details["measurements"]})
 
 
 @router.get("/stars/{name}/figure.svg", dependencies=[Depends(reader)])
@@ -151,8 +152,10 @@ def star_visibility(request: Request, name: str, observatory: str = "roman"):
     from polstd import Catalog
     from polstd.services.star_details import star_details
 
-    details = star_details(uow(request), name, factory=design_factory(request))
-    observed = [n["night"] for n in _observed_nights(request, details)] if observatory == "honir" else []
+    page_uow = uow(request)
+    with page_uow:
+        details = star_details(page_uow, name, factory=design_factory(request))
+        observed = [n["night"] for n in _observed_nights(page_uow, details)] if observatory == "honir" else []
     with Catalog.sharing(request.app.state.engine) as catalog:
         result = catalog.visibility([details["star"]], observatory)
         return _svg(result.plot(observed_nights=observed))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Collection
 from typing import Any
 
 from sqlalchemy import delete, insert, select, update
@@ -145,15 +146,16 @@ class SourceRepository(Repository):
         self.session.execute(delete(SourceFile).where(SourceFile.source_id == source_id))
         return star_ids
 
-    def nights(self) -> list[SourceRecord]:
-        """Ingested observing nights, newest first, with their files."""
+    def nights(self, names: Collection[str] | None = None) -> list[SourceRecord]:
+        """Ingested observing nights, newest first, with their files (only the sources called ``names``
+        when given)."""
+        query = select(Source).where(Source.kind == "night")
+        if names is not None:
+            query = query.where(Source.name.in_(sorted(names)))
         return [
             source_record(s)
             for s in self.session.scalars(
-                select(Source)
-                .where(Source.kind == "night")
-                .options(selectinload(Source.files))
-                .order_by(Source.night_date.desc(), Source.id.desc())
+                query.options(selectinload(Source.files)).order_by(Source.night_date.desc(), Source.id.desc())
             )
         ]
 
