@@ -10,7 +10,7 @@ from pathlib import Path
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import HTMLResponse, JSONResponse
+from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from polstd.errors import DatabaseStateError, InputError, NotFoundError, PermissionDeniedError, PolstdError
@@ -100,30 +100,60 @@ class _TooLarge(Exception):
     pass
 
 
-def _install_access_log(app: FastAPI) -> None:
-    @app.middleware("http")
-    async def log_requests(request: Request, call_next):
+class AccessLog:
+    """One JSON line per request on the ``polstd.access`` log (method, path, status, ms, client, user), and the
+    CSRF cookie a page asked for (``request.state.new_csrf``) set on its response.
+
+    A plain ASGI middleware: Starlette's ``BaseHTTPMiddleware`` cost 0.8 ms a request (a task and a stream per
+    response)."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
         start = time.perf_counter()
-        response = await call_next(request)
-        user = getattr(request.state, "user", None)
-        access_log.info(
-            json.dumps(
-                {
-                    "method": request.method,
-                    "path": request.url.path,
-                    "status": response.status_code,
-                    "ms": round(1000 * (time.perf_counter() - start), 1),
-                    "client": request.client.host if request.client else None,
-                    "user": None if user is None else user.name,
-                }
+        state = scope.setdefault("state", {})  # what request.state of the handlers writes into
+        status = {"code": 500}
+
+        async def send_with_cookie(message):
+            if message["type"] == "http.response.start":
+                status["code"] = message["status"]
+                new_csrf = state.get("new_csrf")
+                if new_csrf is not None:
+                    message = {
+                        **message,
+                        "headers": [*message.get("headers", []), _csrf_cookie(scope, new_csrf)],
+                    }
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_with_cookie)
+        finally:
+            user = state.get("user")
+            client = scope.get("client")
+            access_log.info(
+                json.dumps(
+                    {
+                        "method": scope["method"],
+                        "path": scope["path"],
+                        "status": status["code"],
+                        "ms": round(1000 * (time.perf_counter() - start), 1),
+                        "client": client[0] if client else None,
+                        "user": None if user is None else user.name,
+                    }
+                )
             )
-        )
-        new_csrf = getattr(request.state, "new_csrf", None)
-        if new_csrf is not None:
-            response.set_cookie(
-                CSRF_COOKIE, new_csrf, httponly=True, samesite="strict", secure=request.url.scheme == "https"
-            )
-        return response
+
+
+def _csrf_cookie(scope, token: str) -> tuple[bytes, bytes]:
+    """The ``set-cookie`` header of the double-submit CSRF cookie (Starlette writes it)."""
+    carrier = Response()
+    carrier.set_cookie(
+        CSRF_COOKIE, token, httponly=True, samesite="strict", secure=scope.get("scheme") == "https"
+    )
+    return next((k, v) for k, v in carrier.raw_headers if k == b"set-cookie")
 
 
 def build_app(settings) -> FastAPI:
@@ -160,7 +190,7 @@ def build_app(settings) -> FastAPI:
     app.state.catalog = CatalogCache()
     app.state.design_factory = None  # made on first use (polstd.web.auth.design_factory)
     _install_errors(app)
-    _install_access_log(app)
+    app.add_middleware(AccessLog)
     app.add_middleware(UploadLimit, max_bytes=int(settings.max_upload_mb * 2**20))
     app.mount("/static", StaticFiles(directory=HERE / "static"), name="static")
 

@@ -69,6 +69,20 @@ def test_health_schema_and_docs_page_need_no_internet(http_service):
         assert "https://" not in html and "http://" not in html.replace('"http://www.w3.org', ""), page
 
 
+def test_every_request_is_one_json_line_of_the_access_log(http_service, caplog):
+    client, _, tokens = http_service
+    with caplog.at_level("INFO", logger="polstd.web.access"):
+        watch = client.post("/api/v1/sets/fpm/watch", json={"watched": False}, headers=bearer(tokens["olga"]))
+        assert watch.status_code == 200
+        assert client.get("/api/v1/stars/No%20Such%20Star").status_code == 404
+    lines = [json.loads(r.getMessage()) for r in caplog.records if r.name == "polstd.web.access"]
+    assert [(x["method"], x["path"], x["status"], x["user"]) for x in lines] == [
+        ("POST", "/api/v1/sets/fpm/watch", 200, "olga"),  # the account, when the request used one
+        ("GET", "/api/v1/stars/No Such Star", 404, None),
+    ]
+    assert all(x["ms"] >= 0 and x["client"] for x in lines)
+
+
 def test_stars_and_sets_are_the_cli_objects(service):
     client, cli, _ = service
     star = client.get("/api/v1/stars/hd175634")
