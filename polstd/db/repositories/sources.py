@@ -260,14 +260,11 @@ class MeasurementRepository(Repository):
         return out
 
     def for_selection(self) -> list[SelectionMeasurement]:
-        rows = self.session.execute(
+        table = tables.measurements  # Core columns: the whole table is read, without the ORM's row handling
+        rows = self.core.execute(
             select(
-                Measurement.star_id,
-                Measurement.p,
-                Measurement.p_err,
-                Measurement.original_reference,
-                Measurement.source_id,
-            ).where(Measurement.kind.in_(FIT_KINDS))
+                table.c.star_id, table.c.p, table.c.p_err, table.c.original_reference, table.c.source_id
+            ).where(table.c.kind.in_(FIT_KINDS))
         ).all()
         return [SelectionMeasurement(*r) for r in rows]
 

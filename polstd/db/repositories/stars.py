@@ -149,15 +149,19 @@ class StarRepository(Repository):
 
     def matcher_snapshot(self) -> MatcherSnapshot:
         """Identifiers, Gaia ids and positions of every star (for :class:`polstd.catalog.matching.StarMatcher`)."""
-        identifiers = dict(self.session.execute(select(Identifier.normalized, Identifier.star_id)).all())
+        # Core columns: whole tables are read, without the ORM's row handling.
+        stars, names = tables.stars, tables.identifiers
+        identifiers = dict(self.core.execute(select(names.c.normalized, names.c.star_id)).all())
         gaia: dict[int, int] = {
             g: i
-            for g, i in self.session.execute(
-                select(Star.gaia_source_id, Star.id).where(Star.gaia_source_id.is_not(None))
+            for g, i in self.core.execute(
+                select(stars.c.gaia_source_id, stars.c.id).where(stars.c.gaia_source_id.is_not(None))
             ).all()
             if g is not None
         }
-        rows = self.session.execute(select(Star.id, Star.ra_deg, Star.dec_deg).order_by(Star.id)).all()
+        rows = self.core.execute(
+            select(stars.c.id, stars.c.ra_deg, stars.c.dec_deg).order_by(stars.c.id)
+        ).all()
         return MatcherSnapshot(
             identifiers, gaia, [r.id for r in rows], [r.ra_deg for r in rows], [r.dec_deg for r in rows]
         )
@@ -277,20 +281,12 @@ class StarRepository(Repository):
         return out
 
     def selection_stars(self) -> list[SelectionStar]:
-        rows = self.session.execute(
-            select(
-                Star.id,
-                Star.name,
-                Star.ra_deg,
-                Star.dec_deg,
-                Star.ecl_lat_deg,
-                Star.gaia_g,
-                Star.v_mag,
-                Star.bp_rp,
-                Star.ruwe,
-                Star.gaia_source_id,
-                Star.object_type,
-            ).order_by(Star.id)
+        stars = tables.stars  # Core columns: the whole table is read, without the ORM's row handling
+        columns = ("id", "name", "ra_deg", "dec_deg", "ecl_lat_deg", "gaia_g", "v_mag", "bp_rp", "ruwe")
+        rows = self.core.execute(
+            select(*(stars.c[c] for c in columns), stars.c.gaia_source_id, stars.c.object_type).order_by(
+                stars.c.id
+            )
         ).all()
         return [SelectionStar(*r) for r in rows]
 
