@@ -85,9 +85,9 @@ def insert_one(executor, table, **values: Any) -> int:
     return int(executor.execute(insert(table).values(**values).returning(table.c.id)).scalar_one())
 
 
-def bulk_insert(session, model, rows: list[dict[str, Any]]) -> None:
-    """Insert ``rows`` into ``model``'s table (an ORM class or a :mod:`polstd.db.tables` table) as one Core
-    executemany (``session``: a session, flushed first, or a connection).
+def bulk_insert(executor, table, rows: list[dict[str, Any]]) -> None:
+    """Insert ``rows`` into ``table`` (a :mod:`polstd.db.tables` table) as one Core executemany
+    (``executor``: a repository's :attr:`Repository.core`, which has flushed a session's pending rows).
 
     Every row gets the same keys, and a missing or None value the column's default (evaluated once for the
     batch), so that the batch is one statement: the ORM's bulk insert grouped rows by which values were None
@@ -98,7 +98,6 @@ def bulk_insert(session, model, rows: list[dict[str, Any]]) -> None:
     keys: dict[str, None] = {}
     for row in rows:
         keys.update(dict.fromkeys(row))
-    table = getattr(model, "__table__", model)
     columns = table.columns
     defaults = {
         key: _default_value(columns[key].default)
@@ -106,9 +105,7 @@ def bulk_insert(session, model, rows: list[dict[str, Any]]) -> None:
         if key in columns and columns[key].default is not None
     }
     uniform = [{k: (row.get(k) if row.get(k) is not None else defaults.get(k)) for k in keys} for row in rows]
-    if hasattr(session, "flush"):
-        session.flush()  # a Core statement on a session is not autoflushed: pending rows it may refer to go first
-    session.execute(insert(table), uniform)
+    executor.execute(insert(table), uniform)
 
 
 def _default_value(default) -> Any:

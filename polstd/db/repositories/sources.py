@@ -166,7 +166,7 @@ class MeasurementRepository(Repository):
     def insert(self, rows: list[dict[str, Any]]) -> None:
         """Bulk-insert measurements (column values as in the schema)."""
         if rows:
-            bulk_insert(self.session, Measurement, rows)
+            bulk_insert(self.core, tables.measurements, rows)
 
     def of_stars(
         self, star_ids, kinds: tuple[str, ...] | None = None, with_names: bool = True

@@ -171,7 +171,7 @@ class StarRepository(Repository):
         if not rows:
             return []
         now = utcnow()
-        bulk_insert(self.session, Star, [{"created_at": now, "updated_at": now, **r} for r in rows])
+        bulk_insert(self.core, tables.stars, [{"created_at": now, "updated_at": now, **r} for r in rows])
         names = [r["name"] for r in rows]
         by_name = {}
         for chunk in chunks(names):
