@@ -397,11 +397,10 @@ class _KeepAlive:
         from polstd.db import UnitOfWork
 
         while not self.stopped.wait(self.every_s):
-            uow = UnitOfWork(self.engine, lock_timeout_s=self.every_s)
             try:
-                with uow.writes():
-                    uow.jobs.beat(self.job_id, None, dt.datetime.now(dt.UTC))
-                    uow.commit()
+                _Beat(UnitOfWork(self.engine, lock_timeout_s=self.every_s), self.job_id).beat(None)
+            except JobCancelled:
+                continue  # the job's own callbacks stop it
             except PolstdError:
                 continue  # a writer held the database for the whole period: the next beat tries again
 
