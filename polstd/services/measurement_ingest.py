@@ -27,7 +27,7 @@ from polstd.progress import report as report_progress
 from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
 from polstd.services.star_assignment import assign_stars, plan_assignment
-from polstd.services.watched_sets import queue_watched_budgets
+from polstd.services.watched_sets import moved_stars, queue_watched_budgets
 
 
 @dataclass
@@ -55,7 +55,7 @@ class IngestReport:
 
     def moved_stars(self) -> set[str]:
         """Every star (canonical name) whose current fit this file moved, listed or not."""
-        return {r.star for r in self.refits if r.became_current} | self.unlisted_moved
+        return moved_stars(self.refits) | self.unlisted_moved
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -376,7 +376,7 @@ def _refit_in_blocks(uow, star_ids: list[int], settings, factory, *, progress, r
             counts[summary.status] = counts.get(summary.status, 0) + 1
         listed = max(MAX_LISTED_REFITS - len(report.refits), 0)
         report.refits += summaries[:listed]
-        report.unlisted_moved |= {r.star for r in summaries[listed:] if r.became_current}
+        report.unlisted_moved |= moved_stars(summaries[listed:])
         report_progress(progress, "fitting", min(first + REFIT_BLOCK_STARS, len(star_ids)), len(star_ids))
     report.refit_counts = counts
     report.refits_omitted = len(star_ids) - len(report.refits)

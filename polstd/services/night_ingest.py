@@ -37,7 +37,7 @@ from polstd.progress import StageProgress
 from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
 from polstd.services.star_assignment import assign_stars, plan_assignment
-from polstd.services.watched_sets import queue_watched_budgets
+from polstd.services.watched_sets import moved_stars, queue_watched_budgets
 from polstd.times import iso_utc
 
 IDENTITY_NOTE = (
@@ -216,9 +216,7 @@ def ingest_night(
         report,
         lambda fresh: fresh.sha256s,
     )
-    stored.watched_jobs = queue_watched_budgets(
-        uow, {r.star for r in stored.refits if r.became_current}, by=by
-    )
+    stored.watched_jobs = queue_watched_budgets(uow, moved_stars(stored.refits), by=by)
     return stored
 
 

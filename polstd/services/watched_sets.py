@@ -9,7 +9,7 @@ repeated exactly and are left stale, not guessed.
 
 from __future__ import annotations
 
-from collections.abc import Collection
+from collections.abc import Collection, Iterable
 from typing import Any
 
 
@@ -30,6 +30,12 @@ def _rerun_body(run) -> dict[str, Any] | None:
     body = {("set" if k == "set_name" else k): v for k, v in request.items()}
     body["save"] = True
     return body
+
+
+def moved_stars(refits: Iterable) -> set[str]:
+    """The canonical names of the stars whose current fit ``refits`` (RefitSummary) moved: a watched set's
+    members are matched against them."""
+    return {r.star for r in refits if r.became_current}
 
 
 def queue_watched_budgets(uow, moved: Collection[str], *, by: str | None = None) -> list[int]:
