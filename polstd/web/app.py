@@ -101,7 +101,7 @@ class _TooLarge(Exception):
 
 
 class AccessLog:
-    """One JSON line per request on the ``polstd.access`` log (method, path, status, ms, client, user), and the
+    """One JSON line per request on the ``polstd.web.access`` log (method, path, status, ms, client, user), and the
     CSRF cookie a page asked for (``request.state.new_csrf``) set on its response.
 
     A plain ASGI middleware: Starlette's ``BaseHTTPMiddleware`` cost 0.8 ms a request (a task and a stream per
