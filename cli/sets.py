@@ -12,7 +12,10 @@ from rich.text import Text
 from polstd_cli.support import (
     FormatOption,
     PolstdGroup,
+    SchedulerOption,
+    WorkersOption,
     catalog_uow,
+    execution,
     listing_format,
     stage_progress,
     stderr_console,
@@ -191,33 +194,51 @@ def set_suggest(
     confirm: Annotated[int, typer.Option(help="best screened triplets run through the Monte Carlo")] = 50,
     realizations: Annotated[int, typer.Option("-n", help="Monte Carlo realizations per run")] = 20_000,
     seed: Annotated[int, typer.Option(help="random seed")] = 2026,
+    objective: Annotated[str, typer.Option(help="mean | worst | pa=DEG over the target PAs")] = "mean",
+    sign: Annotated[
+        str | None, typer.Option(help="robust | minus | plus [the catalog's instrument convention]")
+    ] = None,
+    target_p: Annotated[str, typer.Option(help="target LPF(s), %")] = "20",
+    target_pa: Annotated[str, typer.Option(help="target PAs: all (12 over 0-165°) or A,B,...")] = "all",
+    common_date: Annotated[
+        bool,
+        typer.Option(
+            "--common-date", help="rank by one common date and shared rolls (the model before plans)"
+        ),
+    ] = False,
     max_triplets: Annotated[
-        int | None, typer.Option(help="refuse a pool with more triplets than this (screening time) [2×10⁷]")
+        int | None,
+        typer.Option(help="refuse a pool with more triplets than this [none; 2×10⁷ with --common-date]"),
     ] = None,
     save: Annotated[str | None, typer.Option(help="store the best triplet as a set")] = None,
+    workers: WorkersOption = None,
+    scheduler: SchedulerOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
 ) -> None:
-    """Rank every triplet of the candidate pool by its LPF error budget (screening, then Monte Carlo)."""
-    import json
-
+    """Rank every triplet of the candidate pool by the budget of its plan (each member on its own date;
+    screening, refinement, then Monte Carlo), or with --common-date at one shared date."""
     from polstd.services.set_management import create_set
     from polstd.services.set_suggestion import suggest_sets
 
-    with catalog_uow(ctx) as uow, stage_progress(not as_json) as progress:
-        result = suggest_sets(
-            uow,
-            scenario,
-            band,
-            progress=progress,
-            selection=selection,
-            start=start,
-            end=end,
-            top=top,
-            confirm=confirm,
-            realizations=realizations,
-            seed=seed,
-            **({} if max_triplets is None else {"max_triplets": max_triplets}),
-        )
+    options = {
+        "selection": selection,
+        "start": start,
+        "end": end,
+        "top": top,
+        "confirm": confirm,
+        "realizations": realizations,
+        "seed": seed,
+        "common_date": common_date,
+        "max_triplets": max_triplets,
+    }
+    if not common_date:
+        options.update(objective=objective, sign=sign, target_p_pct=target_p, target_pa_deg=target_pa)
+    with (
+        catalog_uow(ctx) as uow,
+        execution(workers, scheduler) as executor,
+        stage_progress(not as_json) as progress,
+    ):
+        result = suggest_sets(uow, scenario, band, progress=progress, executor=executor, **options)
         if save:
             best = result["suggestions"][0]
             create_set(
@@ -233,14 +254,37 @@ def set_suggest(
     if as_json:
         typer.echo(json.dumps(result))
         return
-    console = stdout_console()
-    console.print(
-        f"pool: {result['pool']['weak']} weak × {result['pool']['polarized']} polarized → "
+    _print_suggestions(result, scenario, band)
+    if save:
+        stdout_console().print(f"saved the best as set {save}")
+
+
+def _suggestion_header(result: dict) -> str:
+    pool = f"pool: {result['pool']['weak']} weak × {result['pool']['polarized']} polarized → "
+    if result["model"] == "plan":
+        correlation = result["rank_correlation"]["screening_vs_monte_carlo"]
+        return (
+            pool
+            + f"{result['triplets']:,} triplets ({result['pairs']:,} pairs; {result['pairs_pruned']:,} pruned "
+            f"by the bound), each member on its own date; screened in {result['screening_seconds']:.1f} s, "
+            f"{result['refined']:,} refined, best {result['confirmed']} confirmed with N = "
+            f"{result['realizations']:,} ({result['objective']} over the target PAs, sign {result['sign']}; "
+            f"screening vs Monte Carlo rank correlation "
+            f"{'—' if correlation is None else f'{correlation:.2f}'})"
+        )
+    return pool + (
         f"{result['triplets']:,} triplets observable on a common date "
         f"(of {result['triplets_before_visibility']:,}); screened in {result['screening_seconds']:.1f} s, "
         f"best {result['confirmed']} confirmed with N = {result['realizations']:,}"
     )
+
+
+def _print_suggestions(result: dict, scenario: str, band: int) -> None:
+    console = stdout_console()
+    console.print(_suggestion_header(result))
+    plan = result["model"] == "plan"
     table = Table(title=f"Suggested {scenario} sets for Band {band} (LPF in pp)")
+    dates = "dates (weak, polarized)" if plan else "common dates"
     for column in (
         "#",
         "weak",
@@ -250,10 +294,9 @@ def set_suggest(
         "bias",
         "|Δp|>5pp",
         "dominant term",
-        "cond(X)",
-        "flagged",
-        "common dates",
     ):
+        table.add_column(column)
+    for column in ("cond(X)", "flagged", dates):
         table.add_column(column)
     rows = [
         ("1 (tied)" if line.get("tied") else str(line.get("rank", i)), line)
@@ -273,7 +316,7 @@ def set_suggest(
             f"{line['dominant_term']} {line['dominant_rmse_pp']:.2f}",
             f"{line['condition_number']:.0f}",
             ", ".join(line.get("flagged", [])) or "—",
-            " → ".join(line["common_visibility"]) or "—",
+            ", ".join(line.get("dates", [])) if plan else " → ".join(line["common_visibility"]) or "—",
         )
     console.print(table)
     tied = [line for line in result["suggestions"] if line.get("tied")]
@@ -282,8 +325,6 @@ def set_suggest(
             f"{len(tied)} triplets are tied with the best (within 2 combined Monte Carlo standard errors); "
             f"among them the order is by fewest flagged members, then most bands measured."
         )
-    if save:
-        console.print(f"saved the best as set {save}")
 
 
 @set_app.command("watch")

@@ -48,6 +48,12 @@ class PoolMember:
     flags: tuple[str, ...] = ()
     bands_measured: int = 0
 
+    @classmethod
+    def of(cls, calibrator: Calibrator) -> PoolMember:
+        """A set member's values as a pool member (no flags)."""
+        c = calibrator
+        return cls(c.name, c.role, c.p_pct, c.p_err_pct, c.pa_deg, c.pa_err_deg)
+
     def as_calibrator(self, role: str) -> Calibrator:
         return Calibrator(self.name, role, self.p_pct, self.p_err_pct, self.pa_deg, self.pa_err_deg)
 
@@ -79,6 +85,19 @@ def pair_members(pair: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 def count_triplets(n_weak: int, n_polarized: int) -> int:
     """Triplets of a pool: one weak star and a pair of polarized ones."""
     return n_weak * (n_polarized * (n_polarized - 1) // 2)
+
+
+def check_triplet_count(n_weak: int, n_polarized: int, max_triplets: int | None) -> int:
+    """The pool's triplet count, or InputError (before any work) when it exceeds ``max_triplets``."""
+    count = count_triplets(n_weak, n_polarized)
+    if max_triplets is not None and count > max_triplets:
+        raise InputError(
+            f"the pool makes {count:.3g} triplets ({n_weak} weak × {n_polarized} polarized pairs), more "
+            f"than the {max_triplets:.3g} screened at most: narrow the pool with a saved selection "
+            f"(--select), or raise --max-triplets (docs/performance.md gives the screening's speed)",
+            field="max_triplets",
+        )
+    return count
 
 
 def visible_triplet_blocks(
@@ -241,14 +260,7 @@ def rank_triplets(
     """
     clock = time.perf_counter()
     members = weak + polarized
-    before = count_triplets(len(weak), len(polarized))
-    if before > max_triplets:
-        raise InputError(
-            f"the pool makes {before:.3g} triplets ({len(weak)} weak × {len(polarized)} polarized pairs), more "
-            f"than the {max_triplets:.3g} screened at most: narrow the pool with a saved selection "
-            f"(--select), or raise --max-triplets (about 10 min per 2×10⁷ triplets on 2 cores)",
-            field="max_triplets",
-        )
+    before = check_triplet_count(len(weak), len(polarized), max_triplets)
     values = np.array([[m.p_pct, m.p_err_pct, m.pa_deg, m.pa_err_deg] for m in members])
     best = BestTriplets(confirm)
     screened = 0

@@ -329,6 +329,9 @@ def suggestion_request(body: dict[str, Any]):
     from polstd.services.set_suggestion import SuggestionRequest
 
     body = _json_object(body)
+    # null is "the default" for the options whose default is None (a stored request has them all).
+    defaults = {f.name for f in dataclasses.fields(SuggestionRequest) if f.default is None}
+    body = {key: value for key, value in body.items() if not (value is None and key in defaults)}
     known = [f.name for f in dataclasses.fields(SuggestionRequest)]
     for key in body:
         if key not in known:
@@ -355,7 +358,7 @@ def _run_suggest_job(uow, job: JobRecord, executor) -> dict[str, Any]:
     from polstd.services.set_suggestion import run_suggestion
 
     beat = _Beat.start(uow, job.id)
-    return run_suggestion(uow, suggestion_request(job.request), beat.stage)
+    return run_suggestion(uow, suggestion_request(job.request), beat.stage, executor)
 
 
 RUNNERS: dict[str, Callable[..., dict[str, Any]]] = {

@@ -12,17 +12,20 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from polstd import criteria
 from polstd.budget.triplets import (
     DEFAULT_MAX_TRIPLETS,
     PoolMember,
+    check_triplet_count,
     confirm_triplet,
     default_template,
     rank_triplets,
     suggestion_line,
 )
 from polstd.errors import InputError
-from polstd.observing.periods import daily_times, date_range
+from polstd.observing.periods import daily_times, date_range, day_of
 from polstd.observing.roman import roman_windows, sun_vectors
 from polstd.polarimetry.passbands import cgi_band
 from polstd.polarimetry.variability import object_type_varies
@@ -78,17 +81,7 @@ def _builtin_line(uow, scenario: str, band: str, template, *, realizations: int,
         values = resolve_set(uow, scenario, band)
     except InputError:
         return None
-    weak, first, second = (
-        PoolMember(
-            m.calibrator.name,
-            m.calibrator.role,
-            m.calibrator.p_pct,
-            m.calibrator.p_err_pct,
-            m.calibrator.pa_deg,
-            m.calibrator.pa_err_deg,
-        )
-        for m in values.members
-    )
+    weak, first, second = (PoolMember.of(m.calibrator) for m in values.members)
     chosen = (weak, first, second)
     result, cond = confirm_triplet(template, chosen, realizations, seed)
     return {**suggestion_line(chosen, result, cond, None, []), "set": values.name}
@@ -108,29 +101,56 @@ class SuggestionRequest:
     confirm: int = 50
     realizations: int = 20_000
     seed: int = 2026
-    #: Pools with more triplets are refused before any work (see :data:`polstd.budget.triplets.DEFAULT_MAX_TRIPLETS`).
-    max_triplets: int = DEFAULT_MAX_TRIPLETS
+    #: Pools with more triplets are refused before any work.  None: no limit for the plan objective (its memory
+    #: does not grow with the pool, and pruning skips most of the work), and
+    #: :data:`polstd.budget.triplets.DEFAULT_MAX_TRIPLETS` for the common-date model (whose time does).
+    max_triplets: int | None = None
+    #: Rank by a budget at one common date and shared rolls (the model before plans) instead of the plan
+    #: objective (each member on its own date, :mod:`polstd.budget.plan_suggestion`).
+    common_date: bool = False
+    #: The plan objective: mean | worst | pa=DEG over the target grid, under robust | minus | plus (None:
+    #: the catalog's instrument convention).
+    objective: str = "mean"
+    sign: str | None = None
+    target_p_pct: float | str | tuple[float, ...] = 20.0
+    target_pa_deg: float | str | tuple[float, ...] = "all"
 
 
 def suggest_sets(
-    uow, scenario: str, band: int | str, *, progress: StageProgress | None = None, **options: Any
+    uow,
+    scenario: str,
+    band: int | str,
+    *,
+    progress: StageProgress | None = None,
+    executor=None,
+    **options: Any,
 ) -> dict[str, Any]:
-    """Rank the triplets of the pool (see :mod:`polstd.budget.triplets`); ``options`` are the fields of
-    :class:`SuggestionRequest`; ``progress`` is told ("confirming", triplets done, triplets to confirm)."""
-    return run_suggestion(uow, SuggestionRequest(scenario, band, **options), progress)
+    """Rank the triplets of the pool (see :mod:`polstd.budget.plan_suggestion`, or
+    :mod:`polstd.budget.triplets` with ``common_date``); ``options`` are the fields of
+    :class:`SuggestionRequest`; ``progress`` is told (stage, done, total) of the screening and the
+    confirmation; ``executor`` runs the screening's tasks and the confirmations (:mod:`polstd.execution`)."""
+    return run_suggestion(uow, SuggestionRequest(scenario, band, **options), progress, executor)
 
 
-def run_suggestion(uow, request: SuggestionRequest, progress: StageProgress | None = None) -> dict[str, Any]:
+def _checked(request: SuggestionRequest) -> str:
+    """The request's band name, after checking its scenario and counts."""
+    if request.scenario not in criteria.SCENARIO_SAMPLES:
+        raise InputError(f"unknown scenario {request.scenario!r}: fpm or nd", field="scenario")
+    if request.top < 1 or request.confirm < request.top:
+        raise InputError("must be at least 1 and no more than the number confirmed", field="top")
+    return cgi_band(request.band).name
+
+
+def run_suggestion(
+    uow, request: SuggestionRequest, progress: StageProgress | None = None, executor=None
+) -> dict[str, Any]:
     """Run a :class:`SuggestionRequest`."""
+    band = _checked(request)
+    if not request.common_date:
+        return _plan_suggestion(uow, request, band, progress, executor)
     scenario, selection, top, confirm = request.scenario, request.selection, request.top, request.confirm
     realizations, seed = request.realizations, request.seed
     start, end = request.start, request.end
-    band = request.band
-    if scenario not in criteria.SCENARIO_SAMPLES:
-        raise InputError(f"unknown scenario {scenario!r}: fpm or nd", field="scenario")
-    if top < 1 or confirm < top:
-        raise InputError("must be at least 1 and no more than the number confirmed", field="top")
-    band = cgi_band(band).name
     clock = time.perf_counter()
     pool = candidate_pool(uow, scenario, band, selection)
     weak = [m for m, _ in pool if m.role == "weak"]
@@ -162,7 +182,7 @@ def run_suggestion(uow, request: SuggestionRequest, progress: StageProgress | No
         progress=progress,
         realizations=realizations,
         seed=seed,
-        max_triplets=request.max_triplets,
+        max_triplets=DEFAULT_MAX_TRIPLETS if request.max_triplets is None else request.max_triplets,
     )
     if ranked["triplets"] == 0:
         raise InputError(
@@ -170,6 +190,7 @@ def run_suggestion(uow, request: SuggestionRequest, progress: StageProgress | No
         )
     confirmed = ranked["confirmed"]
     return {
+        "model": "common date",
         "scenario": scenario,
         "band": int(band),
         "start": first.isoformat(),
@@ -184,5 +205,138 @@ def run_suggestion(uow, request: SuggestionRequest, progress: StageProgress | No
         "suggestions": confirmed[:top],
         "all_confirmed": confirmed,
         "builtin": _builtin_line(uow, scenario, band, template, realizations=realizations, seed=seed),
+        "total_seconds": time.perf_counter() - clock,
+    }
+
+
+def _roles(pool) -> tuple[list[PoolMember], list[PoolMember]]:
+    weak = [m for m, _ in pool if m.role == "weak"]
+    polarized = [m for m, _ in pool if m.role == "polarized"]
+    return weak, polarized
+
+
+def _plan_pool(members, stars, request: SuggestionRequest, band: str, convention):
+    """The members' visibility and nominal rolls on the daily grid, and the core's pool."""
+    from polstd.budget.plan_screening import plan_pool
+    from polstd.budget.planning import PlanObjective, signs_for
+    from polstd.budget.targets import TargetGrid, parse_target_p, parse_target_pa
+    from polstd.observing.roman import nominal_roll_deg
+
+    first, last = date_range(request.start, request.end)
+    times = daily_times(first, last)
+    suns = sun_vectors(times)
+    ra = [stars[m.name].ra_deg for m in members]
+    dec = [stars[m.name].dec_deg for m in members]
+    visible = roman_windows(ra, dec, times.jd, suns).visible
+    nominal = nominal_roll_deg(ra, dec, suns, convention.axis_offset_deg)
+    weak = [m for m in members if m.role == "weak"]
+    polarized = [m for m in members if m.role == "polarized"]
+    pool = plan_pool(
+        weak,
+        polarized,
+        visible,
+        nominal,
+        template=default_template(band),
+        grid=TargetGrid(parse_target_p(request.target_p_pct), parse_target_pa(request.target_pa_deg)),
+        objective=PlanObjective.parse(request.objective),
+        signs=signs_for(request.sign or convention.sign),
+    )
+    return pool, first, last
+
+
+def _visible_members(pool, request: SuggestionRequest, band: str, convention):
+    """The pool's members Roman can observe at least once in the period (weak first), and the core's pool."""
+    weak, polarized = _roles(pool)
+    stars = {m.name: star for m, star in pool}
+    plan, _, _ = _plan_pool(weak + polarized, stars, request, band, convention)
+    seen_weak = plan.weak_options.day.max(axis=1) >= 0
+    seen_polarized = plan.polarized_options.day.max(axis=1) >= 0
+    weak = [m for m, seen in zip(weak, seen_weak, strict=True) if seen]
+    polarized = [m for m, seen in zip(polarized, seen_polarized, strict=True) if seen]
+    if not weak or len(polarized) < 2:
+        raise InputError(
+            f"Roman can observe {len(weak)} weak and {len(polarized)} polarized candidates of the pool in the "
+            f"period: at least one and two are needed",
+            field="start",
+        )
+    plan, first, last = _plan_pool(weak + polarized, stars, request, band, convention)
+    return weak, polarized, plan, first, last
+
+
+def _plan_builtin(uow, request: SuggestionRequest, band: str, convention) -> dict | None:
+    """The scenario's built-in set through the same stages (a pool of its three members)."""
+    from polstd.budget.plan_suggestion import rank_plan_triplets
+    from polstd.services.set_values import resolve_set
+
+    try:
+        values = resolve_set(uow, request.scenario, band)
+    except InputError:
+        return None
+    members = [PoolMember.of(m.calibrator) for m in values.members]
+    with uow:
+        stars = {m.name: uow.stars.get(m.name) for m in members}
+    pool, first, _ = _plan_pool(members, stars, request, band, convention)
+    if pool.weak_options.day.max() < 0 or np.any(pool.polarized_options.day.max(axis=1) < 0):
+        return None
+    ranked = rank_plan_triplets(
+        members[:1], members[1:], pool, confirm=1, realizations=request.realizations, seed=request.seed
+    )
+    line = ranked["confirmed"][0]
+    return {**line, "dates": _dates(first, line["days"]), "set": values.name}
+
+
+def _dates(first, days) -> list[str]:
+    """ISO dates of day indices on the daily grid starting at ``first``."""
+    return [day_of(first, d).isoformat() for d in days]
+
+
+def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, executor) -> dict[str, Any]:
+    """The plan objective's ranking (:mod:`polstd.budget.plan_suggestion`)."""
+    from polstd.budget.plan_suggestion import rank_plan_triplets
+
+    clock = time.perf_counter()
+    with uow:
+        convention = uow.plans.current_convention()
+    candidates = candidate_pool(uow, request.scenario, band, request.selection)
+    weak, polarized = _roles(candidates)
+    if not weak or len(polarized) < 2:
+        raise InputError(
+            f"the pool has {len(weak)} weak and {len(polarized)} polarized candidates for {request.scenario} "
+            f"in Band {band}: at least one and two are needed",
+            field="selection",
+        )
+    check_triplet_count(len(weak), len(polarized), request.max_triplets)
+    weak, polarized, pool, first, last = _visible_members(candidates, request, band, convention)
+    ranked = rank_plan_triplets(
+        weak,
+        polarized,
+        pool,
+        confirm=request.confirm,
+        realizations=request.realizations,
+        seed=request.seed,
+        executor=executor,
+        progress=progress,
+    )
+    for line in ranked["confirmed"]:
+        line["dates"] = _dates(first, line["days"])
+    return {
+        "model": "plan",
+        "scenario": request.scenario,
+        "band": int(band),
+        "start": first.isoformat(),
+        "end": last.isoformat(),
+        "objective": pool.objective.label(),
+        "sign": "robust" if len(pool.signs) == 2 else pool.signs[0],
+        "convention": convention.summary(),
+        "targets": {"p_pct": list(pool.grid.p_pct), "pa_deg": list(pool.grid.pa_deg)},
+        "pool": {"weak": len(weak), "polarized": len(polarized)},
+        **{k: v for k, v in ranked.items() if k != "confirmed"},
+        "triplets_before_visibility": ranked["triplets"],
+        "confirmed": len(ranked["confirmed"]),
+        "realizations": request.realizations,
+        "seed": request.seed,
+        "suggestions": ranked["confirmed"][: request.top],
+        "all_confirmed": ranked["confirmed"],
+        "builtin": _plan_builtin(uow, request, band, convention),
         "total_seconds": time.perf_counter() - clock,
     }

@@ -34,9 +34,17 @@ def test_suggestion_finds_the_planted_triplet_and_screening_ranks_like_the_monte
     with session_scope(engine) as session:
         add_pool(session, 8, 16, planted=True, selection="pool")
     result = suggest_sets(
-        UnitOfWork(engine), "fpm", 1, selection="pool", top=5, confirm=30, realizations=20_000
+        UnitOfWork(engine),
+        "fpm",
+        1,
+        selection="pool",
+        top=5,
+        confirm=30,
+        realizations=20_000,
+        common_date=True,
     )
     engine.dispose()
+    assert result["model"] == "common date"
     best = result["suggestions"][0]
     assert (best["weak"], best["polarized"]) == ("Planted W", ["Planted A", "Planted B"])
     assert best["total_rmse_pp"] < result["builtin"]["total_rmse_pp"]
@@ -53,6 +61,69 @@ def test_suggestion_finds_the_planted_triplet_and_screening_ranks_like_the_monte
     for line in confirmed:
         if line["fraction_beyond_5pp"] > 0.01:
             assert line["screening_rmse_pp"] < line["total_rmse_pp"]
+
+
+def test_plan_suggestion_finds_the_planted_triplet_on_its_own_dates(ready_sqlite_url):
+    engine = make_engine(ready_sqlite_url)
+    with session_scope(engine) as session:
+        add_pool(session, 8, 16, planted=True, selection="pool")
+    result = suggest_sets(
+        UnitOfWork(engine), "fpm", 1, selection="pool", top=5, confirm=30, realizations=20_000
+    )
+    engine.dispose()
+    assert result["model"] == "plan" and result["objective"] == "mean" and result["sign"] == "robust"
+    assert result["triplets"] == 9 * (17 * 18 // 2) and result["pool"] == {"weak": 9, "polarized": 18}
+    best = result["suggestions"][0]
+    assert (best["weak"], best["polarized"]) == ("Planted W", ["Planted A", "Planted B"])
+    assert best["total_rmse_pp"] < result["builtin"]["total_rmse_pp"] and result["builtin"]["set"] == "fpm"
+    # Each member has its own date in the period, with rolls ∓15° about its nominal roll, the target's ∓15°.
+    assert len(best["dates"]) == 3 and all("2026-10-30" <= d <= result["end"] for d in best["dates"])
+    rolls = best["member_rolls_deg"]
+    assert rolls[3] == [-15.0, 15.0] and all(b - a == pytest.approx(30.0) for a, b in rolls[:3])
+    assert set(best["objective_by_sign_pp"]) == {"minus", "plus"}
+    assert best["total_rmse_pp"] == max(best["objective_by_sign_pp"].values())
+    confirmed = result["all_confirmed"]
+    # The refined screening is within a few per cent of the Monte Carlo where the errors have no tail, within
+    # ten per cent where they have one (the Monte Carlo's heavy tails: beyond first order), and ranks like it.
+    for line in confirmed:
+        tame = line["fraction_beyond_5pp"] < 0.01
+        assert line["screening_rmse_pp"] == pytest.approx(line["total_rmse_pp"], rel=0.05 if tame else 0.1)
+    assert result["rank_correlation"]["screening_vs_monte_carlo"] > 0.7
+    assert result["rank_correlation"]["screening_vs_monte_carlo"] == pytest.approx(
+        spearmanr([c["screening_rmse_pp"] for c in confirmed], [c["total_rmse_pp"] for c in confirmed])[0]
+    )
+
+
+def test_a_plan_suggestion_can_be_run_as_a_budget_with_its_member_rolls(cli):
+    engine = make_engine(cli.url)
+    with session_scope(engine) as session:
+        add_pool(session, 3, 5, planted=True, selection="pool")
+    engine.dispose()
+    args = ("set", "suggest", "--scenario", "fpm", "--band", "1", "--select", "pool", "--confirm", "3")
+    result = cli(*args, "--top", "1", "-n", "4000", "--save", "planned", "--json")
+    assert result.exit_code == 0, result.output
+    best = json.loads(result.stdout)["suggestions"][0]
+    again = cli(
+        "budget",
+        "planned",
+        "--band",
+        "1",
+        "-n",
+        "4000",
+        "--seed",
+        "2026",
+        "--target-pa",
+        "all",
+        "--member-rolls",
+        best["member_rolls"],
+        "--json",
+    )
+    assert again.exit_code == 0, again.output
+    # The same Monte Carlo: `polstd budget` on the plan's rolls gives the suggestion's minus-sign objective.
+    summary = json.loads(again.stdout)["summary"]
+    assert summary["mean_rmse_pp"] == pytest.approx(best["objective_by_sign_pp"]["minus"], rel=1e-12)
+    table = cli(*args, "--top", "2", "-n", "2000")
+    assert table.exit_code == 0 and "each member on its own date" in table.stdout
 
 
 def test_suggest_refuses_an_empty_pool(ready_engine):
