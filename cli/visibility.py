@@ -12,8 +12,11 @@ from polstd.errors import InputError
 from polstd_cli.support import (
     DefaultCommandGroup,
     FormatOption,
+    SchedulerOption,
+    WorkersOption,
     api_catalog,
     catalog_uow,
+    execution,
     listing_format,
     stdout_console,
     write_listing,
@@ -44,18 +47,21 @@ def visibility_command(
     as_json: Annotated[bool, typer.Option("--json")] = False,
     fmt: FormatOption = None,
     plot: Annotated[str | None, typer.Option(help="figure (PNG)")] = None,
+    workers: WorkersOption = None,
+    scheduler: SchedulerOption = None,
 ) -> None:
     """When Roman (or a ground site) can observe stars: windows, fraction of days, CVZ."""
     chosen = listing_format(fmt, as_json)
     if sum(x is not None and x != [] for x in (stars, set_name, selection)) != 1:
         raise InputError("name stars, or give exactly one of --set or --select")
-    with api_catalog(ctx) as catalog:
+    with api_catalog(ctx) as catalog, execution(workers, scheduler) as executor:
         result = catalog.visibility(
             set_name if set_name is not None else list(stars or []),
             observatory,
             start,
             end,
             selection=selection,
+            executor=None if workers is None and scheduler is None else executor,
         )
     public = result.to_dict()
     written = None

@@ -170,10 +170,12 @@ class Catalog:
         end=None,
         *,
         selection: str | None = None,
+        executor=None,
     ) -> VisibilityResult:
         """When Roman (``roman``), HONIR (``honir``) or a site (``LAT,LON,ELEV_M``) can observe a set's
         members (``target`` a set name) or stars (a list of names), from ``start`` to ``end`` (Time, date or
-        ISO string; default: the CGI period)."""
+        ISO string; default: the CGI period); ``executor`` (:class:`polstd.DaskExecutor`) computes the stars
+        in tasks on a cluster, with the same result."""
         from polstd.services.visibility_queries import stars_for
 
         uow = self._uow()
@@ -185,8 +187,8 @@ class Catalog:
         if observatory.lower() == "roman":
             from polstd.observing.visibility import roman_visibility
 
-            visibility = roman_visibility(targets, first, last)
+            visibility = roman_visibility(targets, first, last, executor=executor)
             return VisibilityResult(visibility.to_dict(), visibility)
         from polstd.services.ground_planning import visibility_from_site
 
-        return VisibilityResult(visibility_from_site(targets, observatory, first, last))
+        return VisibilityResult(visibility_from_site(targets, observatory, first, last, executor=executor))

@@ -22,6 +22,7 @@ from astropy import units as u
 from astropy.coordinates import EarthLocation
 
 from polstd.errors import InputError
+from polstd.execution import LocalExecutor
 from polstd.offline import offline_astropy
 
 SITES = {
@@ -240,11 +241,30 @@ def _star_summary(name: str, dates, hours: np.ndarray) -> dict:
     }
 
 
+@dataclass(frozen=True)
+class HoursTask:
+    """Nightly hours of some targets (picklable: runs on a Dask worker)."""
+
+    ra_deg: list
+    dec_deg: list
+    times: object
+    where: Site
+    constraints: GroundConstraints
+    utc_offset_h: float
+
+
+def hours_task(task: HoursTask):
+    """(nights, hours per target and night) of a task's targets."""
+    grid = observability_grid(task.ra_deg, task.dec_deg, task.times, task.where, constraints=task.constraints)
+    return nightly_hours(grid, STEP_HOURS, task.utc_offset_h)
+
+
 def ground_visibility(
-    targets, where: Site, first, last, constraints: GroundConstraints = GroundConstraints()
+    targets, where: Site, first, last, constraints: GroundConstraints = GroundConstraints(), *, executor=None
 ) -> dict:
     """Hours observable per night (local date at the night's start), the observable months and the runs of
-    nights with ≥ 1 h, for each target between two dates (a JSON-ready dict)."""
+    nights with ≥ 1 h, for each target between two dates (a JSON-ready dict); ``executor`` runs the targets'
+    chunks (:mod:`polstd.execution`: here, or on a Dask cluster), with the same result."""
     import datetime as dt
 
     from astropy.time import Time
@@ -252,14 +272,21 @@ def ground_visibility(
     offset = utc_offset_hours(where.timezone, first)
     begin = Time(dt.datetime.combine(first, dt.time(12)) - dt.timedelta(hours=offset), scale="utc")
     times = begin + np.arange(0, (last - first).days * 24 / STEP_HOURS) * STEP_HOURS * u.hour
-    hours, nights = [], np.zeros(0)
-    for k in range(0, len(targets), STAR_CHUNK):
-        chunk = targets[k : k + STAR_CHUNK]
-        grid = observability_grid(
-            [s.ra for s in chunk], [s.dec for s in chunk], times, where, constraints=constraints
+    tasks = [
+        HoursTask(
+            [s.ra for s in targets[k : k + STAR_CHUNK]],
+            [s.dec for s in targets[k : k + STAR_CHUNK]],
+            times,
+            where,
+            constraints,
+            offset,
         )
-        nights, chunk_hours = nightly_hours(grid, STEP_HOURS, offset)
-        hours.append(chunk_hours)
+        for k in range(0, len(targets), STAR_CHUNK)
+    ]
+    runner = executor if executor is not None else LocalExecutor()
+    parts = list(runner.map_ordered(hours_task, tasks))
+    nights = parts[-1][0] if parts else np.zeros(0)  # every chunk has the same nights
+    hours = [chunk_hours for _, chunk_hours in parts]
     hours_array = np.vstack(hours) if hours else np.zeros((0, 0))
     dates = [Time(n, format="jd").datetime.date() for n in nights] if targets else []
     return {

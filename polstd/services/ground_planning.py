@@ -18,10 +18,12 @@ def visibility_from_site(
     start: str | None,
     end: str | None,
     constraints: GroundConstraints = GroundConstraints(),
+    *,
+    executor=None,
 ) -> dict[str, Any]:
     """Hours observable per night from a site (see :func:`polstd.observing.ground.ground_visibility`)."""
     first, last = date_range(start, end)
-    return ground_visibility(targets, site(observatory), first, last, constraints)
+    return ground_visibility(targets, site(observatory), first, last, constraints, executor=executor)
 
 
 def plan_candidates(uow, selection: str | None) -> list[PlanCandidate]:

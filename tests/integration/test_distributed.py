@@ -200,3 +200,48 @@ def test_a_service_job_runs_whole_on_a_dask_worker(cluster, ready_sqlite_url, mo
     cli = cli_on(ready_sqlite_url, monkeypatch)
     expected = json.loads(cli("budget", "fpm", "--band", "1", "-n", "3000", "--seed", "11", "--json").stdout)
     assert job["state"] == "done" and job["progress"] == 1.0 and job["result"] == expected
+
+
+def test_suggestion_on_one_and_two_workers_is_identical_to_in_process(cluster, ready_sqlite_url, monkeypatch):
+    from pool_generator import add_pool
+
+    from polstd.budget import plan_screening
+    from polstd.db import session_scope
+    from polstd.services.set_suggestion import suggest_sets
+
+    engine = make_engine(ready_sqlite_url)
+    with session_scope(engine) as session:
+        add_pool(session, 6, 14, planted=True, selection="pool")
+    monkeypatch.setattr(plan_screening, "PAIRS_PER_TASK", 20)  # several screening tasks on the workers
+    options = {"selection": "pool", "top": 3, "confirm": 6, "realizations": 3000, "seed": 5}
+
+    def ranked(executor=None):
+        result = suggest_sets(UnitOfWork(engine), "fpm", 1, executor=executor, **options)
+        for key in ("screening_seconds", "total_seconds"):
+            result.pop(key)
+        return result
+
+    here = ranked()
+    with DaskExecutor(workers=1) as one:
+        assert ranked(one) == here
+    assert ranked(cluster) == here
+    engine.dispose()
+
+
+def test_visibility_of_many_stars_on_the_cluster_is_identical_to_in_process(
+    cluster, ready_sqlite_url, monkeypatch
+):
+    from polstd.api.catalog import Catalog
+    from polstd.observing import visibility
+
+    monkeypatch.setattr(visibility, "TARGETS_PER_TASK", 2)  # the built-in sets' stars in several tasks
+    catalog = Catalog(ready_sqlite_url)
+    names = ["TYC 3963-164-1", "TYC 3152-569-1", "Glass C", "HD 175634", "HD 98143"]
+    here = catalog.visibility(names, "roman", "2027-01-01", "2027-06-30").to_dict()
+    there = catalog.visibility(names, "roman", "2027-01-01", "2027-06-30", executor=cluster).to_dict()
+    assert there == here and len(here["stars"]) == 5
+    ground = catalog.visibility(names[:3], "honir", "2027-01-01", "2027-01-20").to_dict()
+    assert (
+        catalog.visibility(names[:3], "honir", "2027-01-01", "2027-01-20", executor=cluster).to_dict()
+        == ground
+    )
