@@ -1,13 +1,25 @@
-"""Benchmark of ``polstd set suggest`` (issue: calibrator sets).
+"""Benchmark of ``polstd set suggest`` (issue: calibration plans ... at catalog scale on Dask).
 
-A synthetic pool of 50 weak × 150 polarized candidates (tests/pool_generator.py) in a new SQLite catalog:
-≈ 558,750 triplets ranked (screening + the best 50 confirmed by the Monte Carlo) — target ≤ 60 s on 2 cores —
-and, for comparison, the Monte Carlo-only time for the same pool, estimated from a sample of triplets
-(what ranking by Monte Carlo alone would cost).
+Pools (``--pool``, several allowed):
+
+* ``heiles``: the real Heiles (2000) + Whittet et al. (1992) catalogs, ingested and fitted, cut to the CVZ
+  (|β| > 54°), ``nd`` Band 1 (≈ 671 weak × 122 polarized, ≈ 5×10⁶ triplets) — target ≤ 60 s on 2 cores;
+* ``synthetic``: ``tests/pool_generator.py`` with ``--weak`` × ``--polarized`` candidates (4,000 × 800:
+  ≈ 1.3×10⁹ triplets) — target ≤ 30 min and ≤ 2 GB peak RSS;
+* ``small``: the synthetic 50 × 150 pool of the earlier benchmark (558,750 triplets).
+
+For each: the plan-objective ranking's time (screening, refinement, Monte Carlo of the best ``--confirm``), the
+pairs pruned by the bound, the peak RSS of this process, and the rank correlation (Spearman) between the
+screening and the Monte Carlo over the confirmed triplets (target ≥ 0.8), beside the common-date model of
+earlier versions (``--common-date``: the baseline, run on the same pool when it has ≤ 2×10⁷ triplets) and its
+own correlation.  ``--workers N`` runs the screening and the confirmations on a local Dask cluster.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
+import resource
 import sys
 import tempfile
 import time
@@ -17,46 +29,120 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from pool_generator import add_pool  # noqa: E402
 
-from polstd.budget.triplets import confirm_triplet, default_template  # noqa: E402
+from polstd.budget.plan_suggestion import spearman  # noqa: E402
 from polstd.db import UnitOfWork, ensure_ready, make_engine, session_scope  # noqa: E402
-from polstd.services.set_suggestion import candidate_pool, suggest_sets  # noqa: E402
+from polstd.execution import executor_for  # noqa: E402
+from polstd.services.candidate_selection import run_selection, save_selection  # noqa: E402
+from polstd.services.catalog_ingest import ingest_catalog  # noqa: E402
+from polstd.services.set_suggestion import suggest_sets  # noqa: E402
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+COMMON_DATE_LIMIT = 20_000_000
+
+
+def peak_rss_gb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+
+
+def heiles_catalog(tmp: Path):
+    """The real catalogs, ingested (which fits them), and the CVZ selection ``cvz``."""
+    engine = make_engine(f"sqlite:///{tmp / 'heiles.sqlite'}")
+    ensure_ready(engine)
+    ingest_catalog(UnitOfWork(engine), "heiles2000", str(SHARED / "literature" / "heiles2000.csv"))
+    ingest_catalog(UnitOfWork(engine), "whittet1992", str(SHARED / "literature" / "whittet1992.csv"))
+    criteria = tmp / "cvz.toml"
+    criteria.write_text('[[cut]]\nname = "ecliptic_latitude"\n')
+    save_selection(UnitOfWork(engine), "cvz", run_selection(UnitOfWork(engine), criteria_file=str(criteria)))
+    return engine, "nd", "cvz"
+
+
+def synthetic_catalog(tmp: Path, weak: int, polarized: int):
+    engine = make_engine(f"sqlite:///{tmp / 'pool.sqlite'}")
+    ensure_ready(engine)
+    with session_scope(engine) as session:
+        add_pool(session, weak, polarized, selection="pool")
+    return engine, "fpm", "pool"
+
+
+def run(engine, scenario: str, selection: str, args, *, common_date: bool, executor=None) -> dict:
+    start = time.perf_counter()
+    result = suggest_sets(
+        UnitOfWork(engine),
+        scenario,
+        1,
+        selection=selection,
+        confirm=args.confirm,
+        top=min(10, args.confirm),
+        realizations=args.n,
+        common_date=common_date,
+        executor=executor,
+        **({"max_triplets": COMMON_DATE_LIMIT} if common_date else {}),
+    )
+    result["elapsed"] = time.perf_counter() - start
+    return result
+
+
+def report(label: str, result: dict) -> None:
+    lines = result["all_confirmed"]
+    if result["model"] == "plan":
+        correlation = result["rank_correlation"]["screening_vs_monte_carlo"]
+        first_order = result["rank_correlation"]["first_order_vs_monte_carlo"]
+        extra = (
+            f"pairs {result['pairs']:,}, pruned by the bound {result['pairs_pruned']:,}; "
+            f"triplets scored {result['triplets_scored']:,}; refined {result['refined']:,}; "
+            f"Spearman(screening, MC) over the {len(lines)} confirmed: {correlation:.2f} "
+            f"(first-order stage alone {first_order:.2f}; target ≥ 0.8)"
+        )
+    else:
+        correlation = spearman([x["screening_rmse_pp"] for x in lines], [x["total_rmse_pp"] for x in lines])
+        extra = f"Spearman(screening, MC) over the {len(lines)} confirmed: {correlation:.2f}"
+    best = result["suggestions"][0]
+    print(
+        f"{label}: {result['pool']['weak']} weak × {result['pool']['polarized']} polarized, "
+        f"{result['triplets']:,} triplets; screening {result['screening_seconds']:.1f} s, "
+        f"{result['elapsed']:.1f} s in all; peak RSS {peak_rss_gb():.2f} GB; {extra}"
+    )
+    print(
+        f"    best: {best['weak']} + {' + '.join(best['polarized'])}: {best['total_rmse_pp']:.3f} "
+        f"± {best['total_rmse_se_pp']:.3f} pp (screening {best['screening_rmse_pp']:.3f} pp)"
+    )
 
 
 def main() -> None:
-    with tempfile.TemporaryDirectory() as tmp:
-        engine = make_engine(f"sqlite:///{Path(tmp) / 'pool.sqlite'}")
-        ensure_ready(engine)
-        with session_scope(engine) as session:
-            add_pool(session, 50, 150, selection="pool")
-        start = time.perf_counter()
-        result = suggest_sets(UnitOfWork(engine), "fpm", 1, selection="pool", confirm=50, realizations=20_000)
-        elapsed = time.perf_counter() - start
-        print(
-            f"pool {result['pool']['weak']} weak × {result['pool']['polarized']} polarized: {result['triplets']:,} "
-            f"triplets; screening {result['screening_seconds']:.1f} s; with the Monte Carlo of the best "
-            f"{result['confirmed']} (N = {result['realizations']:,}): {elapsed:.1f} s in all (target ≤ 60 s)"
-        )
-        best = result["suggestions"][0]
-        print(
-            f"best: {best['weak']} + {' + '.join(best['polarized'])}: {best['total_rmse_pp']:.2f} pp "
-            f"(screening {best['screening_rmse_pp']:.2f} pp)"
-        )
-        # Monte Carlo only: the same full budget for every triplet, timed on a sample.
-        pool = [member for member, _ in candidate_pool(UnitOfWork(engine), "fpm", "1", "pool")]
-        weak = [m for m in pool if m.role == "weak"]
-        polarized = [m for m in pool if m.role == "polarized"]
-        template = default_template("1")
-        sample = 10
-        start = time.perf_counter()
-        for i in range(sample):
-            confirm_triplet(template, (weak[i], polarized[2 * i], polarized[2 * i + 1]), 20_000, 1)
-        per_triplet = (time.perf_counter() - start) / sample
-        print(
-            f"Monte Carlo only (N = 20,000 per run, every term): {per_triplet:.2f} s per triplet → "
-            f"{per_triplet * result['triplets'] / 3600:,.1f} h for the pool "
-            f"({per_triplet * result['triplets'] / elapsed:,.0f}x the screened ranking)"
-        )
-        engine.dispose()
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--pool", action="append", choices=("heiles", "synthetic", "small"))
+    parser.add_argument("--weak", type=int, default=4000)
+    parser.add_argument("--polarized", type=int, default=800)
+    parser.add_argument("--confirm", type=int, default=50)
+    parser.add_argument("-n", type=int, default=20_000, help="Monte Carlo realizations per run")
+    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--json", help="also write the plan-objective results (JSON) to this file prefix")
+    args = parser.parse_args()
+    for pool in args.pool or ["heiles"]:
+        with tempfile.TemporaryDirectory() as tmp:
+            if pool == "heiles":
+                engine, scenario, selection = heiles_catalog(Path(tmp))
+            elif pool == "small":
+                engine, scenario, selection = synthetic_catalog(Path(tmp), 50, 150)
+            else:
+                engine, scenario, selection = synthetic_catalog(Path(tmp), args.weak, args.polarized)
+            with executor_for(args.workers, None) as executor:
+                plan = run(engine, scenario, selection, args, common_date=False, executor=executor)
+            report(
+                f"{pool} (plan objective{'' if args.workers is None else f', {args.workers} workers'})", plan
+            )
+            if args.json:
+                Path(f"{args.json}-{pool}.json").write_text(json.dumps(plan))
+            if plan["triplets"] <= COMMON_DATE_LIMIT:
+                report(
+                    f"{pool} (baseline: common date)",
+                    run(engine, scenario, selection, args, common_date=True),
+                )
+            else:
+                print(f"{pool} (baseline: common date): {plan['triplets']:,} triplets, refused above 2×10⁷")
+            engine.dispose()
 
 
 if __name__ == "__main__":
