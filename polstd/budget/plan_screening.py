@@ -234,7 +234,8 @@ def weak_best_cosine(pool: PlanPool) -> dict[str, np.ndarray]:
 
 def chi_bin(chi: np.ndarray) -> np.ndarray:
     """The :data:`CHI_BINS` bin nearest each χ (radians)."""
-    return np.round((np.asarray(chi) + np.pi) / (2.0 * np.pi) * CHI_BINS).astype(int) % CHI_BINS
+    finite = np.nan_to_num(np.asarray(chi, dtype=float))  # a singular pair's NaN: its scores are inf anyway
+    return np.round((finite + np.pi) / (2.0 * np.pi) * CHI_BINS).astype(int) % CHI_BINS
 
 
 def pair_lower_bound(pool: PlanPool, forms: PairForms) -> np.ndarray:

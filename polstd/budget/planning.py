@@ -11,8 +11,9 @@ The search
     angles 2θ', so the same budget), represented by its earliest date.  Every candidate is scored by a
     small Monte Carlo (``screen_n`` realizations of the joint run) on common random numbers: one set of
     draws for every candidate, so differences between candidates are the geometry's.  The search is
-    coordinate descent over the members from several starts (the set's default geometry and the best
-    cond(X) dates), until no member's date improves.  The best few plans are then confirmed with the full
+    coordinate descent over the members from several starts (the set's default geometry, every member's
+    first visible date, and the best over every combination of candidate dates to first order:
+    :mod:`polstd.budget.plan_starts`), until no member's date improves.  The best few plans are then confirmed with the full
     Monte Carlo by the caller.
 The sign
     polstd's convention is θ' = θ − φ (``minus``); corgidrp's ``generate_mueller_matrix_cal`` uses θ + φ
@@ -384,11 +385,23 @@ def make_plan(
     screen = Screen.of(prepared.inputs, grid, objective, signs, n=screen_n, seed=seed)
     default_roll = float(np.mean(prepared.inputs.rolls_deg))
     half = ROLL_HALF_RANGE_DEG
+    from polstd.budget.plan_starts import analytic_starts  # it builds on this module
+
+    # The best over every combination of candidate dates, to first order: a start, and confirmed as it is
+    # too (the descent on the small Monte Carlo can leave it for a geometry only the small sample prefers).
+    analytic = analytic_starts(prepared.inputs, calendars, grid, objective, signs)
     starts = [
         tuple((nearest_roll_index(c, default_roll), half) for c in calendars),
         ((0, half), (0, half), (0, half)),  # every member on its first visible date
+        *analytic,
     ]
     candidates = search_plans(screen, calendars, starts, keep)  # type: ignore[arg-type]
+    found = {c.choice for c in candidates}
+    candidates += [
+        PlanCandidate(choice, screen.score(geometry(calendars, choice)))  # type: ignore[arg-type]
+        for choice in analytic
+        if choice not in found
+    ]
     before = confirm(prepared.inputs, grid, objective, n=n, seed=seed, progress=progress, executor=executor)
     confirmed = [
         (

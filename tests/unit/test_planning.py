@@ -101,3 +101,16 @@ def test_objectives():
     with pytest.raises(InputError) as error:
         PlanObjective.parse("median")
     assert error.value.field == "objective"
+
+
+def test_the_first_order_search_over_every_date_combination_finds_the_planted_optimum():
+    from polstd.budget.plan_starts import analytic_starts
+
+    inputs, calendars = _planted()
+    (start,) = analytic_starts(inputs, calendars, GRID, PlanObjective(), signs_for("robust"))
+    phi_two = calendars[2].nominal_deg[start[2][0]]
+    assert 30.0 <= phi_two % 90.0 <= 60.0 and start[2][1] == 15.0
+    # and it is the small Monte Carlo's best date of member 2, to that sample's resolution
+    screen = Screen.of(inputs, GRID, PlanObjective(), signs_for("robust"), n=3000, seed=4)
+    scan = [screen.score(geometry(calendars, ((0, 15.0), (0, 15.0), (i, 15.0)))) for i in range(90)]
+    assert screen.score(geometry(calendars, start)) <= 1.03 * min(scan)
