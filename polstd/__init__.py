@@ -10,6 +10,7 @@
     res.to_table(); res.to_dict(); res.plot(ax=ax)
     grid = cat.budget("fpm", band=1, target_pa_deg="all")    # over 12 target PAs: res.to_dict()["summary"]
     plan = cat.plan("fpm", band=1)                   # = polstd plan fpm --band 1; plan.to_dict()
+    best = cat.suggest("nd", band=1, selection="cvz")   # = polstd set suggest; best.to_table()
     with polstd.DaskExecutor(workers=2) as ex:       # the same numbers on a Dask cluster
         cat.budget("fpm", band=1, executor=ex)
     polstd.run_budget([polstd.Calibrator(...), ...], band=1)  # no database at all
@@ -33,6 +34,7 @@ _EXPORTS = {
     "BudgetResult": "polstd.api.results",
     "StarView": "polstd.api.results",
     "VisibilityResult": "polstd.api.results",
+    "SuggestionResult": "polstd.api.results",
     "BudgetInputs": "polstd.budget.inputs",
     "Calibrator": "polstd.budget.inputs",
     "TargetGrid": "polstd.budget.targets",

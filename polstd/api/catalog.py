@@ -148,6 +148,19 @@ class Catalog:
 
         return plan_set(self._uow(), PlanRequest(set_name=set_name, band=band, **options), executor=executor)
 
+    def suggest(self, scenario: str, band: int = 1, *, executor=None, progress=None, **options):
+        """The best calibrator triplets of a candidate pool: the same ranking as ``polstd set suggest
+        --scenario S --band B`` (``options`` are the fields of
+        :class:`polstd.services.set_suggestion.SuggestionRequest`: ``selection``, ``start``, ``end``,
+        ``top``, ``confirm``, ``realizations``, ``seed``, ``objective``, ``sign``, ``common_date`` ...).
+        Returns a :class:`polstd.api.results.SuggestionResult`."""
+        from polstd.api.results import SuggestionResult
+        from polstd.services.set_suggestion import suggest_sets
+
+        return SuggestionResult(
+            suggest_sets(self._uow(), scenario, band, progress=progress, executor=executor, **options)
+        )
+
     def save_budget(self, result: BudgetResult) -> int:
         """Store a budget run in the catalog (as ``polstd budget SET --save`` does); returns its id."""
         from polstd.services.budget_runs import save_budget_report

@@ -194,6 +194,67 @@ def candidates_table(selection: dict[str, Any]):
     return add_sky_coord(table)
 
 
+SUGGESTION_COLUMNS = {
+    "rank": ("int", None),
+    "tied": ("bool", None),
+    "weak": ("text", None),
+    "polarized_1": ("text", None),
+    "polarized_2": ("text", None),
+    "total_rmse": ("float", "%"),
+    "total_rmse_se": ("float", "%"),
+    "screening_rmse": ("float", "%"),
+    "first_order_rmse": ("float", "%"),
+    "dominant_term": ("text", None),
+    "condition_number": ("float", None),
+    "weak_date": ("time", None),
+    "polarized_1_date": ("time", None),
+    "polarized_2_date": ("time", None),
+    "flagged": ("text", None),
+}
+
+
+@dataclass(frozen=True)
+class SuggestionResult:
+    """The ranked triplets of a pool: ``polstd set suggest --json`` as ``to_dict()``, a QTable of the
+    suggestions (LPF errors in percentage points, given the unit ``%``; the members' dates as Time, UTC)."""
+
+    report: dict[str, Any] = field(repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return self.report
+
+    def to_table(self, *, every_confirmed: bool = False):
+        """One row per suggestion (``every_confirmed``: per confirmed triplet), best first; the members'
+        dates only under the plan objective (the common-date model has none of its own)."""
+        lines = self.report["all_confirmed" if every_confirmed else "suggestions"]
+        rows = []
+        for line in lines:
+            dates = line.get("dates") or [None, None, None]
+            rows.append(
+                {
+                    "rank": line.get("rank"),
+                    "tied": line.get("tied"),
+                    "weak": line["weak"],
+                    "polarized_1": line["polarized"][0],
+                    "polarized_2": line["polarized"][1],
+                    "total_rmse": line["total_rmse_pp"],
+                    "total_rmse_se": line["total_rmse_se_pp"],
+                    "screening_rmse": line["screening_rmse_pp"],
+                    "first_order_rmse": line.get("first_order_rmse_pp"),
+                    "dominant_term": line["dominant_term"],
+                    "condition_number": line["condition_number"],
+                    "weak_date": dates[0],
+                    "polarized_1_date": dates[1],
+                    "polarized_2_date": dates[2],
+                    "flagged": ", ".join(line.get("flagged", [])),
+                }
+            )
+        keys = ("model", "scenario", "band", "objective", "sign", "triplets", "realizations", "seed")
+        return typed_table(
+            rows, SUGGESTION_COLUMNS, meta={k: self.report[k] for k in keys if k in self.report}
+        )
+
+
 WINDOW_COLUMNS = {"star": ("text", None), "start": ("time", None), "end": ("time", None)}
 
 

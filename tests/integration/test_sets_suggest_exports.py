@@ -362,3 +362,27 @@ def test_suggest_refuses_a_pool_beyond_max_triplets_before_any_work(cli):
     result = cli("set", "suggest", "--scenario", "fpm", "--band", "1", "--max-triplets", "0")
     assert result.exit_code == 1 and len(result.stderr.splitlines()) == 1
     assert "--max-triplets" in result.stderr and "--select" in result.stderr and "triplets" in result.stderr
+
+
+def test_python_api_suggestion_is_the_cli_suggestion(cli):
+    import polstd
+
+    engine = make_engine(cli.url)
+    with session_scope(engine) as session:
+        add_pool(session, 3, 5, planted=True, selection="pool")
+    engine.dispose()
+    options = ("--select", "pool", "--confirm", "4", "--top", "3", "-n", "2000", "--seed", "3", "--json")
+    from_cli = json.loads(cli("set", "suggest", "--scenario", "fpm", "--band", "1", *options).stdout)
+    result = polstd.Catalog(cli.url).suggest(
+        "fpm", band=1, selection="pool", confirm=4, top=3, realizations=2000, seed=3
+    )
+    api = result.to_dict()
+    for report in (api, from_cli):
+        report.pop("screening_seconds")
+        report.pop("total_seconds")
+    assert api == from_cli
+    table = result.to_table()
+    assert len(table) == 3 and str(table["total_rmse"].unit) == "%"
+    assert table["weak_date"][0].scale == "utc" and table.meta["model"] == "plan"
+    assert list(table["weak"]) == [line["weak"] for line in api["suggestions"]]
+    assert len(result.to_table(every_confirmed=True)) == 4
