@@ -12,7 +12,8 @@ For each: the plan-objective ranking's time (screening, refinement, Monte Carlo 
 pairs pruned by the bound, the peak RSS of this process, and the rank correlation (Spearman) between the
 screening and the Monte Carlo over the confirmed triplets (target ≥ 0.8), beside the common-date model of
 earlier versions (``--common-date``: the baseline, run on the same pool when it has ≤ 2×10⁷ triplets) and its
-own correlation.  ``--workers N`` runs the screening and the confirmations on a local Dask cluster.
+own correlation.  ``--workers N`` runs the screening and the confirmations on a local Dask cluster;
+``--per-pair K`` sets how many confirmed triplets may share a pair of polarized stars (0: no limit).
 """
 
 from __future__ import annotations
@@ -76,6 +77,7 @@ def run(engine, scenario: str, selection: str, args, *, common_date: bool, execu
         realizations=args.n,
         common_date=common_date,
         executor=executor,
+        **({} if common_date or args.per_pair is None else {"per_pair": args.per_pair}),
         **({"max_triplets": COMMON_DATE_LIMIT} if common_date else {}),
     )
     result["elapsed"] = time.perf_counter() - start
@@ -118,6 +120,9 @@ def main() -> None:
     parser.add_argument("--confirm", type=int, default=50)
     parser.add_argument("-n", type=int, default=20_000, help="Monte Carlo realizations per run")
     parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument(
+        "--per-pair", type=int, default=None, help="confirmed triplets per pair [the default, 5]"
+    )
     parser.add_argument("--json", help="also write the plan-objective results (JSON) to this file prefix")
     args = parser.parse_args()
     for pool in args.pool or ["heiles"]:

@@ -200,6 +200,12 @@ def set_suggest(
     ] = None,
     target_p: Annotated[str, typer.Option(help="target LPF(s), %")] = "20",
     target_pa: Annotated[str, typer.Option(help="target PAs: all (12 over 0-165°) or A,B,...")] = "all",
+    per_pair: Annotated[
+        int,
+        typer.Option(
+            help="at most this many confirmed triplets share a pair of polarized stars (0: no limit)"
+        ),
+    ] = 5,
     common_date: Annotated[
         bool,
         typer.Option(
@@ -233,6 +239,8 @@ def set_suggest(
     }
     if not common_date:
         options.update(objective=objective, sign=sign, target_p_pct=target_p, target_pa_deg=target_pa)
+        if per_pair is not None:
+            options["per_pair"] = per_pair
     with (
         catalog_uow(ctx) as uow,
         execution(workers, scheduler) as executor,

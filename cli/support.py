@@ -69,6 +69,7 @@ PARAMETER_FLAGS = {
     "db_url": "--db",
     "map": "--map",
     "max_triplets": "--max-triplets",
+    "per_pair": "--per-pair",
     "selection": "--select",
     "values": "--values",
     "allow_uncalibrated": "--allow-uncalibrated",

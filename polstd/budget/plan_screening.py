@@ -275,12 +275,14 @@ def weak_scores(pool: PlanPool, forms: PairForms, cosine: dict[str, np.ndarray],
 
 @dataclass(frozen=True)
 class PairTask:
-    """One screening task: pairs ``first`` … ``first + count − 1`` of the pool, keeping the best ``keep``."""
+    """One screening task: pairs ``first`` … ``first + count − 1`` of the pool, keeping the best ``keep``, at
+    most ``per_pair`` of them with one pair of polarized stars (0: no limit)."""
 
     pool: PlanPool
     first: int
     count: int
     keep: int
+    per_pair: int = 0
 
 
 @dataclass(frozen=True)
@@ -301,6 +303,17 @@ def _keep_best(score, number, ia, ib, keep: int):
     the pool was split into tasks."""
     order = np.lexsort((number, score))[:keep]
     return score[order], number[order], ia[order], ib[order]
+
+
+def best_of_each_pair(scores: np.ndarray, per_pair: int) -> np.ndarray:
+    """(pairs, weak stars): True for each pair's ``per_pair`` best weak stars (ties: the earlier weak star),
+    all True without a limit (0)."""
+    if per_pair <= 0 or per_pair >= scores.shape[1]:
+        return np.ones(scores.shape, dtype=bool)
+    chosen = np.argsort(scores, axis=1, kind="stable")[:, :per_pair]
+    mask = np.zeros(scores.shape, dtype=bool)
+    np.put_along_axis(mask, chosen, True, axis=1)
+    return mask
 
 
 def screen_pair_task(task: PairTask) -> TaskBest:
@@ -334,7 +347,7 @@ def screen_pair_task(task: PairTask) -> TaskBest:
         numbers = np.arange(n_weak, dtype=np.int64)[None, :] * pool.pairs + pair_number[rows][:, None]
         ia = np.broadcast_to(forms.ia[rows][:, None], scores.shape)
         ib = np.broadcast_to(forms.ib[rows][:, None], scores.shape)
-        finite = np.isfinite(scores)
+        finite = np.isfinite(scores) & best_of_each_pair(scores, task.per_pair)
         scored += scores.size
         kept = _keep_best(
             np.concatenate([kept[0], scores[finite]]),
@@ -346,9 +359,9 @@ def screen_pair_task(task: PairTask) -> TaskBest:
     return TaskBest(*kept, pairs_pruned=int(order.size - pairs_scored), triplets_scored=scored)
 
 
-def screening_tasks(pool: PlanPool, keep: int) -> list[PairTask]:
+def screening_tasks(pool: PlanPool, keep: int, per_pair: int = 0) -> list[PairTask]:
     return [
-        PairTask(pool, first, min(PAIRS_PER_TASK, pool.pairs - first), keep)
+        PairTask(pool, first, min(PAIRS_PER_TASK, pool.pairs - first), keep, per_pair)
         for first in range(0, pool.pairs, PAIRS_PER_TASK)
     ]
 
@@ -372,13 +385,14 @@ def merge_tasks(results: list[TaskBest], keep: int) -> TaskBest:
     )
 
 
-def exhaustive_scores(pool: PlanPool) -> np.ndarray:
+def exhaustive_scores(pool: PlanPool, per_pair: int = 0) -> np.ndarray:
     """Every triplet's screening score (fractions²), by triplet number, with no pruning (for tests of the
-    bound on small pools)."""
+    bound on small pools); inf for those beyond each pair's ``per_pair`` best."""
     pair_number = np.arange(pool.pairs, dtype=np.int64)
     a, b = pair_members(pair_number, pool.polarized.shape[0])
     forms = pair_forms(pool, pool.models(), a, b)
-    return weak_scores(pool, forms, weak_best_cosine(pool), np.arange(pool.pairs)).T.ravel()
+    scores = weak_scores(pool, forms, weak_best_cosine(pool), np.arange(pool.pairs))
+    return np.where(best_of_each_pair(scores, per_pair), scores, np.inf).T.ravel()
 
 
 def plan_pool(
@@ -409,13 +423,14 @@ def plan_pool(
     )
 
 
-def run_screening(pool: PlanPool, keep: int, *, executor=None, progress=None) -> TaskBest:
-    """Stage 1 over every pair, in tasks (here, or on the executor's cluster); the same result either way."""
+def run_screening(pool: PlanPool, keep: int, *, per_pair: int = 0, executor=None, progress=None) -> TaskBest:
+    """Stage 1 over every pair, in tasks (here, or on the executor's cluster); the same result either way.
+    The best ``keep``, at most ``per_pair`` with one pair of polarized stars (0: no limit)."""
     from polstd.execution import LocalExecutor
     from polstd.progress import report
 
     runner = executor if executor is not None else LocalExecutor()
-    tasks = screening_tasks(pool, keep)
+    tasks = screening_tasks(pool, keep, per_pair)
     results, done = [], 0
     # The stage names the pool's triplet count, so it is shown before any work; the count is of pairs.
     stage = f"screening {pool.triplets:,} triplets: pairs"

@@ -288,6 +288,37 @@ def _mapped(executor, function, tasks, progress, stage: str) -> list:
     return out
 
 
+def monte_carlo_candidates(
+    refined: list[RefinedTriplet], confirm: int, per_pair: int
+) -> list[RefinedTriplet]:
+    """What stage 3 screens: the best :data:`SCREEN_MC_FACTOR` × ``confirm`` refined triplets; with a per-pair
+    limit, the pairs of the best :data:`SCREEN_MC_FACTOR` / 2 × ``confirm / per_pair`` (by their best
+    triplet), each with its best :data:`SCREEN_MC_FACTOR` × ``per_pair`` — the weak stars of one pair are near
+    ties to first order, so stage 3 gets several times more of them than are confirmed."""
+    if per_pair <= 0:
+        return refined[: SCREEN_MC_FACTOR * confirm]
+    pairs: list[tuple[int, int]] = []
+    for t in refined:
+        if (t.a, t.b) not in pairs:
+            pairs.append((t.a, t.b))
+    chosen = set(pairs[: (SCREEN_MC_FACTOR // 2) * -(-confirm // per_pair)])
+    return _at_most_per_pair([t for t in refined if (t.a, t.b) in chosen], SCREEN_MC_FACTOR * per_pair)
+
+
+def _at_most_per_pair(triplets: list[RefinedTriplet], per_pair: int) -> list[RefinedTriplet]:
+    """The triplets in order, each pair of polarized stars kept at most ``per_pair`` times (0: all)."""
+    if per_pair <= 0:
+        return list(triplets)
+    seen: dict[tuple[int, int], int] = {}
+    out = []
+    for t in triplets:
+        count = seen.get((t.a, t.b), 0)
+        if count < per_pair:
+            out.append(t)
+            seen[(t.a, t.b)] = count + 1
+    return out
+
+
 def monte_carlo_screen(
     pool: PlanPool, members, n_weak: int, refined, *, seed: int, executor=None, progress=None
 ):
@@ -316,23 +347,31 @@ def rank_plan_triplets(
     confirm: int,
     realizations: int,
     seed: int,
+    per_pair: int = 0,
     executor=None,
     progress=None,
 ) -> dict[str, Any]:
     """Screen, refine, screen by a small Monte Carlo and confirm (see the module docstring); the confirmed
-    lines ranked with ties."""
+    lines ranked with ties.  ``per_pair`` (0: no limit): at most that many confirmed triplets share a pair of
+    polarized stars — the weak stars of a pair are often statistical ties, and alternatives are pairs."""
     import time
 
     from polstd.budget.triplets import rank_with_ties
 
     clock = time.perf_counter()
-    best = run_screening(pool, refine_count(confirm), executor=executor, progress=progress)
+    # Each stage keeps f × confirm triplets and at most f × per_pair of one pair, so that the confirmed ones
+    # span at least confirm / per_pair pairs of polarized stars.
+    factor = refine_count(confirm) // confirm
+    best = run_screening(
+        pool, refine_count(confirm), per_pair=factor * per_pair, executor=executor, progress=progress
+    )
     screening_seconds = time.perf_counter() - clock
     members = list(weak) + list(polarized)
-    refined = refine(pool, best)[: SCREEN_MC_FACTOR * confirm]
+    refined = monte_carlo_candidates(refine(pool, best), confirm, per_pair)
     screened = monte_carlo_screen(
         pool, members, len(weak), refined, seed=seed, executor=executor, progress=progress
-    )[:confirm]
+    )
+    screened = _at_most_per_pair(screened, per_pair)[:confirm]
     tasks = [
         ConfirmTask(
             triplet_inputs(pool, t, _calibrators(members, t, len(weak))),
@@ -353,6 +392,7 @@ def rank_plan_triplets(
         "triplets_scored": best.triplets_scored,
         "refined": int(best.number.size),
         "screened_by_monte_carlo": len(refined),
+        "per_pair": per_pair,
         "screening_seconds": screening_seconds,
         "rank_correlation": {
             key: spearman([line[field] for line in lines], monte_carlo)

@@ -339,7 +339,7 @@ def suggestion_request(body: dict[str, Any]):
     _check_body(
         body,
         {"scenario": "scenario", "band": "band"},
-        ("top", "confirm", "realizations", "seed", "max_triplets"),
+        ("top", "confirm", "realizations", "seed", "max_triplets", "per_pair"),
     )
     return SuggestionRequest(**body)
 

@@ -87,6 +87,10 @@ def _builtin_line(uow, scenario: str, band: str, template, *, realizations: int,
     return {**suggestion_line(chosen, result, cond, None, []), "set": values.name}
 
 
+#: The default of :attr:`SuggestionRequest.per_pair`.
+DEFAULT_PER_PAIR = 5
+
+
 @dataclass(frozen=True)
 class SuggestionRequest:
     """The command of ``polstd set suggest``: the scenario and band, the pool (a saved selection, or every
@@ -114,6 +118,10 @@ class SuggestionRequest:
     sign: str | None = None
     target_p_pct: float | str | tuple[float, ...] = 20.0
     target_pa_deg: float | str | tuple[float, ...] = "all"
+    #: At most this many confirmed triplets share a pair of polarized stars (0: no limit; the plan
+    #: objective only): the weak stars of the best pair are often all tied, and the alternatives worth
+    #: showing are other pairs.
+    per_pair: int = DEFAULT_PER_PAIR
 
 
 def suggest_sets(
@@ -138,6 +146,8 @@ def _checked(request: SuggestionRequest) -> str:
         raise InputError(f"unknown scenario {request.scenario!r}: fpm or nd", field="scenario")
     if request.top < 1 or request.confirm < request.top:
         raise InputError("must be at least 1 and no more than the number confirmed", field="top")
+    if request.per_pair < 0:
+        raise InputError(f"must be 0 (no limit) or more, got {request.per_pair}", field="per_pair")
     return cgi_band(request.band).name
 
 
@@ -314,6 +324,7 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
         confirm=request.confirm,
         realizations=request.realizations,
         seed=request.seed,
+        per_pair=request.per_pair,
         executor=executor,
         progress=progress,
     )

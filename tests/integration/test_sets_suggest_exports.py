@@ -126,6 +126,22 @@ def test_a_plan_suggestion_can_be_run_as_a_budget_with_its_member_rolls(cli):
     assert table.exit_code == 0 and "each member on its own date" in table.stdout
 
 
+def test_confirmed_triplets_share_a_pair_at_most_per_pair_times(ready_sqlite_url):
+    engine = make_engine(ready_sqlite_url)
+    with session_scope(engine) as session:
+        add_pool(session, 4, 6, planted=True, selection="pool")
+    options = {"selection": "pool", "top": 3, "confirm": 6, "realizations": 2000}
+    spread = suggest_sets(UnitOfWork(engine), "fpm", 1, per_pair=1, **options)
+    pairs = [tuple(line["polarized"]) for line in spread["all_confirmed"]]
+    assert len(pairs) == 6 and len(set(pairs)) == 6 and spread["per_pair"] == 1
+    plain = suggest_sets(UnitOfWork(engine), "fpm", 1, per_pair=0, **options)
+    assert len({tuple(line["polarized"]) for line in plain["all_confirmed"]}) < 6  # the planted pair repeats
+    with pytest.raises(InputError) as error:
+        suggest_sets(UnitOfWork(engine), "fpm", 1, per_pair=-1, **options)
+    assert error.value.field == "per_pair"
+    engine.dispose()
+
+
 def test_suggest_refuses_an_empty_pool(ready_engine):
     with pytest.raises(InputError, match="at least one and two"):
         suggest_sets(UnitOfWork(ready_engine), "nd", 1)

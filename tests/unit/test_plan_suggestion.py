@@ -40,21 +40,27 @@ def synthetic_pool(n_weak: int, n_polarized: int, seed: int, *, signs=("minus", 
     return weak, polarized, pool
 
 
-@pytest.mark.parametrize("signs", [("minus", "plus"), ("minus",)])
-def test_pruned_screening_keeps_exactly_the_exhaustive_best(monkeypatch, signs):
+@pytest.mark.parametrize(
+    ("signs", "per_pair"), [(("minus", "plus"), 0), (("minus",), 0), (("minus", "plus"), 3)]
+)
+def test_pruned_screening_keeps_exactly_the_exhaustive_best(monkeypatch, signs, per_pair):
     _, _, pool = synthetic_pool(30, 25, seed=4, signs=signs)
     # Small tasks and batches, so that both the split and the bound are exercised.
     monkeypatch.setattr(plan_screening, "PAIRS_PER_TASK", 37)
     monkeypatch.setattr(plan_screening, "TRIPLETS_PER_BATCH", 90)
     keep = 40
-    pruned = plan_screening.run_screening(pool, keep)
-    scores = plan_screening.exhaustive_scores(pool)
+    pruned = plan_screening.run_screening(pool, keep, per_pair=per_pair)
+    scores = plan_screening.exhaustive_scores(pool, per_pair)
     numbers = np.arange(scores.size)
     expected = np.lexsort((numbers, scores))[:keep]
     assert pruned.number.tolist() == expected.tolist()
     assert np.array_equal(pruned.score, scores[expected])
-    assert pruned.pairs_pruned > 0.5 * pool.pairs  # the bound does prune
-    assert pruned.triplets_scored < 0.6 * pool.triplets
+    # The bound does prune (less with a per-pair limit: the kept triplets spread over more pairs).
+    assert pruned.pairs_pruned > (0.3 if per_pair else 0.5) * pool.pairs
+    assert pruned.triplets_scored < (0.7 if per_pair else 0.6) * pool.triplets
+    if per_pair:
+        _, pair = np.divmod(pruned.number, pool.pairs)
+        assert np.bincount(pair).max() == per_pair
 
 
 def test_the_bound_is_below_every_triplet_of_its_pair():
