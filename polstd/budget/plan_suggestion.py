@@ -324,15 +324,8 @@ def monte_carlo_screen(
 ):
     """Stage 3: the plan's own small Monte Carlo for the refined triplets, best first (ties by number)."""
     tasks = [
-        ScreenTask(
-            triplet_inputs(pool, t, _calibrators(members, t, n_weak)),
-            pool.grid,
-            pool.objective,
-            pool.signs,
-            SCREEN_MC_REALIZATIONS,
-            seed,
-        )
-        for t in refined
+        ScreenTask(inputs, pool.grid, pool.objective, pool.signs, SCREEN_MC_REALIZATIONS, seed)
+        for inputs in _inputs_of(pool, members, n_weak, refined)
     ]
     scores = _mapped(executor, screen_plan_triplet, tasks, progress, "screening by Monte Carlo")
     screened = [replace(t, monte_carlo_pp=score) for t, score in zip(refined, scores, strict=True)]
@@ -373,14 +366,8 @@ def rank_plan_triplets(
     )
     screened = _at_most_per_pair(screened, per_pair)[:confirm]
     tasks = [
-        ConfirmTask(
-            triplet_inputs(pool, t, _calibrators(members, t, len(weak))),
-            pool.grid,
-            pool.objective,
-            realizations,
-            seed,
-        )
-        for t in screened
+        ConfirmTask(inputs, pool.grid, pool.objective, realizations, seed)
+        for inputs in _inputs_of(pool, members, len(weak), screened)
     ]
     confirmations = _mapped(executor, confirm_plan_triplet, tasks, progress, "confirming")
     lines = [plan_line(pool, members, len(weak), t, c) for t, c in zip(screened, confirmations, strict=True)]
@@ -404,6 +391,11 @@ def rank_plan_triplets(
         },
         "confirmed": rank_with_ties(lines),
     }
+
+
+def _inputs_of(pool: PlanPool, members, n_weak: int, triplets) -> list[BudgetInputs]:
+    """The budget inputs of each triplet on its plan's rolls (``members``: weak first, ``n_weak`` of them)."""
+    return [triplet_inputs(pool, t, _calibrators(members, t, n_weak)) for t in triplets]
 
 
 def _calibrators(members, triplet: RefinedTriplet, n_weak: int):
