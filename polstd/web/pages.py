@@ -237,9 +237,12 @@ def job_figure(request: Request, job_id: int):
     from polstd.plots import budget_figure, budget_grid_figure
     from polstd.services.jobs import get_job
 
-    result = get_job(uow(request), job_id)["result"]
+    job = get_job(uow(request), job_id)
+    result = job["result"]
     if result is None:
         raise NotFoundError(f"job {job_id} has no result yet")
+    if job["kind"] != "budget":
+        raise NotFoundError(f"job {job_id} is a {job['kind']} job: only budget jobs have a figure")
     return _svg(budget_grid_figure(result) if "targets" in result else budget_figure(result))
 
 
