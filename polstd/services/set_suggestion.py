@@ -26,6 +26,7 @@ from polstd.budget.triplets import (
 )
 from polstd.errors import InputError
 from polstd.observing.periods import daily_times, date_range, day_of
+from polstd.observing.rolls import MemberCalendar
 from polstd.observing.roman import roman_windows, sun_vectors
 from polstd.polarimetry.passbands import cgi_band
 from polstd.polarimetry.variability import object_type_varies
@@ -239,6 +240,13 @@ def _plan_pool(members, stars, request: SuggestionRequest, band: str, convention
     dec = [stars[m.name].dec_deg for m in members]
     visible = roman_windows(ra, dec, times.jd, suns).visible
     nominal = nominal_roll_deg(ra, dec, suns, convention.axis_offset_deg)
+    calendars = {
+        m.name: MemberCalendar(
+            m.name, tuple(day_of(first, int(d)) for d in np.flatnonzero(visible[k])), nominal[k][visible[k]]
+        )
+        for k, m in enumerate(members)
+        if visible[k].any()
+    }
     weak = [m for m in members if m.role == "weak"]
     polarized = [m for m in members if m.role == "polarized"]
     pool = plan_pool(
@@ -251,14 +259,14 @@ def _plan_pool(members, stars, request: SuggestionRequest, band: str, convention
         objective=PlanObjective.parse(request.objective),
         signs=signs_for(request.sign or convention.sign),
     )
-    return pool, first, last
+    return pool, first, last, calendars
 
 
 def _visible_members(pool, request: SuggestionRequest, band: str, convention):
     """The pool's members Roman can observe at least once in the period (weak first), and the core's pool."""
     weak, polarized = _roles(pool)
     stars = {m.name: star for m, star in pool}
-    plan, _, _ = _plan_pool(weak + polarized, stars, request, band, convention)
+    plan, _, _, _ = _plan_pool(weak + polarized, stars, request, band, convention)
     seen_weak = plan.weak_options.day.max(axis=1) >= 0
     seen_polarized = plan.polarized_options.day.max(axis=1) >= 0
     weak = [m for m, seen in zip(weak, seen_weak, strict=True) if seen]
@@ -269,8 +277,8 @@ def _visible_members(pool, request: SuggestionRequest, band: str, convention):
             f"period: at least one and two are needed",
             field="start",
         )
-    plan, first, last = _plan_pool(weak + polarized, stars, request, band, convention)
-    return weak, polarized, plan, first, last
+    plan, first, last, calendars = _plan_pool(weak + polarized, stars, request, band, convention)
+    return weak, polarized, plan, first, last, calendars
 
 
 def _plan_builtin(uow, request: SuggestionRequest, band: str, convention) -> dict | None:
@@ -285,19 +293,28 @@ def _plan_builtin(uow, request: SuggestionRequest, band: str, convention) -> dic
     members = [PoolMember.of(m.calibrator) for m in values.members]
     with uow:
         stars = {m.name: uow.stars.get(m.name) for m in members}
-    pool, first, _ = _plan_pool(members, stars, request, band, convention)
+    pool, first, _, calendars = _plan_pool(members, stars, request, band, convention)
     if pool.weak_options.day.max() < 0 or np.any(pool.polarized_options.day.max(axis=1) < 0):
         return None
     ranked = rank_plan_triplets(
         members[:1], members[1:], pool, confirm=1, realizations=request.realizations, seed=request.seed
     )
     line = ranked["confirmed"][0]
-    return {**line, "dates": _dates(first, line["days"]), "set": values.name}
+    return {**_with_dates(line, first, calendars), "set": values.name}
 
 
-def _dates(first, days) -> list[str]:
-    """ISO dates of day indices on the daily grid starting at ``first``."""
-    return [day_of(first, d).isoformat() for d in days]
+def _with_dates(line: dict[str, Any], first, calendars) -> dict[str, Any]:
+    """A plan line with its members' dates (ISO) and, per member, the date ranges on which its two rolls are
+    achievable (:meth:`polstd.observing.rolls.MemberCalendar.windows`)."""
+    names = [line["weak"], *line["polarized"]]
+    dates = [day_of(first, d) for d in line["days"]]
+    windows = []
+    for name, date in zip(names, dates, strict=True):
+        calendar = calendars[name]
+        windows.append(
+            [[a.isoformat(), b.isoformat()] for a, b in calendar.windows(calendar.dates.index(date))]
+        )
+    return {**line, "dates": [d.isoformat() for d in dates], "windows": windows}
 
 
 def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, executor) -> dict[str, Any]:
@@ -316,7 +333,7 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
             field="selection",
         )
     check_triplet_count(len(weak), len(polarized), request.max_triplets)
-    weak, polarized, pool, first, last = _visible_members(candidates, request, band, convention)
+    weak, polarized, pool, first, last, calendars = _visible_members(candidates, request, band, convention)
     ranked = rank_plan_triplets(
         weak,
         polarized,
@@ -328,8 +345,7 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
         executor=executor,
         progress=progress,
     )
-    for line in ranked["confirmed"]:
-        line["dates"] = _dates(first, line["days"])
+    ranked["confirmed"] = [_with_dates(line, first, calendars) for line in ranked["confirmed"]]
     return {
         "model": "plan",
         "scenario": request.scenario,

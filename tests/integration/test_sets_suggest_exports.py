@@ -80,6 +80,9 @@ def test_plan_suggestion_finds_the_planted_triplet_on_its_own_dates(ready_sqlite
     assert len(best["dates"]) == 3 and all("2026-10-30" <= d <= result["end"] for d in best["dates"])
     rolls = best["member_rolls_deg"]
     assert rolls[3] == [-15.0, 15.0] and all(b - a == pytest.approx(30.0) for a, b in rolls[:3])
+    # Each member's date lies in one of its windows (the dates on which the same two rolls are achievable).
+    for date, windows in zip(best["dates"], best["windows"], strict=True):
+        assert any(start <= date <= end for start, end in windows)
     assert set(best["objective_by_sign_pp"]) == {"minus", "plus"}
     assert best["total_rmse_pp"] == max(best["objective_by_sign_pp"].values())
     confirmed = result["all_confirmed"]
