@@ -187,4 +187,4 @@ def show_set(uow, name: str, values: str | None = None) -> SetSummary:
 def sets_containing(uow, star_name: str) -> list[str]:
     """The names of the sets that have ``star_name`` (a canonical name) as a member."""
     with uow:
-        return [s.name for s in uow.sets.list() if any(m.star_name == star_name for m in s.members)]
+        return list(uow.sets.names_with_member(star_name))

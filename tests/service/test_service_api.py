@@ -582,3 +582,30 @@ def test_a_measurement_table_uploaded_as_a_job_is_polstd_ingest_measurements(
     )
     assert failed["state"] == "failed" and failed["error"].startswith("bad.csv:3: p_err:"), failed["error"]
     assert client.get("/ingest").status_code == 200
+
+
+def test_a_star_page_lists_the_sets_it_belongs_to(service):
+    client, cli, _ = service
+    created = cli(
+        "set",
+        "create",
+        "glass-mine",
+        "--scenario",
+        "fpm",
+        "--band",
+        "1",
+        "--weak",
+        "TYC 3963-164-1",
+        "--polarized",
+        "Glass C",
+        "--polarized",
+        "TYC 3152-569-1",
+        "--force",
+    )
+    assert created.exit_code == 0, created.output
+    listed = client.get("/stars/Glass%20C").text
+    # built-in first, then by name; each set once although it is joined through its members
+    assert 'href="/sets/fpm"' in listed and 'href="/sets/glass-mine"' in listed
+    assert listed.index('href="/sets/fpm"') < listed.index('href="/sets/glass-mine"')
+    assert listed.count('href="/sets/glass-mine"') == 1 and 'href="/sets/nd"' not in listed
+    assert 'href="/sets/nd"' in client.get("/stars/HD%2098143").text

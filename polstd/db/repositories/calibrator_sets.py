@@ -70,6 +70,19 @@ class CalibratorSetRepository(Repository):
         """All sets with their members, built-in first, then by name."""
         return self._records()
 
+    def names_with_member(self, star_name: str) -> Sequence[str]:
+        """The names of the sets that have the star called ``star_name`` (its canonical name) as a member,
+        built-in first, then by name: one statement, whatever the number of sets."""
+        query = (
+            select(calibrator_sets.c.name)
+            .join(calibrator_set_members, calibrator_set_members.c.set_id == calibrator_sets.c.id)
+            .join(stars, stars.c.id == calibrator_set_members.c.star_id)
+            .where(stars.c.name == star_name)
+            .group_by(calibrator_sets.c.id, calibrator_sets.c.name, calibrator_sets.c.builtin)
+            .order_by(calibrator_sets.c.builtin.desc(), calibrator_sets.c.name)
+        )
+        return list(self.core.scalars(query))
+
     def get(self, name: str) -> CalibratorSetRecord:
         """The set called ``name`` (case-insensitive); NotFoundError naming the known sets."""
         sets = self.list()
