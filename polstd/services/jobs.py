@@ -341,6 +341,8 @@ def suggestion_request(body: dict[str, Any]):
         {"scenario": "scenario", "band": "band"},
         ("top", "confirm", "realizations", "seed", "max_triplets", "per_pair"),
     )
+    if "common_date" in body and not isinstance(body["common_date"], bool):
+        raise InputError(f"must be true or false, got {body['common_date']!r}", field="common_date")
     return SuggestionRequest(**body)
 
 

@@ -521,6 +521,8 @@ def test_a_suggestion_job_is_polstd_set_suggest(http_service):
     assert result == reference and result["triplets"] == 1
     bad = client.post("/api/v1/suggest", json={"scenario": "fpm", "band": 1, "confirm": "many"})
     assert bad.status_code == 422 and bad.json()["field"] == "confirm"
+    bad = client.post("/api/v1/suggest", json={"scenario": "fpm", "band": 1, "common_date": "yes"})
+    assert bad.status_code == 422 and bad.json()["field"] == "common_date"
     # Its page shows the ranked triplets with the members' dates (not a budget), and it has no figure.
     page = client.get(f"/jobs/{job['id']}")
     assert page.status_code == 200 and 'id="suggestions"' in page.text and "Budget: set" not in page.text
