@@ -7,8 +7,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 from dataclasses import dataclass
-
-import numpy as np
+from functools import cached_property
 
 from polstd.polarimetry.stokes import qu_from_p_pa
 
@@ -72,7 +71,8 @@ class FitMeasurement:
             errors = [e for e in (self.q_err, self.u_err) if e is not None] or (
                 [self.p_err] if self.p_err is not None else []
             )
-            return self.q, self.u, float(np.mean(errors)) if errors else float("nan")
+            # sum / len is np.mean for one or two values, bit for bit, without numpy's per-call cost
+            return self.q, self.u, float(sum(errors) / len(errors)) if errors else float("nan")
         q, u = qu_from_p_pa(self.p, self.pa)
         return float(q), float(u), self.p_err if self.p_err is not None else float("nan")
 
@@ -88,9 +88,20 @@ class FitInput:
     measurements: tuple[FitMeasurement, ...] = ()
     object_type: str | None = None
 
+    @cached_property
+    def usable(self) -> tuple[tuple[FitMeasurement, tuple[float, float, float]], ...]:
+        """The measurements a fit can weight (a positive uncertainty) with their (q, u, σ); computed once per
+        star (a fit, its variability tests and its provenance all ask)."""
+        pairs = [(m, m.stokes()) for m in self.measurements]
+        return tuple((m, v) for m, v in pairs if (v[2] or 0) > 0)
+
     def content_key(self) -> tuple:
         """Everything a fit is computed from, without the ids that the database gives (a fit computed from
         equal keys is the same fit: :class:`polstd.polarimetry.star_fits.PrecomputedFits`)."""
+        return self._content_key
+
+    @cached_property
+    def _content_key(self) -> tuple:
         return (
             self.bp_rp,
             self.spectral_type,

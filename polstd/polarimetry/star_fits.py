@@ -72,8 +72,7 @@ def _finite_or_none(x) -> float | None:
 
 def _usable(star: FitInput) -> list[tuple[FitMeasurement, tuple[float, float, float]]]:
     """The measurements a fit can weight (a positive uncertainty) with their (q, u, σ)."""
-    pairs = [(m, m.stokes()) for m in star.measurements]
-    return [(m, v) for m, v in pairs if (v[2] or 0) > 0]
+    return list(star.usable)
 
 
 def fit_one(star: FitInput, k_mode: str, factory: DesignFactory):
