@@ -16,8 +16,10 @@ worst PA, or one PA) under the worse of the two roll signs (``robust``) — the 
    small Monte Carlo (:class:`polstd.budget.planning.Screen`, :data:`SCREEN_MC_REALIZATIONS` realizations on
    common random numbers), which has the heavy tails of ill-conditioned calibrations that no first-order
    estimate has: among near-ties it is what ranks like the confirmation.
-4. **Confirmation** of the best ``confirm`` by the Monte Carlo (the joint run over the target grid under both
-   signs, N realizations), ranked with ties (:func:`polstd.budget.triplets.rank_with_ties`).
+4. **Confirmation** of the best ``confirm`` — at most ``per_pair`` of them sharing a pair of polarized stars,
+   each stage keeping the same multiple of ``per_pair`` as of ``confirm`` — by the Monte Carlo (the joint run
+   over the target grid under both signs, N realizations), ranked with ties
+   (:func:`polstd.budget.triplets.rank_with_ties`).
 
 Stages 1, 3 and 4 run in tasks on the executor (here, or a Dask cluster), with the same result.  Percent and
 degrees at the interfaces, percentage points out.
