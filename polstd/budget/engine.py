@@ -308,7 +308,7 @@ def lpf_errors(inputs: BudgetInputs, draws: ErrorDraws, targets: np.ndarray) -> 
     return np.broadcast_to(total / len(inputs.rolls_deg) - p_true, (targets.shape[0], draws.n)).astype(float)
 
 
-def _adjugate_rows(columns):
+def adjugate_rows(columns):
     """The rows of adj(C) for a 3x3 matrix given by its columns (c1, c2, c3): c2×c3, c3×c1, c1×c2, and
     det C (the values may be arrays)."""
     (i1, q1, u1), (i2, q2, u2), (i3, q3, u3) = columns
@@ -322,7 +322,7 @@ def _adjugate_rows(columns):
 def _full_lpf(columns, observed, xq, xu):
     """The target's LPF with the full 3x3 solve: S_est = X Y⁻¹ S_obs (Cramer's rule for Y⁻¹ S_obs)."""
     s_i, s_q, s_u = observed
-    rows, det = _adjugate_rows(columns)
+    rows, det = adjugate_rows(columns)
     y = [(s_i * a[0] + s_q * a[1] + s_u * a[2]) / det for a in rows]
     i_est = y[0] + y[1] + y[2]
     q_est = xq[0] * y[0] + xq[1] * y[1] + xq[2] * y[2]
@@ -334,7 +334,7 @@ def _corgidrp_lpf(columns, observed, xq, xu):
     """The target's LPF with corgidrp's six-element model: the I row fixed to (1, 0, 0) (M01 = M02 = 0), the
     Q and U rows fitted to the calibrators' fractional Stokes (Q/I, U/I) = M_qu (1, q, u), then the
     target's (q, u) solved from its fractional Stokes."""
-    x_rows, x_det = _adjugate_rows([(1.0, xq[k], xu[k]) for k in range(3)])  # rows of adj(X)
+    x_rows, x_det = adjugate_rows([(1.0, xq[k], xu[k]) for k in range(3)])  # rows of adj(X)
     fq = [q / i for i, q, _ in columns]
     fu = [u / i for i, _, u in columns]
     # M_q = (q_obs,1..3) X⁻¹ = Σ_j q_obs,j (row j of X⁻¹); the same for U.

@@ -177,11 +177,13 @@ def check_geometry(p_frac: ArrayLike, pa_deg: ArrayLike, rolls_deg, names: list[
 
 #: The signs of the roll in the instrument-frame angle θ' = θ ∓ φ (φ = PA_APER): polstd's is ``minus``.
 ROLL_SIGNS = ("minus", "plus")
+#: What a roll is multiplied by for the engine (θ' = θ − φ) under each sign.
+ROLL_SIGN_FACTOR = {"minus": 1.0, "plus": -1.0}
 
 
 def signed_rolls(member_rolls, sign: str) -> tuple[tuple[float, ...], ...]:
     """The rolls as the engine takes them (θ' = θ − φ): negated under the ``plus`` convention."""
-    factor = -1.0 if sign == "plus" else 1.0
+    factor = ROLL_SIGN_FACTOR[sign]
     return tuple(tuple(factor * float(r) for r in rolls) for rolls in member_rolls)
 
 

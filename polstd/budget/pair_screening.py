@@ -30,10 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from polstd.budget.engine import ANALYZER, CHANNELS_TO_STOKES
-
-#: Per-term keys of the breakdown, as the budget names them (star index 0: the weak star, 1, 2: the pair).
-TERM_KEYS = ("calibrator_lpf", "calibrator_pa", "flat_field", "cti", "target_noise", "calibrator_noise")
+from polstd.budget.engine import ANALYZER, CHANNELS_TO_STOKES, TERM_KEYS, adjugate_rows
 
 
 @dataclass(frozen=True)
@@ -90,14 +87,6 @@ def _rotate(angle_rad, x, y):
     return x * cos - y * sin, x * sin + y * cos
 
 
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
 @dataclass(frozen=True)
 class Linearization:
     """The estimate's linearization at the nominal state, per target, roll and triplet (T, R, n): the
@@ -117,15 +106,11 @@ def linearize(model: ScreeningModel, q: np.ndarray, u: np.ndarray) -> Linearizat
     column (1, 0, 0)."""
     _, tq, tu = _target_stokes(model)
     ones = np.ones_like(q[0])
-    true = [(ones, q[k], u[k]) for k in range(3)]
-    rows = [_cross(true[1], true[2]), _cross(true[2], true[0]), _cross(true[0], true[1])]
+    rows, det = adjugate_rows([(ones, q[k], u[k]) for k in range(3)])
     with np.errstate(divide="ignore", invalid="ignore"):
-        det = _dot(true[0], rows[0])
         inverse = [tuple(c / det for c in row) for row in rows]  # rows of S₀⁻¹
-        s_t = (1.0, tq, tu)
-        k = np.stack(
-            [np.broadcast_to(_dot(row, s_t), np.broadcast_shapes(tq.shape, q[0].shape)) for row in inverse]
-        )
+        shape = np.broadcast_shapes(tq.shape, q[0].shape)
+        k = np.stack([np.broadcast_to(row[0] + row[1] * tq + row[2] * tu, shape) for row in inverse])
         est_q, est_u = k[1] * q[1] + k[2] * q[2], k[1] * u[1] + k[2] * u[2]
         p_est = np.hypot(est_q, est_u)
         g = (-p_est, est_q / p_est, est_u / p_est)

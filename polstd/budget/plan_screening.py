@@ -19,15 +19,24 @@ at the interfaces, fractions² inside.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from polstd.budget.configuration import DEFAULT_ROLL_OFFSETS_DEG
+from polstd.budget.geometry import ROLL_SIGN_FACTOR
 from polstd.budget.inputs import BudgetInputs
-from polstd.budget.pair_screening import PairTerms, ScreeningModel, pair_terms, weak_phase
+from polstd.budget.pair_screening import (
+    PairTerms,
+    ScreeningModel,
+    pair_terms,
+    triplet_mse,
+    weak_frame_qu,
+    weak_phase,
+)
 from polstd.budget.planning import TARGET_ROLLS_DEG, PlanObjective
 from polstd.budget.targets import TargetGrid
-from polstd.budget.triplets import pair_members
-from polstd.observing.roman import ROLL_HALF_RANGE_DEG
+from polstd.budget.triplets import count_triplets, pair_members
 
 #: A polarized star's candidate rolls (modulo 180°) are binned to this for the screening (degrees).
 SCREEN_ROLL_BIN_DEG = 10.0
@@ -42,9 +51,9 @@ PAIRS_PER_TASK = 4096
 #: Triplets scored at once (memory: a few arrays of this many values).
 TRIPLETS_PER_BATCH = 1_000_000
 #: The engine's sign factor of each convention (θ' = θ − sφ in the engine's own θ − φ).
-SIGN_FACTOR = {"minus": 1.0, "plus": -1.0}
-#: The member's two rolls about its nominal roll.
-ROLL_OFFSETS_DEG = (-ROLL_HALF_RANGE_DEG, ROLL_HALF_RANGE_DEG)
+SIGN_FACTOR = ROLL_SIGN_FACTOR
+#: A member's two rolls about its nominal roll: the ends of the allowed range, as ``polstd plan``'s.
+ROLL_OFFSETS_DEG = DEFAULT_ROLL_OFFSETS_DEG
 
 
 @dataclass(frozen=True)
@@ -68,9 +77,6 @@ class RollOptions:
         nominal = np.where(day >= 0, nominal_deg[rows, np.maximum(day, 0)], np.nan)
         return cls(nominal, day)
 
-    def subset(self, index) -> RollOptions:
-        return RollOptions(self.nominal_deg[index], self.day[index])
-
 
 @dataclass(frozen=True)
 class PlanPool:
@@ -88,12 +94,17 @@ class PlanPool:
 
     @property
     def pairs(self) -> int:
-        n = self.polarized.shape[0]
-        return n * (n - 1) // 2
+        return count_triplets(1, self.polarized.shape[0])
 
     @property
     def triplets(self) -> int:
-        return self.weak.shape[0] * self.pairs
+        return count_triplets(self.weak.shape[0], self.polarized.shape[0])
+
+    @cached_property
+    def weak_cosine(self) -> dict[str, np.ndarray]:
+        """:func:`weak_best_cosine`, computed once per pool (every screening task uses it; computed before the
+        tasks are sent, it travels with the pool to a cluster's workers)."""
+        return weak_best_cosine(self)
 
     def models(self) -> dict[str, ScreeningModel]:
         """The first-order model of each sign (its target rolls in the engine's convention)."""
@@ -169,6 +180,30 @@ def pair_terms_at(
     )
 
 
+def objective_pp(objective: PlanObjective, mse: np.ndarray) -> np.ndarray:
+    """The objective (pp) of per-target MSEs (T, n, fractions²), along the targets (inf where not finite)."""
+    return objective.values(100.0 * np.sqrt(np.where(np.isfinite(mse), mse, np.inf)))
+
+
+def weak_terms(pool: PlanPool, model: ScreeningModel, pairs: PairGeometry, sign: str, *, weak, weak_roll_deg):
+    """The terms of pairs with weak stars ``weak`` (indices, (n,)) on their nominal rolls ``weak_roll_deg``
+    (n,), linearized about each weak star's true (q, u) (its offset exact); (terms, p, σ, β) of the weak stars."""
+    s = SIGN_FACTOR[sign]
+    beta = weak_phase(pool.weak[weak, 2], weak_roll_deg, s)
+    p, sigma = pool.weak[weak, 0] / 100.0, pool.weak[weak, 1] / 100.0
+    qu = weak_frame_qu(p, beta, tuple(s * r for r in ROLL_OFFSETS_DEG))
+    return pair_terms_at(pool, model, pairs, sign, weak_qu=qu), p, sigma, beta
+
+
+def exact_objective_pp(
+    pool: PlanPool, model: ScreeningModel, pairs: PairGeometry, sign: str, *, weak, weak_roll_deg
+) -> np.ndarray:
+    """The objective (pp, (n,)) of pairs with their weak stars (as :func:`weak_terms`), under ``sign``."""
+    terms, p, sigma, beta = weak_terms(pool, model, pairs, sign, weak=weak, weak_roll_deg=weak_roll_deg)
+    with np.errstate(invalid="ignore", over="ignore"):
+        return objective_pp(pool.objective, triplet_mse(terms, p, sigma, beta, exact=True))
+
+
 @dataclass(frozen=True)
 class PairForms:
     """Per pair and sign (n,): the pair's own terms P, the weak star's error factor E and the form (c, ρ, χ),
@@ -182,39 +217,52 @@ class PairForms:
     ia: np.ndarray
     ib: np.ndarray
 
+    def take(self, index) -> PairForms:
+        """The forms of the pairs at ``index``."""
+        parts = [
+            {s: v[index] for s, v in part.items()}
+            for part in (self.own, self.error, self.c, self.rho, self.chi)
+        ]
+        own, error, c, rho, chi = parts
+        return PairForms(own=own, error=error, c=c, rho=rho, chi=chi, ia=self.ia[index], ib=self.ib[index])
+
+
+def forms_at(pool: PlanPool, models: dict[str, ScreeningModel], pairs: PairGeometry) -> PairForms:
+    """The target-averaged forms of pairs at their roll options, per sign."""
+    parts = {}
+    for sign in pool.signs:
+        terms = pair_terms_at(pool, models[sign], pairs, sign)
+        parts[sign] = (
+            np.mean(terms.pair_variance, axis=0),
+            np.mean(terms.weak_error, axis=0),
+            *terms.form_parts(),
+        )
+    own, error, c, rho, chi = ({s: parts[s][i] for s in pool.signs} for i in range(5))
+    return PairForms(own=own, error=error, c=c, rho=rho, chi=chi, ia=pairs.ia, ib=pairs.ib)
+
 
 def pair_forms(pool: PlanPool, models: dict[str, ScreeningModel], a, b) -> PairForms:
     """Choose each pair's geometry among its candidates (the least worse-sign first-order budget with the
     pool's median weak star, at its orientation average) and return its forms."""
     ia, ib = pair_geometries(pool, a, b)
     n, width = ia.shape
-    flat_a, flat_b = np.repeat(a, width), np.repeat(b, width)
+    candidates = forms_at(
+        pool, models, PairGeometry(np.repeat(a, width), np.repeat(b, width), ia.ravel(), ib.ravel())
+    )
     p_typical = np.median(pool.weak[:, 0]) / 100.0
     sigma_typical = np.median(pool.weak[:, 1]) / 100.0
-    parts = {}
-    typical_by_sign = []
-    for sign in pool.signs:
-        terms = pair_terms_at(pool, models[sign], PairGeometry(flat_a, flat_b, ia.ravel(), ib.ravel()), sign)
-        own = np.mean(terms.pair_variance, axis=0)
-        error = np.mean(terms.weak_error, axis=0)
-        c, rho, chi = terms.form_parts()
-        parts[sign] = (own, error, c, rho, chi)
-        typical_by_sign.append(own + sigma_typical**2 * error + p_typical**2 * c)
-    typical = np.max(np.stack(typical_by_sign), axis=0)
-    typical = np.where((ia.ravel() >= 0) & np.isfinite(typical), typical, np.inf).reshape(n, width)
-    chosen = np.argmin(typical, axis=1)
-    pick = np.arange(n) * width + chosen
-    rows = np.arange(n)
-    by_part = [{s: parts[s][i][pick] for s in pool.signs} for i in range(5)]
-    return PairForms(
-        own=by_part[0],
-        error=by_part[1],
-        c=by_part[2],
-        rho=by_part[3],
-        chi=by_part[4],
-        ia=ia[rows, chosen],
-        ib=ib[rows, chosen],
+    typical = np.max(
+        np.stack(
+            [
+                candidates.own[s] + sigma_typical**2 * candidates.error[s] + p_typical**2 * candidates.c[s]
+                for s in pool.signs
+            ]
+        ),
+        axis=0,
     )
+    typical = np.where((ia.ravel() >= 0) & np.isfinite(typical), typical, np.inf).reshape(n, width)
+    pick = np.arange(n) * width + np.argmin(typical, axis=1)
+    return candidates.take(pick)
 
 
 def weak_best_cosine(pool: PlanPool) -> dict[str, np.ndarray]:
@@ -326,7 +374,7 @@ def screen_pair_task(task: PairTask) -> TaskBest:
     forms = pair_forms(pool, pool.models(), a, b)
     bound = pair_lower_bound(pool, forms)
     order = np.lexsort((pair_number, bound))
-    cosine = weak_best_cosine(pool)
+    cosine = pool.weak_cosine
     batch = max(1, TRIPLETS_PER_BATCH // n_weak)
     kept = (
         np.empty(0),
@@ -391,7 +439,7 @@ def exhaustive_scores(pool: PlanPool, per_pair: int = 0) -> np.ndarray:
     pair_number = np.arange(pool.pairs, dtype=np.int64)
     a, b = pair_members(pair_number, pool.polarized.shape[0])
     forms = pair_forms(pool, pool.models(), a, b)
-    scores = weak_scores(pool, forms, weak_best_cosine(pool), np.arange(pool.pairs))
+    scores = weak_scores(pool, forms, pool.weak_cosine, np.arange(pool.pairs))
     return np.where(best_of_each_pair(scores, per_pair), scores, np.inf).T.ravel()
 
 
@@ -430,6 +478,7 @@ def run_screening(pool: PlanPool, keep: int, *, per_pair: int = 0, executor=None
     from polstd.progress import report
 
     runner = executor if executor is not None else LocalExecutor()
+    pool.weak_cosine  # noqa: B018  computed once here, so that every task (and worker) has it
     tasks = screening_tasks(pool, keep, per_pair)
     results, done = [], 0
     # The stage names the pool's triplet count, so it is shown before any work; the count is of pairs.

@@ -17,16 +17,13 @@ from __future__ import annotations
 import numpy as np
 
 from polstd.budget.inputs import BudgetInputs
-from polstd.budget.pair_screening import triplet_mse, weak_frame_qu, weak_phase
 from polstd.budget.plan_screening import (
     ROLL_OFFSETS_DEG,
-    SIGN_FACTOR,
-    PairForms,
     PairGeometry,
     PlanPool,
     RollOptions,
-    pair_terms_at,
-    weak_best_cosine,
+    exact_objective_pp,
+    forms_at,
     weak_scores,
 )
 from polstd.budget.planning import PlanObjective
@@ -73,20 +70,8 @@ def _pair_step(pool: PlanPool) -> tuple[np.ndarray, np.ndarray]:
     valid_b = np.flatnonzero(pool.polarized_options.day[1] >= 0)
     ia, ib = (x.ravel() for x in np.meshgrid(valid_a, valid_b, indexing="ij"))
     pairs = PairGeometry(np.zeros(ia.size, dtype=int), np.ones(ia.size, dtype=int), ia, ib)
-    models = pool.models()
-    parts = {}
-    for sign in pool.signs:
-        terms = pair_terms_at(pool, models[sign], pairs, sign)
-        parts[sign] = (
-            np.mean(terms.pair_variance, axis=0),
-            np.mean(terms.weak_error, axis=0),
-            *terms.form_parts(),
-        )
-    by_part = [{s: parts[s][i] for s in pool.signs} for i in range(5)]
-    forms = PairForms(
-        own=by_part[0], error=by_part[1], c=by_part[2], rho=by_part[3], chi=by_part[4], ia=ia, ib=ib
-    )
-    scores = weak_scores(pool, forms, weak_best_cosine(pool), np.arange(ia.size))[:, 0]
+    forms = forms_at(pool, pool.models(), pairs)
+    scores = weak_scores(pool, forms, pool.weak_cosine, np.arange(ia.size))[:, 0]
     best = np.lexsort((np.arange(ia.size), scores))[:REFINED_PAIRS]
     return ia[best], ib[best]
 
@@ -108,22 +93,15 @@ def analytic_starts(
     # Every kept pair combination × every weak date, flattened.
     t_ia, t_w = (x.ravel() for x in np.meshgrid(ia, weak_options, indexing="ij"))
     t_ib = np.repeat(ib, weak_options.size)
+    pairs = PairGeometry(np.zeros(t_ia.size, dtype=int), np.ones(t_ia.size, dtype=int), t_ia, t_ib)
+    weak, roll = np.zeros(t_w.size, dtype=int), pool.weak_options.nominal_deg[0, t_w]
     models = pool.models()
-    weak = pool.weak[0]
-    robust = np.full(t_ia.size, -np.inf)
-    for sign in pool.signs:
-        s = SIGN_FACTOR[sign]
-        offsets = tuple(s * r for r in ROLL_OFFSETS_DEG)
-        beta = weak_phase(np.full(t_w.size, weak[2]), pool.weak_options.nominal_deg[0, t_w], s)
-        pairs = PairGeometry(np.zeros(t_ia.size, dtype=int), np.ones(t_ia.size, dtype=int), t_ia, t_ib)
-        terms = pair_terms_at(
-            pool, models[sign], pairs, sign, weak_qu=weak_frame_qu(weak[0] / 100.0, beta, offsets)
-        )
-        with np.errstate(invalid="ignore", over="ignore"):
-            mse = triplet_mse(terms, weak[0] / 100.0, weak[1] / 100.0, beta, exact=True)
-        rmse = 100.0 * np.sqrt(np.where(np.isfinite(mse), mse, np.inf))
-        value = np.max(rmse, axis=0) if objective.kind == "worst" else np.mean(rmse, axis=0)
-        np.maximum(robust, value, out=robust)
+    robust = np.max(
+        np.stack(
+            [exact_objective_pp(pool, models[s], pairs, s, weak=weak, weak_roll_deg=roll) for s in pool.signs]
+        ),
+        axis=0,
+    )
     order = np.lexsort((np.arange(robust.size), robust))[:keep]
     days = pool.weak_options.day[0], pool.polarized_options.day[0], pool.polarized_options.day[1]
     return [

@@ -35,17 +35,18 @@ import numpy as np
 from polstd.budget.engine import run_budget_grid
 from polstd.budget.geometry import with_sign
 from polstd.budget.inputs import BudgetInputs
-from polstd.budget.pair_screening import triplet_breakdown, triplet_mse, weak_frame_qu, weak_phase
+from polstd.budget.pair_screening import triplet_breakdown
 from polstd.budget.plan_screening import (
     ROLL_OFFSETS_DEG,
-    SIGN_FACTOR,
     PairGeometry,
     PlanPool,
     TaskBest,
+    exact_objective_pp,
+    objective_pp,
     pair_geometries,
     pair_members,
-    pair_terms_at,
     run_screening,
+    weak_terms,
 )
 from polstd.budget.planning import SIGNS, TARGET_ROLLS_DEG, PlanObjective, Screen
 from polstd.budget.targets import TargetGrid
@@ -83,12 +84,6 @@ class RefinedTriplet:
         return max(self.objective_pp.values())
 
 
-def _objective_pp(objective: PlanObjective, mse: np.ndarray) -> np.ndarray:
-    """The objective (pp) of per-target MSEs (T, n), along the targets."""
-    rmse = 100.0 * np.sqrt(np.where(np.isfinite(mse), mse, np.inf))
-    return np.max(rmse, axis=0) if objective.kind == "worst" else np.mean(rmse, axis=0)
-
-
 def refine(pool: PlanPool, best: TaskBest, *, chunk: int = 64) -> list[RefinedTriplet]:
     """Stage 2 for the screening's best: every candidate geometry of the pair × every candidate date of the weak
     star, the weak star's offset exact, the objective itself; best first (ties by triplet number)."""
@@ -118,23 +113,13 @@ def _refine_chunk(
     t_ib = np.broadcast_to(ib[:, :, None], shape).ravel()
     psi_w = np.broadcast_to(weak_options[:, None, :], shape).ravel()
     valid = (t_ia >= 0) & np.isfinite(psi_w)
-    objective = {}
-    for sign in pool.signs:
-        s = SIGN_FACTOR[sign]
-        offsets = tuple(s * r for r in ROLL_OFFSETS_DEG)
-        beta = weak_phase(pool.weak[t_w, 2], np.nan_to_num(psi_w), s)
-        p_w, sigma_w = pool.weak[t_w, 0] / 100.0, pool.weak[t_w, 1] / 100.0
-        terms = pair_terms_at(
-            pool,
-            models[sign],
-            PairGeometry(t_a, t_b, t_ia, t_ib),
-            sign,
-            weak_qu=weak_frame_qu(p_w, beta, offsets),
+    pairs = PairGeometry(t_a, t_b, t_ia, t_ib)
+    objective = {
+        sign: exact_objective_pp(
+            pool, models[sign], pairs, sign, weak=t_w, weak_roll_deg=np.nan_to_num(psi_w)
         )
-        with np.errstate(invalid="ignore", over="ignore"):
-            objective[sign] = _objective_pp(
-                pool.objective, triplet_mse(terms, p_w, sigma_w, beta, exact=True)
-            )
+        for sign in pool.signs
+    }
     robust = np.max(np.stack([np.where(valid, objective[s], np.inf) for s in pool.signs]), axis=0).reshape(
         n, -1
     )
@@ -180,37 +165,27 @@ def triplet_inputs(pool: PlanPool, triplet: RefinedTriplet, calibrators) -> Budg
     )
 
 
-def _triplet_terms(pool: PlanPool, triplet: RefinedTriplet, sign: str):
-    """One refined triplet's terms under ``sign``, linearized about its weak star, and that star's values."""
-    s = SIGN_FACTOR[sign]
-    offsets = tuple(s * r for r in ROLL_OFFSETS_DEG)
-    weak = pool.weak[triplet.weak]
-    beta = weak_phase(
-        np.array([weak[2]]), pool.weak_options.nominal_deg[triplet.weak, [triplet.weak_option]], s
-    )
-    one = PairGeometry(*(np.array([v]) for v in (triplet.a, triplet.b, triplet.ia, triplet.ib)))
-    qu = weak_frame_qu(weak[0] / 100.0, beta, offsets)
-    return (
-        pair_terms_at(pool, pool.models()[sign], one, sign, weak_qu=qu),
-        weak[0] / 100.0,
-        weak[1] / 100.0,
-        beta,
-    )
+def _one(pool: PlanPool, triplet: RefinedTriplet):
+    """A refined triplet as the arguments of :func:`~polstd.budget.plan_screening.weak_terms`: its pair at
+    its options, its weak star and that star's nominal roll."""
+    pairs = PairGeometry(*(np.array([v]) for v in (triplet.a, triplet.b, triplet.ia, triplet.ib)))
+    return pairs, np.array([triplet.weak]), pool.weak_options.nominal_deg[triplet.weak, [triplet.weak_option]]
 
 
 def refined_objective_pp(pool: PlanPool, triplet: RefinedTriplet, sign: str) -> float:
     """The refinement's objective (pp) of one triplet under ``sign``."""
-    terms, p, sigma, beta = _triplet_terms(pool, triplet, sign)
-    return float(_objective_pp(pool.objective, triplet_mse(terms, p, sigma, beta, exact=True))[0])
+    pairs, weak, roll = _one(pool, triplet)
+    return float(exact_objective_pp(pool, pool.models()[sign], pairs, sign, weak=weak, weak_roll_deg=roll)[0])
 
 
 def analytic_terms_pp(
     pool: PlanPool, triplet: RefinedTriplet, sign: str
 ) -> dict[tuple[str, int | None], float]:
     """The refined first-order breakdown (objective of each term, pp) of a triplet under ``sign``."""
-    terms, p, sigma, beta = _triplet_terms(pool, triplet, sign)
+    pairs, weak, roll = _one(pool, triplet)
+    terms, p, sigma, beta = weak_terms(pool, pool.models()[sign], pairs, sign, weak=weak, weak_roll_deg=roll)
     breakdown = triplet_breakdown(terms, p, sigma, beta, exact=True)
-    return {key: float(_objective_pp(pool.objective, value)[0]) for key, value in breakdown.items()}
+    return {key: float(objective_pp(pool.objective, value)[0]) for key, value in breakdown.items()}
 
 
 @dataclass(frozen=True)

@@ -86,7 +86,11 @@ class PlanObjective:
 
     def value(self, rmse_pp: np.ndarray) -> float:
         """The objective of per-target RMSEs (pp)."""
-        return float(np.max(rmse_pp) if self.kind == "worst" else np.mean(rmse_pp))
+        return float(self.values(np.asarray(rmse_pp)))
+
+    def values(self, rmse_pp: np.ndarray) -> np.ndarray:
+        """The objective of each column of per-target RMSEs (pp; the targets along the first axis)."""
+        return np.max(rmse_pp, axis=0) if self.kind == "worst" else np.mean(rmse_pp, axis=0)
 
     def label(self) -> str:
         return f"pa={self.pa_deg:g}" if self.kind == "pa" else self.kind
