@@ -8,6 +8,7 @@ that prediction (:mod:`polstd.criteria`).  The ranking is the core's
 
 from __future__ import annotations
 
+import datetime as dt
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -164,14 +165,7 @@ def run_suggestion(
     start, end = request.start, request.end
     clock = time.perf_counter()
     pool = candidate_pool(uow, scenario, band, selection)
-    weak = [m for m, _ in pool if m.role == "weak"]
-    polarized = [m for m, _ in pool if m.role == "polarized"]
-    if not weak or len(polarized) < 2:
-        raise InputError(
-            f"the pool has {len(weak)} weak and {len(polarized)} polarized candidates for {scenario} in "
-            f"Band {band}: at least one and two are needed",
-            field="selection",
-        )
+    weak, polarized = _roles(pool, scenario, band)
     stars = {m.name: star for m, star in pool}
     first, last = date_range(start, end)
     times = daily_times(first, last)
@@ -220,65 +214,83 @@ def run_suggestion(
     }
 
 
-def _roles(pool) -> tuple[list[PoolMember], list[PoolMember]]:
+def _roles(pool, scenario: str, band: str) -> tuple[list[PoolMember], list[PoolMember]]:
+    """The pool's weak and polarized members; InputError when it cannot make a triplet."""
     weak = [m for m, _ in pool if m.role == "weak"]
     polarized = [m for m, _ in pool if m.role == "polarized"]
+    if not weak or len(polarized) < 2:
+        raise InputError(
+            f"the pool has {len(weak)} weak and {len(polarized)} polarized candidates for {scenario} in "
+            f"Band {band}: at least one and two are needed",
+            field="selection",
+        )
     return weak, polarized
 
 
-def _plan_pool(members, stars, request: SuggestionRequest, band: str, convention):
-    """The members' visibility and nominal rolls on the daily grid, and the core's pool."""
+@dataclass(frozen=True)
+class DailySky:
+    """The members' visibility and nominal rolls (members × days) on the daily grid from ``first``."""
+
+    first: dt.date
+    last: dt.date
+    visible: np.ndarray
+    nominal_deg: np.ndarray
+
+    @classmethod
+    def of(cls, members, stars, request: SuggestionRequest, convention) -> DailySky:
+        from polstd.observing.roman import nominal_roll_deg
+
+        first, last = date_range(request.start, request.end)
+        times = daily_times(first, last)
+        suns = sun_vectors(times)
+        ra = [stars[m.name].ra_deg for m in members]
+        dec = [stars[m.name].dec_deg for m in members]
+        visible = roman_windows(ra, dec, times.jd, suns).visible
+        return cls(first, last, visible, nominal_roll_deg(ra, dec, suns, convention.axis_offset_deg))
+
+    def calendar(self, row: int, name: str) -> MemberCalendar:
+        """The calendar (visible dates and nominal rolls) of the member of row ``row``."""
+        days = np.flatnonzero(self.visible[row])
+        return MemberCalendar(
+            name, tuple(day_of(self.first, int(d)) for d in days), self.nominal_deg[row][self.visible[row]]
+        )
+
+
+def _plan_pool(weak, polarized, sky: DailySky, *, request: SuggestionRequest, band: str, convention):
+    """The core's pool of ``weak`` and ``polarized`` (``sky``'s rows, in that order)."""
     from polstd.budget.plan_screening import plan_pool
     from polstd.budget.planning import PlanObjective, signs_for
     from polstd.budget.targets import TargetGrid, parse_target_p, parse_target_pa
-    from polstd.observing.roman import nominal_roll_deg
 
-    first, last = date_range(request.start, request.end)
-    times = daily_times(first, last)
-    suns = sun_vectors(times)
-    ra = [stars[m.name].ra_deg for m in members]
-    dec = [stars[m.name].dec_deg for m in members]
-    visible = roman_windows(ra, dec, times.jd, suns).visible
-    nominal = nominal_roll_deg(ra, dec, suns, convention.axis_offset_deg)
-    calendars = {
-        m.name: MemberCalendar(
-            m.name, tuple(day_of(first, int(d)) for d in np.flatnonzero(visible[k])), nominal[k][visible[k]]
-        )
-        for k, m in enumerate(members)
-        if visible[k].any()
-    }
-    weak = [m for m in members if m.role == "weak"]
-    polarized = [m for m in members if m.role == "polarized"]
-    pool = plan_pool(
+    return plan_pool(
         weak,
         polarized,
-        visible,
-        nominal,
+        sky.visible,
+        sky.nominal_deg,
         template=default_template(band),
         grid=TargetGrid(parse_target_p(request.target_p_pct), parse_target_pa(request.target_pa_deg)),
         objective=PlanObjective.parse(request.objective),
         signs=signs_for(request.sign or convention.sign),
     )
-    return pool, first, last, calendars
 
 
-def _visible_members(pool, request: SuggestionRequest, band: str, convention):
-    """The pool's members Roman can observe at least once in the period (weak first), and the core's pool."""
-    weak, polarized = _roles(pool)
-    stars = {m.name: star for m, star in pool}
-    plan, _, _, _ = _plan_pool(weak + polarized, stars, request, band, convention)
-    seen_weak = plan.weak_options.day.max(axis=1) >= 0
-    seen_polarized = plan.polarized_options.day.max(axis=1) >= 0
-    weak = [m for m, seen in zip(weak, seen_weak, strict=True) if seen]
-    polarized = [m for m, seen in zip(polarized, seen_polarized, strict=True) if seen]
+def _visible_members(weak, polarized, stars, *, request: SuggestionRequest, band: str, convention):
+    """The members Roman can observe at least once in the period (weak first), the core's pool of them, and
+    their daily sky (computed once for all the candidates)."""
+    members = weak + polarized
+    sky = DailySky.of(members, stars, request, convention)
+    seen = np.asarray(sky.visible.any(axis=1), dtype=bool)
+    weak = [m for m, k in zip(weak, seen[: len(weak)], strict=True) if k]
+    polarized = [m for m, k in zip(polarized, seen[len(members) - len(polarized) :], strict=True) if k]
     if not weak or len(polarized) < 2:
         raise InputError(
             f"Roman can observe {len(weak)} weak and {len(polarized)} polarized candidates of the pool in the "
             f"period: at least one and two are needed",
             field="start",
         )
-    plan, first, last, calendars = _plan_pool(weak + polarized, stars, request, band, convention)
-    return weak, polarized, plan, first, last, calendars
+    sky = DailySky(sky.first, sky.last, sky.visible[seen], sky.nominal_deg[seen])
+    pool = _plan_pool(weak, polarized, sky, request=request, band=band, convention=convention)
+    return weak, polarized, pool, sky
 
 
 def _plan_builtin(uow, request: SuggestionRequest, band: str, convention) -> dict | None:
@@ -293,28 +305,30 @@ def _plan_builtin(uow, request: SuggestionRequest, band: str, convention) -> dic
     members = [PoolMember.of(m.calibrator) for m in values.members]
     with uow:
         stars = {m.name: uow.stars.get(m.name) for m in members}
-    pool, first, _, calendars = _plan_pool(members, stars, request, band, convention)
-    if pool.weak_options.day.max() < 0 or np.any(pool.polarized_options.day.max(axis=1) < 0):
+    sky = DailySky.of(members, stars, request, convention)
+    if not sky.visible.any(axis=1).all():
         return None
+    pool = _plan_pool(members[:1], members[1:], sky, request=request, band=band, convention=convention)
     ranked = rank_plan_triplets(
         members[:1], members[1:], pool, confirm=1, realizations=request.realizations, seed=request.seed
     )
     line = ranked["confirmed"][0]
-    return {**_with_dates(line, first, calendars), "set": values.name}
+    return {**_with_dates(line, sky, members), "set": values.name}
 
 
-def _with_dates(line: dict[str, Any], first, calendars) -> dict[str, Any]:
+def _with_dates(line: dict[str, Any], sky: DailySky, members) -> dict[str, Any]:
     """A plan line with its members' dates (ISO) and, per member, the date ranges on which its two rolls are
-    achievable (:meth:`polstd.observing.rolls.MemberCalendar.windows`)."""
-    names = [line["weak"], *line["polarized"]]
-    dates = [day_of(first, d) for d in line["days"]]
-    windows = []
-    for name, date in zip(names, dates, strict=True):
-        calendar = calendars[name]
+    achievable (:meth:`polstd.observing.rolls.MemberCalendar.windows`); ``members`` are ``sky``'s rows."""
+    row_of = {m.name: k for k, m in enumerate(members)}
+    dates, windows = [], []
+    for name, day in zip([line["weak"], *line["polarized"]], line["days"], strict=True):
+        calendar = sky.calendar(row_of[name], name)
+        date = day_of(sky.first, day)
+        dates.append(date.isoformat())
         windows.append(
             [[a.isoformat(), b.isoformat()] for a, b in calendar.windows(calendar.dates.index(date))]
         )
-    return {**line, "dates": [d.isoformat() for d in dates], "windows": windows}
+    return {**line, "dates": dates, "windows": windows}
 
 
 def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, executor) -> dict[str, Any]:
@@ -325,15 +339,12 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
     with uow:
         convention = uow.plans.current_convention()
     candidates = candidate_pool(uow, request.scenario, band, request.selection)
-    weak, polarized = _roles(candidates)
-    if not weak or len(polarized) < 2:
-        raise InputError(
-            f"the pool has {len(weak)} weak and {len(polarized)} polarized candidates for {request.scenario} "
-            f"in Band {band}: at least one and two are needed",
-            field="selection",
-        )
+    weak, polarized = _roles(candidates, request.scenario, band)
     check_triplet_count(len(weak), len(polarized), request.max_triplets)
-    weak, polarized, pool, first, last, calendars = _visible_members(candidates, request, band, convention)
+    stars = {m.name: star for m, star in candidates}
+    weak, polarized, pool, sky = _visible_members(
+        weak, polarized, stars, request=request, band=band, convention=convention
+    )
     ranked = rank_plan_triplets(
         weak,
         polarized,
@@ -345,13 +356,13 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
         executor=executor,
         progress=progress,
     )
-    ranked["confirmed"] = [_with_dates(line, first, calendars) for line in ranked["confirmed"]]
+    ranked["confirmed"] = [_with_dates(line, sky, weak + polarized) for line in ranked["confirmed"]]
     return {
         "model": "plan",
         "scenario": request.scenario,
         "band": int(band),
-        "start": first.isoformat(),
-        "end": last.isoformat(),
+        "start": sky.first.isoformat(),
+        "end": sky.last.isoformat(),
         "objective": pool.objective.label(),
         "sign": "robust" if len(pool.signs) == 2 else pool.signs[0],
         "convention": convention.summary(),
