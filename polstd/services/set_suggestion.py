@@ -334,6 +334,7 @@ def _with_dates(line: dict[str, Any], sky: DailySky, members) -> dict[str, Any]:
 def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, executor) -> dict[str, Any]:
     """The plan objective's ranking (:mod:`polstd.budget.plan_suggestion`)."""
     from polstd.budget.plan_suggestion import rank_plan_triplets
+    from polstd.budget.report import code_version
 
     clock = time.perf_counter()
     with uow:
@@ -366,6 +367,7 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
         "objective": pool.objective.label(),
         "sign": "robust" if len(pool.signs) == 2 else pool.signs[0],
         "convention": convention.summary(),
+        "code_version": code_version(),
         "targets": {"p_pct": list(pool.grid.p_pct), "pa_deg": list(pool.grid.pa_deg)},
         "pool": {"weak": len(weak), "polarized": len(polarized)},
         **{k: v for k, v in ranked.items() if k != "confirmed"},

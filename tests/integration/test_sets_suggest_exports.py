@@ -72,6 +72,9 @@ def test_plan_suggestion_finds_the_planted_triplet_on_its_own_dates(ready_sqlite
     )
     engine.dispose()
     assert result["model"] == "plan" and result["objective"] == "mean" and result["sign"] == "robust"
+    from polstd.budget.report import code_version
+
+    assert result["code_version"] == code_version() and result["convention"]["version"] == "polstd-1"
     assert result["triplets"] == 9 * (17 * 18 // 2) and result["pool"] == {"weak": 9, "polarized": 18}
     best = result["suggestions"][0]
     assert (best["weak"], best["polarized"]) == ("Planted W", ["Planted A", "Planted B"])
