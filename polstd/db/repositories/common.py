@@ -86,26 +86,49 @@ def insert_one(executor, table, **values: Any) -> int:
 
 
 def bulk_insert(executor, table, rows: list[dict[str, Any]]) -> None:
-    """Insert ``rows`` into ``table`` (a :mod:`polstd.db.tables` table) as one Core executemany
+    """Insert ``rows`` into ``table`` (a :mod:`polstd.db.tables` table) as one executemany of the driver
     (``executor``: a repository's :attr:`Repository.core`, which has flushed a session's pending rows).
 
     Every row gets the same keys, and a missing or None value the column's default (evaluated once for the
     batch), so that the batch is one statement: the ORM's bulk insert grouped rows by which values were None
     (leaving those columns out for their defaults) and ran a varied batch as thousands of statements, and
-    its per-row bookkeeping cost more than the insert itself."""
+    its per-row bookkeeping cost more than the insert itself.  The statement is compiled once and each
+    column's bind processor (the same one SQLAlchemy would apply: UTC times, JSON) is applied column by
+    column: Core's executemany builds every row's parameters through the compiler, which cost several
+    times the driver's own insert."""
     if not rows:
         return
     keys: dict[str, None] = {}
     for row in rows:
         keys.update(dict.fromkeys(row))
     columns = table.columns
-    defaults = {
-        key: _default_value(columns[key].default)
-        for key in keys
-        if key in columns and columns[key].default is not None
-    }
-    uniform = [{k: (row.get(k) if row.get(k) is not None else defaults.get(k)) for k in keys} for row in rows]
-    executor.execute(insert(table), uniform)
+    # a Connection runs driver SQL itself; a Session through its connection (in its transaction)
+    connection = executor if hasattr(executor, "exec_driver_sql") else executor.connection()
+    dialect = connection.dialect
+    compiled = insert(table).compile(
+        dialect=dialect, column_keys=[key for key in keys if key in columns], for_executemany=True
+    )
+    # the compiled statement also binds the columns that have Python-side defaults
+    bound = {name: bind.key for name, bind in compiled.binds.items()}
+    values = {name: _bound_column(rows, columns[key], dialect) for name, key in bound.items()}
+    order = list(compiled.positiontup or []) if dialect.positional else list(values)
+    tuples = zip(*(values[name] for name in order), strict=True)
+    parameters = (
+        list(tuples) if dialect.positional else [dict(zip(order, row, strict=True)) for row in tuples]
+    )
+    connection.exec_driver_sql(str(compiled), parameters)
+
+
+def _bound_column(rows: list[dict[str, Any]], column, dialect) -> list[Any]:
+    """One column of a batch as the driver receives it: None replaced by the column's default, then the
+    column type's bind processor."""
+    default = _default_value(column.default) if column.default is not None else None
+    key = column.key
+    raw = [row.get(key) for row in rows]
+    if default is not None:
+        raw = [default if value is None else value for value in raw]
+    process = column.type.dialect_impl(dialect).bind_processor(dialect)
+    return raw if process is None else [process(value) for value in raw]
 
 
 def _default_value(default) -> Any:
