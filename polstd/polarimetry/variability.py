@@ -14,10 +14,10 @@ Percent for q, u and their errors.
 from __future__ import annotations
 
 import datetime as dt
+import math
 from dataclasses import dataclass
 
-import numpy as np
-from scipy.stats import chi2 as chi2_distribution
+from scipy.special import chdtrc as chi2_survival  # χ² survival function, (dof, χ²)
 
 #: A star whose epochs disagree at more than this many σ (two-sided Gaussian equivalent) is variable.
 VARIABILITY_SIGMA = 3.0
@@ -137,35 +137,45 @@ class EpochTest:
         }
 
 
-def _epoch_means(measurements: list[EpochMeasurement]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Weighted mean q, u and their σ of each epoch."""
-    by_epoch: dict[str, list[EpochMeasurement]] = {}
+def _epoch_means(measurements: list[EpochMeasurement]) -> tuple[list[float], list[float], list[float]]:
+    """Weighted mean q, u and their σ of each epoch.  Plain floats: a star has a handful of epochs, and
+    numpy's per-call cost on such small arrays was most of a catalog refit's time."""
+    sums: dict[str, list[float]] = {}
     for m in measurements:
-        by_epoch.setdefault(m.epoch_key, []).append(m)
-    q, u, s = [], [], []
-    for members in by_epoch.values():
-        w = np.array([1.0 / m.sigma**2 for m in members])
-        q.append(np.sum(w * [m.q for m in members]) / w.sum())
-        u.append(np.sum(w * [m.u for m in members]) / w.sum())
-        s.append(1.0 / np.sqrt(w.sum()))
-    return np.array(q), np.array(u), np.array(s)
+        w = 1.0 / m.sigma**2
+        acc = sums.setdefault(m.epoch_key, [0.0, 0.0, 0.0])
+        acc[0] += w
+        acc[1] += w * m.q
+        acc[2] += w * m.u
+    weights = [acc[0] for acc in sums.values()]
+    return (
+        [acc[1] / acc[0] for acc in sums.values()],
+        [acc[2] / acc[0] for acc in sums.values()],
+        [1.0 / math.sqrt(w) for w in weights],
+    )
+
+
+def _usable(m: EpochMeasurement) -> bool:
+    return math.isfinite(m.sigma) and m.sigma > 0 and math.isfinite(m.q) and math.isfinite(m.u)
 
 
 def epoch_tests(measurements: list[EpochMeasurement]) -> list[EpochTest]:
     """The across-epoch test of every filter measured at two or more epochs."""
     by_filter: dict[str, list[EpochMeasurement]] = {}
     for m in measurements:
-        if np.isfinite(m.sigma) and m.sigma > 0 and np.isfinite(m.q) and np.isfinite(m.u):
+        if _usable(m):
             by_filter.setdefault(m.filter_name, []).append(m)
     tests = []
     for name, members in sorted(by_filter.items()):
         q, u, s = _epoch_means(members)
-        if q.size < 2:
+        if len(q) < 2:
             continue
-        w = 1.0 / s**2
-        qm, um = np.sum(w * q) / w.sum(), np.sum(w * u) / w.sum()
-        chi2 = float(np.sum(w * ((q - qm) ** 2 + (u - um) ** 2)))
-        dof = 2 * (q.size - 1)
-        excess = float(np.sqrt(max(chi2 / dof - 1.0, 0.0) * np.mean(s**2)))
-        tests.append(EpochTest(name, int(q.size), chi2, dof, float(chi2_distribution.sf(chi2, dof)), excess))
+        w = [1.0 / si**2 for si in s]
+        total = math.fsum(w)
+        qm = math.fsum(wi * qi for wi, qi in zip(w, q, strict=True)) / total
+        um = math.fsum(wi * ui for wi, ui in zip(w, u, strict=True)) / total
+        chi2 = math.fsum(wi * ((qi - qm) ** 2 + (ui - um) ** 2) for wi, qi, ui in zip(w, q, u, strict=True))
+        dof = 2 * (len(q) - 1)
+        excess = math.sqrt(max(chi2 / dof - 1.0, 0.0) * math.fsum(si**2 for si in s) / len(s))
+        tests.append(EpochTest(name, len(q), chi2, dof, float(chi2_survival(dof, chi2)), excess))
     return tests
