@@ -22,6 +22,8 @@ def name_problem(value: str) -> str | None:
         return "empty"
     if len(value) > MAX_NAME_LENGTH:
         return f"longer than {MAX_NAME_LENGTH} characters ({len(value):,}: {value[:40]!r}...)"
+    if value.isprintable():  # no character of the categories below (the common case, checked in C)
+        return None
     for character in value:
         if unicodedata.category(character) in ("Cc", "Cf", "Zl", "Zp") and character != "\u200d":
             return f"contains a control character (U+{ord(character):04X}): {value[:60]!r}"

@@ -19,7 +19,7 @@ from polstd.catalog.identifiers import parse_gaia_source_id
 from polstd.errors import InputError
 from polstd.io.polarization_units import PERCENT_MAX, check_guessed_unit, p_scale
 from polstd.io.text_tables import RawTable, TableRow, parse_float, require_columns
-from polstd.names import check_name
+from polstd.names import check_name, name_problem
 from polstd.polarimetry.passbands import canonical_filter_name
 from polstd.polarimetry.stokes import normalize_pa, pa_error_from_p
 from polstd.times import parse_utc
@@ -157,6 +157,138 @@ def _row(row: TableRow, path: str, library, scale: float) -> MeasurementRow:
     )
 
 
+class _RowByRow(Exception):
+    """A block that the columnar reader leaves to the row-by-row one (which reports the first problem)."""
+
+
+def _cells(rows: list[TableRow], column: str) -> list[str | None]:
+    """A column's cells as :meth:`TableRow.get` reads them: stripped, a blank cell None."""
+    return [None if (v := r.values.get(column)) is None or not (v := v.strip()) else v for r in rows]
+
+
+def _numbers(cells: list[str | None], *, required: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Finite floats of a column (NaN where blank) and where it is blank; :class:`_RowByRow` for a cell that
+    is not a finite number or a blank where a value is required.  Python's ``float`` parses each cell, as the
+    row-by-row reader does, so both give the same numbers."""
+    blank = np.fromiter((c is None for c in cells), dtype=bool, count=len(cells))
+    if required and blank.any():
+        raise _RowByRow
+    try:
+        values = np.fromiter(
+            (np.nan if c is None else float(c) for c in cells), dtype=float, count=len(cells)
+        )
+    except ValueError:
+        raise _RowByRow from None
+    if not np.isfinite(values[~blank]).all():
+        raise _RowByRow
+    return values, blank
+
+
+def _memo(cells: list[str | None], parse) -> list:
+    """``parse`` of each distinct cell once (filters and epochs repeat down a column)."""
+    known: dict[str | None, object] = {}
+    return [known[c] if c in known else known.setdefault(c, parse(c)) for c in cells]
+
+
+def _filters(rows: list[TableRow], library) -> tuple[list[str], np.ndarray]:
+    """(filter name, wavelength) of every row (``mono`` for a wavelength without a filter); a row with
+    neither, or an unknown filter, is left to the row-by-row reader."""
+    wavelength, no_wavelength = _numbers(_cells(rows, "wavelength_nm"))
+    if not (wavelength[~no_wavelength] > 0).all():
+        raise _RowByRow
+
+    def resolve(text):
+        if text is None:
+            return None
+        if not library.known(text):
+            raise _RowByRow
+        return canonical_filter_name(text), library.get(text).effective_wavelength_nm
+
+    resolved = _memo(_cells(rows, "filter"), resolve)
+    names, effective = [], np.empty(len(rows))
+    for k, (found, missing) in enumerate(zip(resolved, no_wavelength, strict=True)):
+        if found is None and missing:
+            raise _RowByRow
+        names.append("mono" if found is None else found[0])
+        effective[k] = found[1] if found is not None else np.nan
+    return names, np.where(no_wavelength, effective, wavelength)
+
+
+def _or_none(values: np.ndarray, blank: np.ndarray) -> list[float | None]:
+    return [None if b else v for v, b in zip(values.tolist(), blank.tolist(), strict=True)]
+
+
+def _quiet(parse):
+    """``parse`` with an InputError turned into :class:`_RowByRow` (the row-by-row reader reports it)."""
+
+    def wrapped(text):
+        try:
+            return parse(text)
+        except InputError:
+            raise _RowByRow from None
+
+    return wrapped
+
+
+def _columnar_rows(rows: list[TableRow], path: str, library, scale: float) -> list[MeasurementRow]:
+    """The rows of a block read column by column with the checks of :func:`_row` (the same values);
+    :class:`_RowByRow` when any row has a problem."""
+    stars = _cells(rows, "star")
+    if any(s is None or name_problem(s) is not None for s in stars):
+        raise _RowByRow
+    filter_names, wavelength = _filters(rows, library)
+    p, _ = _numbers(_cells(rows, "p"), required=True)
+    p_err, _ = _numbers(_cells(rows, "p_err"), required=True)
+    pa, _ = _numbers(_cells(rows, "pa"), required=True)
+    pa_err, pa_err_blank = _numbers(_cells(rows, "pa_err"))
+    p, p_err = p * scale, p_err * scale
+    ra, ra_blank = _numbers(_cells(rows, "ra"))
+    dec, dec_blank = _numbers(_cells(rows, "dec"))
+    located = ~ra_blank
+    if (
+        not (p >= 0).all()
+        or (p > PERCENT_MAX).any()
+        or not (p_err > 0).all()
+        or (p_err >= MAX_UNCERTAINTY).any()
+        or not (pa_err[~pa_err_blank] >= 0).all()
+        or (pa_err[~pa_err_blank] >= MAX_UNCERTAINTY).any()
+        or (ra_blank != dec_blank).any()
+        or not ((ra[located] >= 0) & (ra[located] < 360) & (np.abs(dec[located]) <= 90)).all()
+    ):
+        raise _RowByRow
+    pa_err = np.where(pa_err_blank, pa_error_from_p(p, p_err), pa_err)
+    epochs = _memo(_cells(rows, "epoch"), _quiet(lambda t: parse_epoch(t, path, 0)))
+    gaia = _memo(_cells(rows, "gaia_source_id"), _quiet(lambda t: parse_gaia_source_id(t, file=path, line=0)))
+    bp_rp, v_mag = (_or_none(*_numbers(_cells(rows, c))) for c in ("bp_rp", "v"))
+    columns = (
+        [r.line for r in rows],
+        stars,
+        _or_none(ra, ra_blank),
+        _or_none(dec, dec_blank),
+        filter_names,
+        wavelength.tolist(),
+        p.tolist(),
+        p_err.tolist(),
+        normalize_pa(pa).tolist(),
+        pa_err.tolist(),
+        _cells(rows, "reference"),
+        epochs,
+        gaia,
+        bp_rp,
+        v_mag,
+    )
+    return [MeasurementRow(*values) for values in zip(*columns, strict=True)]
+
+
+def parse_rows(rows: list[TableRow], path: str, library, scale: float) -> list[MeasurementRow]:
+    """Validate rows (``scale``: percent per unit of the file's p): column by column, and row by row when
+    any row has a problem so that the first one raises ``FILE:LINE: field: reason``."""
+    try:
+        return _columnar_rows(rows, path, library, scale)
+    except _RowByRow:
+        return [_row(row, path, library, scale) for row in rows]
+
+
 def check_measurement_columns(columns: list[str], path: str) -> None:
     """The columns a measurement table must have."""
     require_columns(RawTable(path, columns, [], ""), ["star", "p", "p_err", "pa"])
@@ -172,7 +304,7 @@ def parse_measurement_rows(table: RawTable, library, *, p_unit: str | None = Non
     """
     check_measurement_columns(table.columns, table.path)
     scale, known = p_scale(None, p_unit, "percent")
-    rows = [_row(row, table.path, library, scale) for row in table.rows]
+    rows = parse_rows(table.rows, table.path, library, scale)
     if not known:
         check_guessed_unit(
             np.array([r.p for r in rows]), np.array([r.p_err for r in rows]), scale, file=table.path
@@ -191,7 +323,7 @@ class StreamedUnitCheck:
     p_err_max: float = 0.0
 
     def parse(self, rows: list[TableRow], path: str, library) -> list[MeasurementRow]:
-        parsed = [_row(row, path, library, self.scale) for row in rows]
+        parsed = parse_rows(rows, path, library, self.scale)
         if parsed:
             self.p_max = max(self.p_max, max(r.p for r in parsed))
             self.p_err_max = max(self.p_err_max, max(r.p_err for r in parsed))
