@@ -50,9 +50,15 @@ class MatchRecord:
     dec: float | None = None
 
     @cached_property
+    def keys(self) -> tuple[str, ...]:
+        """Each name normalized, in the order of :attr:`names` (computed once: matching, grouping and storing
+        the new identifiers all ask)."""
+        return tuple(normalize_identifier(n) for n in self.names)
+
+    @cached_property
     def normalized(self) -> frozenset[str]:
-        """The names normalized (computed once: the matcher and the grouping both ask)."""
-        return frozenset(normalize_identifier(n) for n in self.names)
+        """The names normalized, as a set."""
+        return frozenset(self.keys)
 
 
 @dataclass
@@ -78,6 +84,9 @@ class StarMatcher:
     dec: list[float]
     radius_arcsec: float = DEFAULT_MATCH_RADIUS_ARCSEC
     names_of: dict[int, set[str]] = field(default_factory=dict, repr=False)
+    #: The stars' canonical names, case-folded (a new star's name must differ): filled by the caller when
+    #: first needed, and kept up to date as stars are added.
+    taken_names: set[str] | None = field(default=None, repr=False)
     _tree: cKDTree | None = field(default=None, repr=False)
     _tree_size: int = field(default=0, repr=False)
     _located: set[int] = field(default_factory=set, repr=False)
@@ -150,8 +159,7 @@ class StarMatcher:
         """Record a star (new, or newly named): its names, Gaia id and position; returns the names that were
         new to the catalog (as written) so that the caller can store them."""
         added = []
-        for name in record.names:
-            normalized = normalize_identifier(name)
+        for name, normalized in zip(record.names, record.keys, strict=True):
             if normalized not in self.identifiers:
                 self.identifiers[normalized] = star_id
                 self.names_of.setdefault(star_id, set()).add(normalized)

@@ -8,12 +8,13 @@ bulk.
 
 from __future__ import annotations
 
+from collections import ChainMap
+from collections.abc import Container
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from polstd.catalog.identifiers import normalize_identifier
 from polstd.catalog.matching import MatchRecord, StarMatcher, group_records
 from polstd.sky import ecliptic_latitude
 
@@ -52,6 +53,14 @@ def new_matcher(uow, radius_arcsec: float | None = None) -> StarMatcher:
     return matcher
 
 
+def _taken_names(uow, matcher: StarMatcher) -> set[str]:
+    """The catalog's canonical star names, case-folded: read once per matcher (a file streamed in blocks
+    keeps one matcher), then kept by :func:`assign_stars` as it creates stars."""
+    if matcher.taken_names is None:
+        matcher.taken_names = {n.casefold() for n in uow.stars.names()}
+    return matcher.taken_names
+
+
 def _new_star_rows(
     uow,
     records: list[MatchRecord],
@@ -60,14 +69,14 @@ def _new_star_rows(
     matcher: StarMatcher,
 ) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
-    taken = {n.casefold() for n in uow.stars.names()}
+    taken, batch = _taken_names(uow, matcher), set()
     for cluster in clusters:
         first = next(records[i] for i in cluster if records[i].ra is not None)
         gaia_ids = [records[i].gaia_source_id for i in cluster if records[i].gaia_source_id]
         name = " ".join(first.names[0].split())
-        if name.casefold() in taken:  # canonical names are unique: a clash gets the position appended
-            name = f"{name} ({first.ra:.4f}{first.dec:+.4f})"
-        taken.add(name.casefold())
+        if name.casefold() in taken or name.casefold() in batch:  # canonical names are unique: a clash
+            name = f"{name} ({first.ra:.4f}{first.dec:+.4f})"  # gets the position appended
+        batch.add(name.casefold())
         row: dict[str, Any] = {
             "name": name,
             "ra_deg": first.ra,
@@ -86,17 +95,16 @@ def _new_star_rows(
 
 
 def _new_identifiers(
-    records: list[MatchRecord], star_of: list[int | None], stored: set[str]
+    records: list[MatchRecord], star_of: list[int | None], stored: Container[str]
 ) -> list[dict[str, Any]]:
     """Names not yet in the catalog, each for the first star it came with."""
     new_names: dict[str, dict[str, Any]] = {}
     for record, star_id in zip(records, star_of, strict=True):
         if star_id is None:
             continue
-        for name in record.names:
-            key = normalize_identifier(name)
+        for name, key in zip(record.names, record.keys, strict=True):
             if key not in stored and key not in new_names:
-                new_names[key] = {"star_id": star_id, "name": name}
+                new_names[key] = {"star_id": star_id, "name": name, "normalized": key}
     return list(new_names.values())
 
 
@@ -192,7 +200,8 @@ def assign_stars(
         uow, records, attributes=attributes, create=create, radius_arcsec=radius_arcsec, matcher=matcher
     )
     matcher, attributes = plan.matcher, plan.attributes
-    stored, gaia_owner = set(matcher.identifiers), dict(matcher.gaia)
+    # the matcher's maps as they were before this batch (read, not copied: a whole catalog's worth per block)
+    stored, gaia_owner = matcher.identifiers, ChainMap({}, matcher.gaia)
     star_of = list(plan.star_of)
     assignment = Assignment(star_of, matched_stars=len({s for s in star_of if s is not None}))
     matched = [i for i, s in enumerate(star_of) if s is not None]
@@ -204,6 +213,8 @@ def assign_stars(
             gaia_owner[row["gaia_source_id"]] = star_id
         for i in cluster:
             star_of[i] = star_id
+    if matcher.taken_names is not None:
+        matcher.taken_names.update(row["name"].casefold() for row in plan.new_rows)
     uow.stars.add_identifiers(_new_identifiers(records, star_of, stored))
     uow.stars.fill_missing(_photometry_updates(records, star_of, attributes, matched, gaia_owner))
     if matcher is not None:

@@ -138,7 +138,7 @@ class StarRepository(Repository):
 
     def names(self) -> list[str]:
         """Every canonical star name."""
-        return list(self.session.scalars(select(Star.name)))
+        return list(self.core.execute(select(tables.stars.c.name)).scalars())
 
     def name_map(self, star_ids) -> dict[int, str]:
         """Star id → canonical name."""
@@ -181,15 +181,17 @@ class StarRepository(Repository):
         return [by_name[name] for name in names]
 
     def add_identifiers(self, rows: list[dict[str, Any]]) -> None:
-        """Bulk-insert identifiers (star_id, name); the normalized form is computed here."""
+        """Bulk-insert identifiers (star_id, name); the normalized form is computed here unless a row gives
+        it (as :attr:`polstd.catalog.matching.MatchRecord.keys` has it)."""
         if rows:
-            self.core.execute(
-                insert(Identifier.__table__),
+            bulk_insert(
+                self.core,
+                tables.identifiers,
                 [
                     {
                         "star_id": r["star_id"],
                         "name": r["name"],
-                        "normalized": normalize_identifier(r["name"]),
+                        "normalized": r.get("normalized") or normalize_identifier(r["name"]),
                     }
                     for r in rows
                 ],
