@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+import operator
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -106,5 +107,12 @@ class FitInput:
             self.bp_rp,
             self.spectral_type,
             self.object_type,
-            tuple(dataclasses.replace(m, id=None) for m in self.measurements),
+            tuple(map(_MEASUREMENT_CONTENT, self.measurements)),
         )
+
+
+#: A measurement's fields other than the id the database gives (in C: a key is built per measurement of
+#: every star an ingest refits).
+_MEASUREMENT_CONTENT = operator.attrgetter(
+    *(f.name for f in dataclasses.fields(FitMeasurement) if f.name != "id")
+)
