@@ -225,15 +225,16 @@ class MeasurementRepository(Repository):
         type)), with their sources and constants versions."""
         ids = sorted(stars)
         grouped: dict[int, list[FitMeasurement]] = {i: [] for i in ids}
-        columns = [getattr(Measurement, c) for c in FIT_MEASUREMENT_COLUMNS]
+        table, sources = tables.measurements, tables.sources  # Core: no ORM row handling per measurement
+        columns = [table.c[c] for c in FIT_MEASUREMENT_COLUMNS]
         for chunk in chunks(ids):
             query = (
-                select(Measurement.star_id, *columns, Source.name, Measurement.constants_version)
-                .join(Source, Source.id == Measurement.source_id)
-                .where(Measurement.star_id.in_(chunk), Measurement.kind.in_(FIT_KINDS))
-                .order_by(Measurement.id)
+                select(table.c.star_id, *columns, sources.c.name, table.c.constants_version)
+                .join(sources, sources.c.id == table.c.source_id)
+                .where(table.c.star_id.in_(chunk), table.c.kind.in_(FIT_KINDS))
+                .order_by(table.c.id)
             )
-            for row in self.session.execute(query):
+            for row in self.core.execute(query):
                 grouped[row[0]].append(FitMeasurement(*row[1:]))
         return [
             FitInput(
