@@ -55,21 +55,9 @@ def _columns(inputs) -> StarColumns:
         ):
             bright[i] += 1
     references: list[set] = [set() for _ in range(n)]
-    weight_sum, weighted_p = np.zeros(n), np.zeros(n)
-    plain_sum, plain_count = np.zeros(n), np.zeros(n)
     for m in inputs.measurements:
-        i = index[m.star_id]
-        references[i].add(m.original_reference or f"source {m.source_id}")
-        if m.p is None:
-            continue
-        if m.p_err is not None and m.p_err > 0:
-            weight_sum[i] += 1 / m.p_err**2
-            weighted_p[i] += m.p / m.p_err**2
-        plain_sum[i] += m.p
-        plain_count[i] += 1
-    with np.errstate(invalid="ignore", divide="ignore"):  # no measurement: NaN, as intended
-        plain_mean = np.where(plain_count > 0, plain_sum / plain_count, np.nan)
-    measured = np.where(weight_sum > 0, weighted_p / np.where(weight_sum > 0, weight_sum, 1), plain_mean)
+        references[index[m.star_id]].add(m.original_reference or f"source {m.source_id}")
+    measured = _measured_p(inputs.measurements, index, n)
     predicted = np.array([inputs.band1_predictions.get(s.id, np.nan) for s in stars], dtype=float)
     p = np.where(np.isnan(predicted), measured, predicted)
     origin = np.where(~np.isnan(predicted), "B1 prediction", np.where(np.isnan(measured), "", "measured"))
@@ -94,6 +82,25 @@ def _columns(inputs) -> StarColumns:
             dtype=bool,
         ),
     )
+
+
+def _measured_p(measurements, index: dict[int, int], n: int) -> np.ndarray:
+    """Each star's measured p: the inverse-variance mean of its measurements, the plain mean where none has
+    an uncertainty, NaN where none has a p (``np.bincount`` adds in the measurements' order, as a loop over
+    them would)."""
+    star = np.fromiter((index[m.star_id] for m in measurements), dtype=np.intp, count=len(measurements))
+    p = np.array([np.nan if m.p is None else m.p for m in measurements], dtype=float)
+    p_err = np.array([np.nan if m.p_err is None else m.p_err for m in measurements], dtype=float)
+    has_p = ~np.isnan(p)
+    weighted = has_p & (p_err > 0)  # NaN > 0 is False
+    variance = p_err[weighted] ** 2
+    weight_sum = np.bincount(star[weighted], 1 / variance, minlength=n)
+    weighted_p = np.bincount(star[weighted], p[weighted] / variance, minlength=n)
+    plain_sum = np.bincount(star[has_p], p[has_p], minlength=n)
+    plain_count = np.bincount(star[has_p], minlength=n)
+    with np.errstate(invalid="ignore", divide="ignore"):  # no measurement: NaN, as intended
+        plain_mean = np.where(plain_count > 0, plain_sum / plain_count, np.nan)
+    return np.where(weight_sum > 0, weighted_p / np.where(weight_sum > 0, weight_sum, 1), plain_mean)
 
 
 def selection_inputs(uow) -> SelectionInputs:
