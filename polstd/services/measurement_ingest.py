@@ -270,9 +270,11 @@ def _store_file(uow, table, rows, report, *, name, reference, settings, factory,
 #: Files above this size are ingested in blocks (the smaller ones are read whole, and their fits are
 #: computed before the write transaction).
 STREAM_MIN_BYTES = 4 * 1024 * 1024
-#: Rows read, matched and stored at a time, and stars refitted at a time, in a streamed ingest.
+#: Rows read, matched and stored at a time, and stars refitted at a time, in a streamed ingest.  A block of
+#: refits holds each star's inputs, fit, predictions and summary: 20,000 stars of ten measurements took
+#: 390 MB, 5,000 take 48 MB, at the same speed (``bench/bench_measurements.py``).
 STREAM_BLOCK_ROWS = 50_000
-REFIT_BLOCK_STARS = 20_000
+REFIT_BLOCK_STARS = 5_000
 #: A streamed ingest's report lists the refits of at most this many stars (all are counted).
 MAX_LISTED_REFITS = 1_000
 
