@@ -26,6 +26,10 @@ N_NODES_TOP_HAT = 16
 _BLACKBODY_GRID = np.geomspace(90.0, 30000.0, 4000)
 
 
+#: The designs a factory keeps (about 1 kB each): bounded whatever the number of distinct Teffs.
+MAX_CACHED_DESIGNS = 4096
+
+
 @dataclass
 class DesignFactory:
     """Builds :class:`BandDesign` objects for (filter, Teff) pairs.
@@ -42,6 +46,9 @@ class DesignFactory:
     grid: KuruczGrid | None = None
     _weights: dict[tuple[str, float], np.ndarray] = field(default_factory=dict, repr=False)
     _bands: dict[str, tuple[Passband, np.ndarray]] = field(default_factory=dict, repr=False)
+    #: Designs made, by (Teff, filter): the stars of a catalog share a few Teffs (a spectral type, the
+    #: default), and every star of an ingest asks for its filters' and the four CGI bands' designs.
+    _designs: dict[tuple[float, str], BandDesign] = field(default_factory=dict, repr=False)
 
     def spectrum_label(self, teff: float) -> str:
         """What spectrum a star at ``teff`` gets."""
@@ -71,6 +78,14 @@ class DesignFactory:
             if wavelength_nm is None:
                 raise InputError("a measurement needs a filter or a wavelength")
             return monochromatic_design(wavelength_nm)
+        key = (teff, filter_name)
+        if key not in self._designs:
+            if len(self._designs) >= MAX_CACHED_DESIGNS:  # stars with BP−RP each have a Teff of their own
+                self._designs.clear()
+            self._designs[key] = self._filter_design(teff, filter_name)
+        return self._designs[key]
+
+    def _filter_design(self, teff: float, filter_name: str) -> BandDesign:
         if filter_name not in self._bands:
             passband = self.library.get(filter_name)
             self._bands[filter_name] = (passband, passband_nodes(passband, self._n_nodes(passband)))
