@@ -16,6 +16,7 @@ from __future__ import annotations
 import datetime as dt
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from scipy.special import chdtrc as chi2_survival  # χ² survival function, (dof, χ²)
 
@@ -92,9 +93,9 @@ def object_type_varies(object_type: str | None) -> bool:
     return object_type is not None and object_type.strip().casefold() in VARIABLE_OBJECT_TYPES
 
 
-@dataclass(frozen=True)
-class EpochMeasurement:
-    """A measurement as the variability test sees it (percent; σ the same on q and u)."""
+class EpochMeasurement(NamedTuple):
+    """A measurement as the variability test sees it (percent; σ the same on q and u).  A named tuple: one
+    is made per measurement of every star a catalog ingest refits."""
 
     filter_name: str
     q: float
