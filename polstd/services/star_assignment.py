@@ -9,7 +9,7 @@ bulk.
 from __future__ import annotations
 
 from collections import ChainMap
-from collections.abc import Container
+from collections.abc import Container, MutableMapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -108,7 +108,9 @@ def _new_identifiers(
     return list(new_names.values())
 
 
-def _photometry_updates(records, star_of, attributes, matched: list[int], gaia_owner: dict[int, int]):
+def _photometry_updates(
+    records, star_of, attributes, matched: list[int], gaia_owner: MutableMapping[int, int]
+):
     """Missing star attributes brought by matched records (a Gaia id only when no other star holds it)."""
     updates = []
     for i in matched:
