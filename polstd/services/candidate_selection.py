@@ -19,6 +19,7 @@ from polstd.catalog.selection import (
 from polstd.criteria import brightness_sample, polarization_class
 from polstd.db.records import SelectionInputs
 from polstd.errors import InputError
+from polstd.garbage_collection import cyclic_gc_paused
 from polstd.polarimetry.variability import object_type_varies
 
 
@@ -120,10 +121,11 @@ def run_selection(
 ) -> SelectionResult:
     """Apply the cuts to every star of the catalog."""
     cuts = criteria(sample, pol_class, criteria_file)
-    with uow:
-        inputs = selection_inputs(uow)
+    with cyclic_gc_paused():  # a whole catalog's rows, read and kept until the columns are built
+        with uow:
+            inputs = selection_inputs(uow)
+        columns = _columns(inputs)
     stars = inputs.stars
-    columns = _columns(inputs)
     mask, funnel = apply_cuts(columns, cuts)
     candidates = []
     for i in np.flatnonzero(mask):

@@ -21,6 +21,7 @@ from polstd.catalog.listings import band_name, listings_agree
 from polstd.catalog.matching import MatchRecord
 from polstd.catalog.readers import CatalogRecord, RejectedRow, catalog_spec, load_catalog, split_where
 from polstd.errors import InputError
+from polstd.garbage_collection import cyclic_gc_paused
 from polstd.polarimetry.fit_inputs import FitMeasurement
 from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, make_design_factory
 from polstd.polarimetry.stokes import pa_error_from_p
@@ -300,6 +301,11 @@ def ingest_catalog(uow, name: str, path: str | None = None, **options: Any) -> C
 
 def run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
     """Run an :class:`IngestCatalog` command."""
+    with cyclic_gc_paused():  # the catalog's records, matches and fits live until the end: no garbage
+        return _run_ingest_catalog(uow, command)
+
+
+def _run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
     spec = catalog_spec(command.name)
     records, rejected, label, digest = load_catalog(
         command.name,

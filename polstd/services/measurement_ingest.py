@@ -16,6 +16,7 @@ from typing import Any
 
 from polstd.catalog.matching import MatchRecord
 from polstd.errors import InputError
+from polstd.garbage_collection import cyclic_gc_paused
 from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_measurement_rows
 from polstd.io.polarization_units import p_scale
 from polstd.io.text_tables import file_digest, read_table
@@ -177,6 +178,13 @@ def _ingest_measurements(
             progress=progress,
             factory=factory,
         )
+    with cyclic_gc_paused():  # the file's rows, records and fits live until the end: no garbage
+        return _ingest_whole_file(
+            uow, path, source_name, reference, settings, p_unit=p_unit, progress=progress, factory=factory
+        )
+
+
+def _ingest_whole_file(uow, path, source_name, reference, settings, *, p_unit, progress, factory):
     table = read_table(path)
     rows = parse_measurement_rows(table, factory.library, p_unit=p_unit)
     name = source_name or Path(path).stem
@@ -348,17 +356,18 @@ def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_
             check_measurement_columns(columns, str(path))
             report.ignored_columns = sorted(set(columns) - KNOWN_COLUMNS)
             for block in blocks:
-                rows = units.parse(block, str(path), factory.library)
                 block_report = IngestReport(file=str(path), source=name, sha256="", already_ingested=False)
-                touched |= _store_rows(
-                    uow,
-                    rows,
-                    source_id,
-                    reference=reference,
-                    path=str(path),
-                    report=block_report,
-                    matcher=matcher,
-                )
+                with cyclic_gc_paused():  # per block: the collector runs between blocks
+                    rows = units.parse(block, str(path), factory.library)
+                    touched |= _store_rows(
+                        uow,
+                        rows,
+                        source_id,
+                        reference=reference,
+                        path=str(path),
+                        report=block_report,
+                        matcher=matcher,
+                    )
                 report.rows += len(rows)
                 report.measurements += block_report.measurements
                 report.new_stars += block_report.new_stars
@@ -373,7 +382,8 @@ def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_
 def _refit_in_blocks(uow, star_ids: list[int], settings, factory, *, progress, report: IngestReport) -> None:
     counts: dict[str, int] = {}
     for first in range(0, len(star_ids), REFIT_BLOCK_STARS):
-        summaries = refit_in(uow, star_ids[first : first + REFIT_BLOCK_STARS], settings, factory)
+        with cyclic_gc_paused():
+            summaries = refit_in(uow, star_ids[first : first + REFIT_BLOCK_STARS], settings, factory)
         for summary in summaries:
             counts[summary.status] = counts.get(summary.status, 0) + 1
         listed = max(MAX_LISTED_REFITS - len(report.refits), 0)
