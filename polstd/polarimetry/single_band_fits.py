@@ -240,16 +240,14 @@ def predict_one_band_stars(
     p_err_cov = _polarization_error(q, u, cov_qu[:, 0, 0], cov_qu[:, 1, 1], cov_qu[:, 0, 1])
     pa_err = _position_angle_error(q, u, cov_qu[:, 0, 0], cov_qu[:, 1, 1], cov_qu[:, 0, 1])
     pa = normalize_pa(0.5 * np.rad2deg(np.arctan2(u_max, q_max)))
+    larger = np.where(p_err_cov > paper, p_err_cov, paper)  # max(paper, p_err_cov), NaN as max() has it
+    columns = zip(
+        *(x.tolist() for x in (p_max * s, larger, p_err_cov, pa, pa_err, q, u)),
+        strict=True,
+    )  # Python floats, column by column (indexing numpy arrays per star cost more than the arithmetic)
     return [
         BandPredictionValue(
-            band=band,
-            p=float(p_max[i] * s[i]),
-            p_err=float(max(paper[i], p_err_cov[i])),
-            p_err_cov=float(p_err_cov[i]),
-            pa=float(pa[i]),
-            pa_err=float(pa_err[i]),
-            q=float(q[i]),
-            u=float(u[i]),
+            band=band, p=p, p_err=p_err, p_err_cov=cov_err, pa=angle, pa_err=angle_err, q=qi, u=ui
         )
-        for i in range(len(results))
+        for p, p_err, cov_err, angle, angle_err, qi, ui in columns
     ]
