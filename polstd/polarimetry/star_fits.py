@@ -9,6 +9,7 @@ every core.  Measurements without a positive uncertainty cannot be weighted
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import sys
@@ -164,18 +165,22 @@ def fit_values_many(
     one_band: list[tuple[int, OneBandInputs]] = []
     fits: list[StarFit | None] = [None] * len(stars)
     cgi: dict[float, dict[str, BandDesign]] = {}  # the CGI designs of each Teff (many stars share one)
+    labels: dict[float, str] = {}  # and its spectrum's label
     for i, star in enumerate(stars):
-        prepared = _one_band_inputs(star, factory, cgi)
+        prepared = _one_band_inputs(star, factory, cgi, labels)
         if prepared is None:
             fits[i] = fit_values(star, k_mode, factory, code_version)
         else:
             one_band.append((i, prepared))
     if one_band:
         inputs = [p for _, p in one_band]
+        values = np.array([v for p in inputs for v in p.values], dtype=float).reshape(-1, 3)
         data = OneBandStars(
             [p.design for p in inputs],
-            np.concatenate([np.full(len(p.values), k) for k, p in enumerate(inputs)]),
-            *(np.concatenate([p.values[:, c] for p in inputs]) for c in range(3)),
+            np.repeat(np.arange(len(inputs)), [len(p.values) for p in inputs]),
+            values[:, 0],
+            values[:, 1],
+            values[:, 2],
         )
         results = fit_one_band_stars(data, k_mode)
         by_band = {
@@ -197,18 +202,19 @@ class OneBandInputs:
     teff: Any
     spectrum: str
     design: BandDesign
-    values: np.ndarray
+    values: list[tuple[float, float, float]]
 
 
-def _one_band_inputs(star: FitInput, factory: DesignFactory, cgi: dict) -> OneBandInputs | None:
+def _one_band_inputs(star: FitInput, factory: DesignFactory, cgi: dict, labels: dict) -> OneBandInputs | None:
     """The inputs of a star whose usable measurements all have one band shape and finite values (its CGI
-    designs added to ``cgi`` by Teff); None for any other star (fitted one by one)."""
+    designs and spectrum label added to ``cgi`` and ``labels`` by Teff); None for any other star (fitted one
+    by one).  Plain floats: numpy's per-call cost on a star's few values was most of this step."""
     usable = _usable(star)
     shapes = {(m.filter_name, m.wavelength_nm if m.filter_name == "mono" else None) for m, _ in usable}
     if len(shapes) != 1:
         return None
-    values = np.array([v for _, v in usable], dtype=float).reshape(-1, 3)
-    if not np.all(np.isfinite(values)) or not np.all(values[:, 2] > 0):
+    values = [v for _, v in usable]
+    if not all(math.isfinite(x) for v in values for x in v) or not all(v[2] > 0 for v in values):
         return None
     teff = estimate_teff(star.bp_rp, star.spectral_type)
     try:
@@ -217,8 +223,9 @@ def _one_band_inputs(star: FitInput, factory: DesignFactory, cgi: dict) -> OneBa
             cgi[teff.teff_k] = factory.cgi_designs(teff.teff_k)
     except InputError:
         return None
-    spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
-    return OneBandInputs(teff, spectrum, design, values)
+    if teff.teff_k not in labels:
+        labels[teff.teff_k] = factory.spectrum_label(teff.teff_k)
+    return OneBandInputs(teff, f"{labels[teff.teff_k]}; Teff from {teff.method}", design, values)
 
 
 def star_fit(star: FitInput, result, teff, spectrum: str, predictions, *, code_version: str) -> StarFit:
