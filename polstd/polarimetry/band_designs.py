@@ -26,7 +26,8 @@ N_NODES_TOP_HAT = 16
 _BLACKBODY_GRID = np.geomspace(90.0, 30000.0, 4000)
 
 
-#: The designs a factory keeps (about 1 kB each): bounded whatever the number of distinct Teffs.
+#: The designs (about 1 kB each) and the spectrum labels a factory keeps: bounded whatever the number of
+#: distinct Teffs.
 MAX_CACHED_DESIGNS = 4096
 
 
@@ -49,9 +50,18 @@ class DesignFactory:
     #: Designs made, by (Teff, filter): the stars of a catalog share a few Teffs (a spectral type, the
     #: default), and every star of an ingest asks for its filters' and the four CGI bands' designs.
     _designs: dict[tuple[float, str], BandDesign] = field(default_factory=dict, repr=False)
+    #: Spectrum labels made, by Teff (bounded as the designs are).
+    _labels: dict[float, str] = field(default_factory=dict, repr=False)
 
     def spectrum_label(self, teff: float) -> str:
         """What spectrum a star at ``teff`` gets."""
+        if teff not in self._labels:
+            if len(self._labels) >= MAX_CACHED_DESIGNS:
+                self._labels.clear()
+            self._labels[teff] = self._spectrum_label(teff)
+        return self._labels[teff]
+
+    def _spectrum_label(self, teff: float) -> str:
         if self.grid is None:
             return f"blackbody {round(teff, -1):.0f} K"
         parts = self.grid.bracket(teff)

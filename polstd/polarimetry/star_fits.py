@@ -164,10 +164,8 @@ def fit_values_many(
     (:mod:`polstd.polarimetry.single_band_fits`), the others one by one."""
     one_band: list[tuple[int, OneBandInputs]] = []
     fits: list[StarFit | None] = [None] * len(stars)
-    cgi: dict[float, dict[str, BandDesign]] = {}  # the CGI designs of each Teff (many stars share one)
-    labels: dict[float, str] = {}  # and its spectrum's label
     for i, star in enumerate(stars):
-        prepared = _one_band_inputs(star, factory, cgi, labels)
+        prepared = _one_band_inputs(star, factory)
         if prepared is None:
             fits[i] = fit_values(star, k_mode, factory, code_version)
         else:
@@ -184,7 +182,7 @@ def fit_values_many(
         )
         results = fit_one_band_stars(data, k_mode)
         by_band = {
-            band: predict_one_band_stars(results, [cgi[p.teff.teff_k][band] for p in inputs], band)
+            band: predict_one_band_stars(results, [p.cgi_designs[band] for p in inputs], band)
             for band in CGI_BANDS
         }
         for k, (i, p) in enumerate(one_band):
@@ -197,18 +195,20 @@ def fit_values_many(
 
 @dataclass(frozen=True)
 class OneBandInputs:
-    """What the fit of a one-band star needs: its Teff estimate, spectrum label, design and (q, u, σ)."""
+    """What the fit of a one-band star needs: its Teff estimate, spectrum label, design and (q, u, σ), and
+    the designs of the CGI bands it is predicted in."""
 
     teff: Any
     spectrum: str
     design: BandDesign
     values: list[tuple[float, float, float]]
+    cgi_designs: dict[str, BandDesign]
 
 
-def _one_band_inputs(star: FitInput, factory: DesignFactory, cgi: dict, labels: dict) -> OneBandInputs | None:
-    """The inputs of a star whose usable measurements all have one band shape and finite values (its CGI
-    designs and spectrum label added to ``cgi`` and ``labels`` by Teff); None for any other star (fitted one
-    by one).  Plain floats: numpy's per-call cost on a star's few values was most of this step."""
+def _one_band_inputs(star: FitInput, factory: DesignFactory) -> OneBandInputs | None:
+    """The inputs of a star whose usable measurements all have one band shape and finite values; None for
+    any other star (fitted one by one).  Plain floats: numpy's per-call cost on a star's few values was most
+    of this step (the factory keeps the designs and labels of each Teff)."""
     usable = _usable(star)
     shapes = {(m.filter_name, m.wavelength_nm if m.filter_name == "mono" else None) for m, _ in usable}
     if len(shapes) != 1:
@@ -219,13 +219,11 @@ def _one_band_inputs(star: FitInput, factory: DesignFactory, cgi: dict, labels: 
     teff = estimate_teff(star.bp_rp, star.spectral_type)
     try:
         design = factory.design(teff.teff_k, usable[0][0].filter_name, usable[0][0].wavelength_nm)
-        if teff.teff_k not in cgi:
-            cgi[teff.teff_k] = factory.cgi_designs(teff.teff_k)
+        cgi_designs = factory.cgi_designs(teff.teff_k)
     except InputError:
         return None
-    if teff.teff_k not in labels:
-        labels[teff.teff_k] = factory.spectrum_label(teff.teff_k)
-    return OneBandInputs(teff, f"{labels[teff.teff_k]}; Teff from {teff.method}", design, values)
+    spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
+    return OneBandInputs(teff, spectrum, design, values, cgi_designs)
 
 
 def star_fit(star: FitInput, result, teff, spectrum: str, predictions, *, code_version: str) -> StarFit:
