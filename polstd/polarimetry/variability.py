@@ -156,7 +156,8 @@ def _epoch_means(measurements: list[EpochMeasurement]) -> tuple[list[float], lis
     )
 
 
-def _usable(m: EpochMeasurement) -> bool:
+def _testable(m: EpochMeasurement) -> bool:
+    """A measurement with a finite (q, u) and a positive finite σ."""
     return math.isfinite(m.sigma) and m.sigma > 0 and math.isfinite(m.q) and math.isfinite(m.u)
 
 
@@ -164,7 +165,7 @@ def epoch_tests(measurements: list[EpochMeasurement]) -> list[EpochTest]:
     """The across-epoch test of every filter measured at two or more epochs."""
     by_filter: dict[str, list[EpochMeasurement]] = {}
     for m in measurements:
-        if _usable(m):
+        if _testable(m):
             by_filter.setdefault(m.filter_name, []).append(m)
     tests = []
     for name, members in sorted(by_filter.items()):
