@@ -64,6 +64,22 @@ def fpm_calibrators():
     )
 
 
+def set_create_args(
+    name: str,
+    weak: str,
+    polarized: tuple[str, ...],
+    *,
+    scenario: str = "fpm",
+    band: int = 1,
+    force: bool = False,
+) -> tuple[str, ...]:
+    """The arguments of ``polstd set create NAME --scenario S --band B --weak W --polarized P ...``."""
+    args = ["set", "create", name, "--scenario", scenario, "--band", str(band), "--weak", weak]
+    for star in polarized:
+        args += ["--polarized", star]
+    return (*args, "--force") if force else tuple(args)
+
+
 def cli_on(url: str, monkeypatch):
     """``invoke(*args)``: ``polstd`` run in-process (CliRunner) on the catalog ``url``."""
     from typer.testing import CliRunner

@@ -6,6 +6,7 @@ import shutil
 import subprocess
 
 import pytest
+from helpers import set_create_args
 
 PDFLATEX = shutil.which("pdflatex")
 pytestmark = pytest.mark.skipif(
@@ -31,19 +32,7 @@ def _compile(tmp_path, table_file, documentclass: str) -> subprocess.CompletedPr
 @pytest.mark.parametrize("documentclass", ["{article}", "[twocolumn]{article}"])
 def test_latex_exports_compile(cli, tmp_path, documentclass):
     created = cli(
-        "set",
-        "create",
-        "fpm_alt&#1",
-        "--scenario",
-        "fpm",
-        "--band",
-        "1",
-        "--weak",
-        "TYC 3963-164-1",
-        "--polarized",
-        "TYC 3152-569-1",
-        "--polarized",
-        "Glass C",
+        *set_create_args("fpm_alt&#1", "TYC 3963-164-1", ("TYC 3152-569-1", "Glass C")),
     )
     assert created.exit_code == 0, created.stderr
     assert (

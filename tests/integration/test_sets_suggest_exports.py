@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 from astropy.table import Table
-from helpers import shared_file
+from helpers import set_create_args, shared_file
 from pool_generator import add_pool
 from scipy.stats import spearmanr
 
@@ -190,90 +190,24 @@ def test_set_commands_and_suggest_save(cli):
         assert any(s["weak"] == "Planted W" and s["tied"] for s in data["all_confirmed"])
     assert cli("set", "list").exit_code == 0 and "best" in cli("set", "list").stdout
     created = cli(
-        "set",
-        "create",
-        "mine",
-        "--scenario",
-        "fpm",
-        "--band",
-        "4",
-        "--weak",
-        "TYC 3963-164-1",
-        "--polarized",
-        "TYC 3152-569-1",
-        "--polarized",
-        "Glass C",
+        *set_create_args("mine", "TYC 3963-164-1", ("TYC 3152-569-1", "Glass C"), band=4),
     )
     assert created.exit_code == 0
     for args, message in [
         (
-            (
-                "set",
-                "create",
-                "mine",
-                "--scenario",
-                "fpm",
-                "--band",
-                "4",
-                "--weak",
-                "TYC 3963-164-1",
-                "--polarized",
-                "TYC 3152-569-1",
-                "--polarized",
-                "Glass C",
-            ),
+            set_create_args("mine", "TYC 3963-164-1", ("TYC 3152-569-1", "Glass C"), band=4),
             "exists already",
         ),
         (
-            (
-                "set",
-                "create",
-                "x",
-                "--scenario",
-                "fpm",
-                "--band",
-                "1",
-                "--weak",
-                "TYC 3963-164-1",
-                "--polarized",
-                "TYC 3152-569-1",
-                "--polarized",
-                "CD-75 527",
-            ),
+            set_create_args("x", "TYC 3963-164-1", ("TYC 3152-569-1", "CD-75 527")),
             "too bright for fpm",
         ),
         (
-            (
-                "set",
-                "create",
-                "x",
-                "--scenario",
-                "fpm",
-                "--band",
-                "2",
-                "--weak",
-                "TYC 3963-164-1",
-                "--polarized",
-                "TYC 3152-569-1",
-                "--polarized",
-                "Glass C",
-            ),
+            set_create_args("x", "TYC 3963-164-1", ("TYC 3152-569-1", "Glass C"), band=2),
             "no prediction in Band 2",
         ),
         (
-            (
-                "set",
-                "create",
-                "x",
-                "--scenario",
-                "nd",
-                "--band",
-                "1",
-                "--weak",
-                "HD 175634",
-                "--polarized",
-                "HD 98143",
-            ),
+            set_create_args("x", "HD 175634", ("HD 98143",), scenario="nd"),
             "exactly two polarized",
         ),
         (("set", "delete", "fpm"), "built-in set"),
@@ -281,20 +215,7 @@ def test_set_commands_and_suggest_save(cli):
         result = cli(*args)
         assert result.exit_code == 1 and message in result.stderr, (args, result.stderr)
     forced = cli(
-        "set",
-        "create",
-        "x",
-        "--scenario",
-        "fpm",
-        "--band",
-        "1",
-        "--weak",
-        "TYC 3963-164-1",
-        "--polarized",
-        "TYC 3152-569-1",
-        "--polarized",
-        "CD-75 527",
-        "--force",
+        *set_create_args("x", "TYC 3963-164-1", ("TYC 3152-569-1", "CD-75 527"), force=True),
     )
     assert forced.exit_code == 0 and "too bright" in forced.stderr
     assert cli("set", "delete", "x").exit_code == 0

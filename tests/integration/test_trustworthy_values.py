@@ -9,6 +9,7 @@ import re
 
 import numpy as np
 import pytest
+from helpers import set_create_args
 from honir_generator import TrueStar, night_rows, write_rows
 from sqlalchemy import text
 
@@ -171,19 +172,7 @@ def test_built_in_sets_do_not_drift_and_user_sets_show_what_changed(cli, tmp_pat
     published = json.loads(cli("budget", "fpm", "--band", "1", "-n", "3000", "--json").stdout)
     assert (
         cli(
-            "set",
-            "create",
-            "mine",
-            "--scenario",
-            "fpm",
-            "--band",
-            "1",
-            "--weak",
-            "TYC 3963-164-1",
-            "--polarized",
-            "TYC 3152-569-1",
-            "--polarized",
-            "Glass C",
+            *set_create_args("mine", "TYC 3963-164-1", ("TYC 3152-569-1", "Glass C")),
         ).exit_code
         == 0
     )
@@ -249,19 +238,7 @@ def test_corgidrp_export_refuses_uncalibrated_values_and_carries_provenance(cli,
 def test_set_create_checks_every_member_role(cli):
     assert cli("sets").exit_code == 0
     out = cli(
-        "set",
-        "create",
-        "wrong",
-        "--scenario",
-        "fpm",
-        "--band",
-        "1",
-        "--weak",
-        "Glass C",
-        "--polarized",
-        "TYC 3963-164-1",
-        "--polarized",
-        "TYC 3152-569-1",
+        *set_create_args("wrong", "Glass C", ("TYC 3963-164-1", "TYC 3152-569-1")),
     )
     assert out.exit_code == 1
     assert "Glass C is polarized in Band 1" in out.stderr and "TYC 3963-164-1 is weak in Band 1" in out.stderr

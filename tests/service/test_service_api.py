@@ -8,7 +8,7 @@ import time
 
 import pytest
 from fastapi.testclient import TestClient
-from helpers import cli_on
+from helpers import cli_on, set_create_args
 from honir_generator import glass_c_night
 
 from polstd.db import UnitOfWork, make_engine
@@ -589,20 +589,7 @@ def test_a_measurement_table_uploaded_as_a_job_is_polstd_ingest_measurements(
 def test_a_star_page_lists_the_sets_it_belongs_to(service):
     client, cli, _ = service
     created = cli(
-        "set",
-        "create",
-        "glass-mine",
-        "--scenario",
-        "fpm",
-        "--band",
-        "1",
-        "--weak",
-        "TYC 3963-164-1",
-        "--polarized",
-        "Glass C",
-        "--polarized",
-        "TYC 3152-569-1",
-        "--force",
+        *set_create_args("glass-mine", "TYC 3963-164-1", ("Glass C", "TYC 3152-569-1"), force=True),
     )
     assert created.exit_code == 0, created.output
     listed = client.get("/stars/Glass%20C").text
