@@ -219,8 +219,7 @@ def assign_stars(
         matcher.taken_names.update(row["name"].casefold() for row in plan.new_rows)
     uow.stars.add_identifiers(_new_identifiers(records, star_of, stored))
     uow.stars.fill_missing(_photometry_updates(records, star_of, attributes, matched, gaia_owner))
-    if matcher is not None:
-        for record, star_id in zip(records, star_of, strict=True):
-            if star_id is not None:
-                matcher.add(star_id, record)
+    for record, star_id in zip(records, star_of, strict=True):  # the matcher (the caller's, or the plan's)
+        if star_id is not None:  # learns what was created and named, for the next batch
+            matcher.add(star_id, record)
     return assignment
