@@ -169,6 +169,8 @@ def epoch_tests(measurements: list[EpochMeasurement]) -> list[EpochTest]:
             by_filter.setdefault(m.filter_name, []).append(m)
     tests = []
     for name, members in sorted(by_filter.items()):
+        if len(members) < 2:  # one epoch: nothing to compare (most catalog stars, every filter)
+            continue
         q, u, s = _epoch_means(members)
         if len(q) < 2:
             continue
