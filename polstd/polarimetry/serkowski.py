@@ -16,6 +16,7 @@ al. 1992), ``free``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -28,7 +29,7 @@ from polstd.errors import InputError
 from polstd.polarimetry.fit_inputs import MODEL_STATUSES
 from polstd.polarimetry.passbands import Passband
 from polstd.polarimetry.spectra import Spectrum
-from polstd.polarimetry.stokes import MAX_PA_ERROR_DEG, normalize_pa
+from polstd.polarimetry.stokes import MAX_PA_ERROR_DEG, fold_pa_deg
 
 __all__ = [
     "ADOPTED_PRIOR",
@@ -53,7 +54,8 @@ __all__ = [
 ]
 
 K_MODES = ("1.15", "wilking", "whittet", "free")
-RAD_TO_DEG_HALF = np.rad2deg(0.5)  # 28.65°: σθ = 28.65° σp / p
+RAD_TO_DEG = 180.0 / np.pi  # what np.rad2deg multiplies by
+RAD_TO_DEG_HALF = float(np.rad2deg(0.5))  # 28.65°: σθ = 28.65° σp / p
 
 
 @dataclass(frozen=True)
@@ -224,30 +226,32 @@ class SerkowskiResult:
             flags.append("lambda_max_prior")
         return tuple(flags)
 
+    # The derived values in plain floats (math, not numpy): a catalog refit asks for them once per star, and
+    # numpy's per-call cost on scalars was most of it.
     @cached_property
     def p_max(self) -> float:
-        return float(np.hypot(self.q_max, self.u_max))
+        return math.hypot(self.q_max, self.u_max)
 
     @cached_property
     def p_max_err(self) -> float:
-        return polarization_error(self.q_max, self.u_max, self.covariance[:2, :2])
+        return polarization_error(self.q_max, self.u_max, self.covariance)
 
     @cached_property
     def pa(self) -> float:
-        return float(normalize_pa(0.5 * np.rad2deg(np.arctan2(self.u_max, self.q_max))))
+        return fold_pa_deg(0.5 * (math.atan2(self.u_max, self.q_max) * RAD_TO_DEG))
 
     @cached_property
     def pa_err(self) -> float:
         """σθ in degrees, at most 90° (no information: p_max at or near zero)."""
-        return position_angle_error(self.q_max, self.u_max, self.covariance[:2, :2])
+        return position_angle_error(self.q_max, self.u_max, self.covariance)
 
     @property
     def lambda_max_err_nm(self) -> float:
-        return float(np.sqrt(max(self.covariance[2, 2], 0.0)))
+        return math.sqrt(max(float(self.covariance[2, 2]), 0.0))
 
     @property
     def k_err(self) -> float:
-        return float(np.sqrt(max(self.covariance[3, 3], 0.0)))
+        return math.sqrt(max(float(self.covariance[3, 3]), 0.0))
 
 
 def polarization_error(q: float, u: float, covariance_qu: np.ndarray) -> float:
@@ -257,21 +261,26 @@ def polarization_error(q: float, u: float, covariance_qu: np.ndarray) -> float:
     the linear error vanishes (a measured 0.0 ± 0.1 % would become 0.000 ± 0.000 %), so σp is at least
     sqrt((σq² + σu²)/2), what the (q, u) errors put on p there.
     """
-    c = np.asarray(covariance_qu, dtype=float)
-    floor = 0.5 * (c[0, 0] + c[1, 1])
-    p = float(np.hypot(q, u))
-    radial = (q * q * c[0, 0] + u * u * c[1, 1] + 2 * q * u * c[0, 1]) / (p * p) if p > 0 else 0.0
-    return float(np.sqrt(max(radial, floor, 0.0)))
+    c00, c11, c01 = _qu_covariance(covariance_qu)
+    floor = 0.5 * (c00 + c11)
+    p = math.hypot(q, u)
+    radial = (q * q * c00 + u * u * c11 + 2 * q * u * c01) / (p * p) if p > 0 else 0.0
+    return math.sqrt(max(radial, floor, 0.0))
+
+
+def _qu_covariance(covariance) -> tuple[float, float, float]:
+    """σq², σu² and cov(q, u) from a covariance whose first two rows and columns are (q, u)'s."""
+    return float(covariance[0][0]), float(covariance[1][1]), float(covariance[0][1])
 
 
 def position_angle_error(q: float, u: float, covariance_qu: np.ndarray) -> float:
     """σθ (degrees) from the (q, u) covariance: the tangential error over 2p, at most 90°."""
-    c = np.asarray(covariance_qu, dtype=float)
+    c00, c11, c01 = _qu_covariance(covariance_qu)
     p2 = q * q + u * u
     if p2 == 0:
         return MAX_PA_ERROR_DEG
-    tangential = (u * u * c[0, 0] + q * q * c[1, 1] - 2 * q * u * c[0, 1]) / p2
-    return float(min(RAD_TO_DEG_HALF * np.sqrt(max(tangential, 0.0) / p2), MAX_PA_ERROR_DEG))
+    tangential = (u * u * c00 + q * q * c11 - 2 * q * u * c01) / p2
+    return min(RAD_TO_DEG_HALF * math.sqrt(max(tangential, 0.0) / p2), MAX_PA_ERROR_DEG)
 
 
 @dataclass(frozen=True)
@@ -298,7 +307,7 @@ class StarData:
         return nodes, weights
 
 
-def _distinct_wavelengths(designs: list[BandDesign]) -> int:
+def distinct_wavelengths(designs: list[BandDesign]) -> int:
     effective = np.sort([d.effective_wavelength_nm for d in designs])
     return int(1 + np.sum(np.diff(effective) > DISTINCT_WAVELENGTH_NM)) if effective.size else 0
 
@@ -506,8 +515,8 @@ def _solve(
     )
 
 
-def _result(
-    data: StarData,
+def fit_result(
+    n: int,
     fitted: tuple[np.ndarray, np.ndarray, float],
     *,
     free_lambda: bool,
@@ -517,9 +526,9 @@ def _result(
     k_mode: str,
     priors: tuple = (),
 ) -> SerkowskiResult:
-    """A fit's result, its covariance inflated by sqrt(χ²_ν) when χ²_ν > 1 (ν = 2N − free parameters + priors)."""
+    """The result of a fit of ``n`` measurements (``fitted``: parameters, covariance, data χ²), its covariance
+    inflated by sqrt(χ²_ν) when χ²_ν > 1 (ν = 2N − free parameters + priors)."""
     params, cov, chi2 = fitted
-    n = data.n
     dof = 2 * n - (2 + int(free_lambda) + int(free_k)) + len(priors)
     chi2_red = chi2 / dof if dof > 0 else None
     inflation = float(np.sqrt(chi2_red)) if chi2_red is not None and chi2_red > 1 else 1.0
@@ -546,8 +555,8 @@ def _result(
 def _fixed_fit(data: StarData, k_mode: str) -> SerkowskiResult:
     """The λmax-fixed (linear) fit that classifies a star; K free becomes K = 1.15."""
     mode = "1.15" if k_mode == "free" else k_mode
-    return _result(
-        data,
+    return fit_result(
+        data.n,
         _solve(data, mode, False, False, FIXED_LAMBDA_MAX_NM),
         free_lambda=False,
         free_k=False,
@@ -557,28 +566,58 @@ def _fixed_fit(data: StarData, k_mode: str) -> SerkowskiResult:
     )
 
 
-def _prior_fit(data: StarData, k_mode: str, reason: str, prior: InterstellarPrior) -> SerkowskiResult:
-    """λmax and K from the interstellar prior updated by the data (see :class:`_NonlinearModel`)."""
+def prior_terms(k_mode: str, prior: InterstellarPrior) -> tuple[tuple[str, float, float], ...]:
+    """The priors of a prior fit as :attr:`SerkowskiResult.priors` lists them: λmax, and K about the
+    prescription (1.15 for K free) at the prior's λmax."""
     prescription = "1.15" if k_mode == "free" else k_mode
-    priors = (
+    return (
         ("lambda_max_nm", prior.lambda_max_nm, prior.lambda_max_sigma_nm),
         ("K", k_of_lambda(prescription, prior.lambda_max_nm)[0], prior.k_sigma),
     )
+
+
+def prior_fit_reason(reason: str, prior: InterstellarPrior) -> str:
+    """The reason of a prior fit: why the star takes the prior, and which prior."""
+    return (
+        f"{reason}; λmax and K from the interstellar prior ({prior.lambda_max_nm:.0f} ± "
+        f"{prior.lambda_max_sigma_nm:.0f} nm, K ± {prior.k_sigma:g}) updated by the data"
+    )
+
+
+def weak_reason(p_max_fixed: float) -> str:
+    """Why a star whose λmax-fixed fit gives ``p_max_fixed`` (percent) takes the prior (the caller decides)."""
+    return (
+        f"weakly polarized (p_max {p_max_fixed:.3f} % ≤ {WEAK_P_MAX_PCT} % "
+        f"with λmax at {FIXED_LAMBDA_MAX_NM:.0f} nm)"
+    )
+
+
+def underdetermined_reason(distinct: int, n: int) -> str:
+    """Why a star with ``distinct`` wavelengths in ``n`` measurements takes the prior."""
+    return f"λmax not constrained: {distinct} distinct wavelength(s), {n} measurement(s)"
+
+
+def lambda_max_constrained(n: int, distinct: int, free_k: bool) -> bool:
+    """Whether ``n`` measurements at ``distinct`` wavelengths can constrain λmax (and K when it is free)."""
+    return 2 * n >= 3 + int(free_k) and distinct >= 2 + int(free_k)
+
+
+def _prior_fit(data: StarData, k_mode: str, reason: str, prior: InterstellarPrior) -> SerkowskiResult:
+    """λmax and K from the interstellar prior updated by the data (see :class:`_NonlinearModel`)."""
     fitted = _solve(data, k_mode, True, True, prior.lambda_max_nm, prior=prior)
-    return _result(
-        data,
+    return fit_result(
+        data.n,
         fitted,
         free_lambda=True,
         free_k=True,
         status="lambda_max_prior",
-        reason=f"{reason}; λmax and K from the interstellar prior ({prior.lambda_max_nm:.0f} ± "
-        f"{prior.lambda_max_sigma_nm:.0f} nm, K ± {prior.k_sigma:g}) updated by the data",
+        reason=prior_fit_reason(reason, prior),
         k_mode=k_mode,
-        priors=priors,
+        priors=prior_terms(k_mode, prior),
     )
 
 
-def _unconstrained_reason(fit: SerkowskiResult) -> str | None:
+def unconstrained_reason(fit: SerkowskiResult) -> str | None:
     """Why a fitted λmax cannot be kept (at a bound, or too uncertain), or None."""
     lam_lo, lam_hi = LAMBDA_MAX_BOUNDS_NM
     if not (lam_lo * 1.01 < fit.lambda_max_nm < lam_hi * 0.99):
@@ -616,25 +655,14 @@ def fit_serkowski(
 
     try:
         free_k = k_mode == "free"
-        distinct = _distinct_wavelengths(data.designs)
+        distinct = distinct_wavelengths(data.designs)
         preliminary = _fixed_fit(data, k_mode)
         if preliminary.p_max <= WEAK_P_MAX_PCT:
-            return _prior_fit(
-                data,
-                k_mode,
-                f"weakly polarized (p_max {preliminary.p_max:.3f} % ≤ {WEAK_P_MAX_PCT} % "
-                f"with λmax at {FIXED_LAMBDA_MAX_NM:.0f} nm)",
-                prior,
-            )
-        if 2 * n < 3 + int(free_k) or distinct < 2 + int(free_k):
-            return _prior_fit(
-                data,
-                k_mode,
-                f"λmax not constrained: {distinct} distinct wavelength(s), {n} measurement(s)",
-                prior,
-            )
-        full = _result(
-            data,
+            return _prior_fit(data, k_mode, weak_reason(preliminary.p_max), prior)
+        if not lambda_max_constrained(n, distinct, free_k):
+            return _prior_fit(data, k_mode, underdetermined_reason(distinct, n), prior)
+        full = fit_result(
+            data.n,
             _solve(data, k_mode, True, free_k, FIXED_LAMBDA_MAX_NM),
             free_lambda=True,
             free_k=free_k,
@@ -642,7 +670,7 @@ def fit_serkowski(
             reason="",
             k_mode=k_mode,
         )
-        why = _unconstrained_reason(full)
+        why = unconstrained_reason(full)
         return full if why is None else _prior_fit(data, k_mode, why, prior)
     except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
         return SerkowskiResult("failed", str(exc), k_mode, n)

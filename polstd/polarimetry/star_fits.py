@@ -23,17 +23,20 @@ import numpy as np
 
 from polstd.errors import InputError
 from polstd.polarimetry.band_designs import DesignFactory
+from polstd.polarimetry.batched_predictions import predict_many
 from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement, FitSettings
+from polstd.polarimetry.multi_band_fits import fit_multi_band_stars
 from polstd.polarimetry.passbands import CGI_BANDS, FilterLibrary
 from polstd.polarimetry.serkowski import (
     BandDesign,
+    BandPredictionValue,
     SerkowskiResult,
     StarData,
     fit_serkowski,
     predict_band_polarization,
     validate_k_mode,
 )
-from polstd.polarimetry.single_band_fits import OneBandStars, fit_one_band_stars, predict_one_band_stars
+from polstd.polarimetry.single_band_fits import OneBandStars, fit_one_band_stars
 from polstd.polarimetry.spectra import KuruczGrid, estimate_teff
 from polstd.polarimetry.variability import EpochMeasurement, epoch_tests, object_type_varies
 from polstd.progress import StageProgress, report
@@ -161,36 +164,101 @@ def fit_values_many(
     stars: list[FitInput], k_mode: str, factory: DesignFactory, code_version: str
 ) -> list[StarFit]:
     """The fits of many stars as stored values: the stars measured in one band shape all at once
-    (:mod:`polstd.polarimetry.single_band_fits`), the others one by one."""
+    (:mod:`polstd.polarimetry.single_band_fits`), those measured at several wavelengths all at once too
+    (:mod:`polstd.polarimetry.multi_band_fits`), their predictions all at once
+    (:func:`~polstd.polarimetry.batched_predictions.predict_many`), and any other star one by one."""
     one_band: list[tuple[int, OneBandInputs]] = []
-    fits: list[StarFit | None] = [None] * len(stars)
+    multi_band: list[tuple[int, MultiBandInputs]] = []
     for i, star in enumerate(stars):
         prepared = _one_band_inputs(star, factory)
-        if prepared is None:
-            fits[i] = fit_values(star, k_mode, factory, code_version)
-        else:
+        if prepared is not None:
             one_band.append((i, prepared))
-    if one_band:
-        inputs = [p for _, p in one_band]
-        values = np.array([v for p in inputs for v in p.values], dtype=float).reshape(-1, 3)
-        data = OneBandStars(
-            [p.design for p in inputs],
-            np.repeat(np.arange(len(inputs)), [len(p.values) for p in inputs]),
-            values[:, 0],
-            values[:, 1],
-            values[:, 2],
+        elif (several := _multi_band_inputs(star, factory)) is not None:
+            multi_band.append((i, several))
+    fitted = _fit_one_band(one_band, k_mode) + _fit_multi_band(multi_band, k_mode)
+    fits: list[StarFit | None] = [None] * len(stars)
+    for (i, result, prepared), predictions in zip(fitted, _predictions(fitted), strict=True):
+        fits[i] = star_fit(
+            stars[i], result, prepared.teff, prepared.spectrum, predictions, code_version=code_version
         )
-        results = fit_one_band_stars(data, k_mode)
-        by_band = {
-            band: predict_one_band_stars(results, [p.cgi_designs[band] for p in inputs], band)
-            for band in CGI_BANDS
-        }
-        for k, (i, p) in enumerate(one_band):
-            predictions = [by_band[band][k] for band in CGI_BANDS]
-            fits[i] = star_fit(
-                stars[i], results[k], p.teff, p.spectrum, predictions, code_version=code_version
-            )
-    return [f for f in fits if f is not None]
+    return [
+        fit if fit is not None else fit_values(star, k_mode, factory, code_version)
+        for star, fit in zip(stars, fits, strict=True)
+    ]
+
+
+def _fit_one_band(
+    one_band: list[tuple[int, OneBandInputs]], k_mode: str
+) -> list[tuple[int, SerkowskiResult, Any]]:
+    if not one_band:
+        return []
+    inputs = [p for _, p in one_band]
+    values = np.array([v for p in inputs for v in p.values], dtype=float).reshape(-1, 3)
+    data = OneBandStars(
+        [p.design for p in inputs],
+        np.repeat(np.arange(len(inputs)), [len(p.values) for p in inputs]),
+        values[:, 0],
+        values[:, 1],
+        values[:, 2],
+    )
+    results = fit_one_band_stars(data, k_mode)
+    return [(i, result, p) for (i, p), result in zip(one_band, results, strict=True)]
+
+
+def _fit_multi_band(
+    multi_band: list[tuple[int, MultiBandInputs]], k_mode: str
+) -> list[tuple[int, SerkowskiResult, Any]]:
+    """The fits the batch settles (the others are left out: fitted one by one)."""
+    if not multi_band:
+        return []
+    results = fit_multi_band_stars([p.data for _, p in multi_band], k_mode)
+    return [(i, result, p) for (i, p), result in zip(multi_band, results, strict=True) if result is not None]
+
+
+def _predictions(fitted: list[tuple[int, SerkowskiResult, Any]]) -> list[list[BandPredictionValue]]:
+    """Each fit's CGI-band predictions (none without a model), band by band over all the fits at once."""
+    modelled = [k for k, (_, result, _) in enumerate(fitted) if result.has_model]
+    by_band = {
+        band: predict_many(
+            [fitted[k][1] for k in modelled], [fitted[k][2].cgi_designs[band] for k in modelled], band
+        )
+        for band in CGI_BANDS
+    }
+    out: list[list[BandPredictionValue]] = [[] for _ in fitted]
+    for j, k in enumerate(modelled):
+        out[k] = [by_band[band][j] for band in CGI_BANDS]
+    return out
+
+
+@dataclass(frozen=True)
+class MultiBandInputs:
+    """What the fit of a star measured at several wavelengths needs: its Teff estimate, spectrum label,
+    measurements with their designs, and the designs of the CGI bands it is predicted in."""
+
+    teff: Any
+    spectrum: str
+    data: StarData
+    cgi_designs: dict[str, BandDesign]
+
+
+def _multi_band_inputs(star: FitInput, factory: DesignFactory) -> MultiBandInputs | None:
+    """The inputs of a star measured in two or more band shapes with finite values and positive σ; None for
+    any other star (or when a design cannot be made: the one-by-one fit reports why)."""
+    usable = _usable(star)
+    if len({(m.filter_name, m.wavelength_nm) for m, _ in usable}) < 2:
+        return None
+    values = [v for _, v in usable]
+    if not all(math.isfinite(x) for v in values for x in v) or not all(v[2] > 0 for v in values):
+        return None
+    teff = estimate_teff(star.bp_rp, star.spectral_type)
+    try:
+        designs = [factory.design(teff.teff_k, m.filter_name, m.wavelength_nm) for m, _ in usable]
+        cgi_designs = factory.cgi_designs(teff.teff_k)
+    except InputError:
+        return None
+    spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
+    q, u, sigma = (np.array(column, dtype=float) for column in zip(*values, strict=True))
+    return MultiBandInputs(teff, spectrum, StarData(designs, q, u, sigma), cgi_designs)
 
 
 @dataclass(frozen=True)

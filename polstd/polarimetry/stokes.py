@@ -13,6 +13,7 @@ from polstd.arraytypes import Values
 
 __all__ = [
     "angle_difference_deg",
+    "fold_pa_deg",
     "normalize_pa",
     "p_pa_from_qu",
     "pa_error_from_p",
@@ -25,6 +26,13 @@ def normalize_pa(pa_deg: Values) -> np.ndarray:
     folded = np.mod(np.asarray(pa_deg, dtype=float), 180.0)
     # np.mod can return 180.0 for tiny negative inputs because of rounding.
     return np.where(folded >= 180.0, 0.0, folded)
+
+
+def fold_pa_deg(pa_deg: float) -> float:
+    """:func:`normalize_pa` of one Python float, without numpy's per-call cost (the same rule: Python's ``%``
+    is numpy's ``mod``)."""
+    folded = pa_deg % 180.0
+    return 0.0 if folded >= 180.0 else folded
 
 
 def qu_from_p_pa(p: Values, pa_deg: Values) -> tuple[np.ndarray, np.ndarray]:

@@ -34,13 +34,13 @@ def _heiles_stars(limit: int):
 
 
 def _mixed_stars():
-    """Stars the batch must leave to the one-by-one path, and one-band stars of other kinds."""
+    """Stars the batch must leave to the one-by-one path, and one-band stars of other kinds (stars measured at
+    several wavelengths are batched too: tests/unit/test_multi_band_fits.py)."""
 
     def m(filter_name, p, pa, sigma=0.05, wavelength=None):
         return FitMeasurement(filter_name, wavelength, None, None, None, None, p, sigma, pa)
 
     return [
-        FitInput(1, "two bands", 0.5, None, (m("B", 2.0, 30), m("V", 2.1, 31), m("R", 2.05, 30))),
         FitInput(2, "one band twice", 0.8, None, (m("V", 1.0, 100), m("V", 1.2, 98))),
         FitInput(3, "monochromatic", None, "K0V", (m("mono", 3.0, 10, wavelength=650.0),)),
         FitInput(4, "weak", None, "A0V", (m("R", 0.05, 170, sigma=0.03),)),
@@ -66,4 +66,4 @@ def test_batch_equals_one_by_one(k_mode, heiles_inputs):
         assert _close(one.values, fit.values), star.name
         assert _close(one.predictions, fit.predictions), star.name
     statuses = {f.values["status"] for f in batch}
-    assert {"lambda_max_prior", "ok", "underdetermined", "failed"} <= statuses
+    assert {"lambda_max_prior", "underdetermined", "failed"} <= statuses
