@@ -19,7 +19,6 @@ at the interfaces, fractions² inside.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
@@ -37,6 +36,7 @@ from polstd.budget.pair_screening import (
 from polstd.budget.planning import TARGET_ROLLS_DEG, PlanObjective
 from polstd.budget.targets import TargetGrid
 from polstd.budget.triplets import count_triplets, pair_members
+from polstd.cached_attribute import cached_attribute
 
 #: A polarized star's candidate rolls (modulo 180°) are binned to this for the screening (degrees).
 SCREEN_ROLL_BIN_DEG = 10.0
@@ -100,7 +100,7 @@ class PlanPool:
     def triplets(self) -> int:
         return count_triplets(self.weak.shape[0], self.polarized.shape[0])
 
-    @cached_property
+    @cached_attribute
     def weak_cosine(self) -> dict[str, np.ndarray]:
         """:func:`weak_best_cosine`, computed once per pool (every screening task uses it; computed before the
         tasks are sent, it travels with the pool to a cluster's workers)."""

@@ -16,11 +16,11 @@ search on unit vectors (a KD-tree), vectorized over records.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from polstd.cached_attribute import cached_attribute
 from polstd.catalog.identifiers import contradicts, normalize_identifier
 from polstd.sky import unit_vectors
 
@@ -49,13 +49,13 @@ class MatchRecord:
     ra: float | None = None
     dec: float | None = None
 
-    @cached_property
+    @cached_attribute
     def keys(self) -> tuple[str, ...]:
         """Each name normalized, in the order of :attr:`names` (computed once: matching, grouping and storing
         the new identifiers all ask)."""
         return tuple(normalize_identifier(n) for n in self.names)
 
-    @cached_property
+    @cached_attribute
     def normalized(self) -> frozenset[str]:
         """The names normalized, as a set."""
         return frozenset(self.keys)

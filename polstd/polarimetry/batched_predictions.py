@@ -23,14 +23,22 @@ from polstd.polarimetry.stokes import normalize_pa
 
 
 def padded(designs: list[BandDesign]) -> tuple[np.ndarray, np.ndarray]:
-    """Nodes and weights of the designs as (S, width) arrays (zero weights pad)."""
-    width = max(d.nodes_nm.size for d in designs)
-    nodes = np.full((len(designs), width), FIXED_LAMBDA_MAX_NM)
-    weights = np.zeros((len(designs), width))
-    for i, d in enumerate(designs):
+    """Nodes and weights of the designs as (S, width) arrays (zero weights pad).  Each distinct design object
+    is copied in once (stars of one Teff share their designs: a catalog has a few hundred for 40,000 stars)."""
+    distinct: dict[int, BandDesign] = {}
+    position: dict[int, int] = {}
+    for d in designs:
+        if id(d) not in position:
+            position[id(d)] = len(distinct)
+            distinct[id(d)] = d
+    index = [position[id(d)] for d in designs]
+    width = max(d.nodes_nm.size for d in distinct.values())
+    nodes = np.full((len(distinct), width), FIXED_LAMBDA_MAX_NM)
+    weights = np.zeros((len(distinct), width))
+    for i, d in enumerate(distinct.values()):
         nodes[i, : d.nodes_nm.size] = d.nodes_nm
         weights[i, : d.weights.size] = d.weights
-    return nodes, weights
+    return nodes[index], weights[index]
 
 
 def band_average(log_nodes: np.ndarray, weights: np.ndarray, lam, k) -> np.ndarray:

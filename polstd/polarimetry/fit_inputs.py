@@ -8,8 +8,8 @@ import dataclasses
 import datetime as dt
 import operator
 from dataclasses import dataclass
-from functools import cached_property
 
+from polstd.cached_attribute import cached_attribute
 from polstd.polarimetry.stokes import qu_from_p_pa
 
 #: Statuses of fits that have a model (and so predictions): λmax fitted, from the prior, or fixed (stored by
@@ -89,7 +89,7 @@ class FitInput:
     measurements: tuple[FitMeasurement, ...] = ()
     object_type: str | None = None
 
-    @cached_property
+    @cached_attribute
     def usable(self) -> tuple[tuple[FitMeasurement, tuple[float, float, float]], ...]:
         """The measurements a fit can weight (a positive uncertainty) with their (q, u, σ); computed once per
         star (a fit, its variability tests and its provenance all ask)."""
@@ -101,7 +101,7 @@ class FitInput:
         equal keys is the same fit: :class:`polstd.polarimetry.star_fits.PrecomputedFits`)."""
         return self._content_key
 
-    @cached_property
+    @cached_attribute
     def _content_key(self) -> tuple:
         return (
             self.bp_rp,

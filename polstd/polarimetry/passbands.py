@@ -13,10 +13,10 @@ download) supplies the filters and tells each one's convention.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import numpy as np
 
+from polstd.cached_attribute import cached_attribute
 from polstd.errors import InputError
 
 
@@ -101,7 +101,7 @@ class Passband:
     note: str = ""
     approximation: bool = False
 
-    @cached_property
+    @cached_attribute
     def effective_wavelength_nm(self) -> float:
         """Response-weighted mean wavelength (flat spectrum); computed once per passband (an ingest asks
         for it once per measurement)."""

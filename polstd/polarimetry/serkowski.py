@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import cached_property
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.optimize import least_squares
 
+from polstd.cached_attribute import cached_attribute
 from polstd.criteria import WEAK_MAX_PCT
 from polstd.errors import InputError
 from polstd.polarimetry.fit_inputs import MODEL_STATUSES
@@ -228,19 +228,19 @@ class SerkowskiResult:
 
     # The derived values in plain floats (math, not numpy): a catalog refit asks for them once per star, and
     # numpy's per-call cost on scalars was most of it.
-    @cached_property
+    @cached_attribute
     def p_max(self) -> float:
         return math.hypot(self.q_max, self.u_max)
 
-    @cached_property
+    @cached_attribute
     def p_max_err(self) -> float:
         return polarization_error(self.q_max, self.u_max, self.covariance)
 
-    @cached_property
+    @cached_attribute
     def pa(self) -> float:
         return fold_pa_deg(0.5 * (math.atan2(self.u_max, self.q_max) * RAD_TO_DEG))
 
-    @cached_property
+    @cached_attribute
     def pa_err(self) -> float:
         """σθ in degrees, at most 90° (no information: p_max at or near zero)."""
         return position_angle_error(self.q_max, self.u_max, self.covariance)
@@ -262,6 +262,7 @@ def polarization_error(q: float, u: float, covariance_qu: np.ndarray) -> float:
     sqrt((σq² + σu²)/2), what the (q, u) errors put on p there.
     """
     c00, c11, c01 = _qu_covariance(covariance_qu)
+    q, u = float(q), float(u)  # numpy scalars cost several times as much per operation
     floor = 0.5 * (c00 + c11)
     p = math.hypot(q, u)
     radial = (q * q * c00 + u * u * c11 + 2 * q * u * c01) / (p * p) if p > 0 else 0.0
@@ -276,6 +277,7 @@ def _qu_covariance(covariance) -> tuple[float, float, float]:
 def position_angle_error(q: float, u: float, covariance_qu: np.ndarray) -> float:
     """σθ (degrees) from the (q, u) covariance: the tangential error over 2p, at most 90°."""
     c00, c11, c01 = _qu_covariance(covariance_qu)
+    q, u = float(q), float(u)
     p2 = q * q + u * u
     if p2 == 0:
         return MAX_PA_ERROR_DEG
@@ -676,9 +678,9 @@ def fit_serkowski(
         return SerkowskiResult("failed", str(exc), k_mode, n)
 
 
-@dataclass(frozen=True)
-class BandPredictionValue:
-    """Predicted polarization in a band (percent, degrees)."""
+class BandPredictionValue(NamedTuple):
+    """Predicted polarization in a band (percent, degrees).  A named tuple: a catalog refit makes one per
+    star and band, and a frozen dataclass cost several times as much to create."""
 
     band: str
     p: float

@@ -486,8 +486,9 @@ def _workers_can_start() -> bool:
     return "__main__" in source or "polstd_cli" in source  # the guard, or polstd's console-script wrapper
 
 
-#: Stars fitted together here between two progress reports.
-PROGRESS_BLOCK = 200
+#: Stars fitted together here between two progress reports (the batched fits want blocks of thousands: a
+#: block's multi-band stars are iterated together; 2,000 stars take about half a second).
+PROGRESS_BLOCK = 2000
 
 
 def _fit_here(stars, k_mode, factory, code_version, progress) -> list[StarFit]:
