@@ -135,8 +135,22 @@ def _write_rejected(rejected: list[RejectedRow], path: str | None, label: str, *
     return str(write_text(target, buffer.getvalue(), overwrite=True))
 
 
-def _match_records(records: list[CatalogRecord]) -> list[MatchRecord]:
-    return [MatchRecord(tuple(r.names), r.gaia_source_id, r.ra, r.dec) for r in records]
+class MatchRecords:
+    """Each catalog record's :class:`MatchRecord`, made once for an ingest: the plan before the write
+    transaction and the assignment inside it match the same records, and a record's normalized names
+    (cached on its match record) are most of the matching's cost."""
+
+    def __init__(self) -> None:
+        self._by_record: dict[int, MatchRecord] = {}
+
+    def of(self, records: list[CatalogRecord]) -> list[MatchRecord]:
+        out = []
+        for r in records:
+            match = self._by_record.get(id(r))
+            if match is None:  # the ingest holds its records until the end: their ids stay theirs
+                match = self._by_record[id(r)] = MatchRecord(tuple(r.names), r.gaia_source_id, r.ra, r.dec)
+            out.append(match)
+        return out
 
 
 def _record_attributes(records: list[CatalogRecord], source: str) -> list[dict[str, Any]]:
@@ -155,10 +169,8 @@ def _record_attributes(records: list[CatalogRecord], source: str) -> list[dict[s
     ]
 
 
-def _assign(uow, records: list[CatalogRecord], report: CatalogReport) -> list[int]:
-    assignment = assign_stars(
-        uow, _match_records(records), attributes=_record_attributes(records, report.source)
-    )
+def _assign(uow, records: list[CatalogRecord], report: CatalogReport, matches: MatchRecords) -> list[int]:
+    assignment = assign_stars(uow, matches.of(records), attributes=_record_attributes(records, report.source))
     report.matched_stars, report.new_stars = assignment.matched_stars, len(assignment.created)
     return assignment.assigned()  # every record has a position: all assigned
 
@@ -247,7 +259,7 @@ def _measurement_rows(
 
 
 def _fits_ahead(
-    uow, command: IngestCatalog, records, *, digest: str, source: str, factory
+    uow, command: IngestCatalog, records, *, digest: str, source: str, factory, matches: MatchRecords
 ) -> PrecomputedFits | None:
     """The fits of the stars the catalog touches, from a read of the catalog before the write transaction
     (None: the file was ingested before)."""
@@ -255,7 +267,7 @@ def _fits_ahead(
         return None
     scratch = CatalogReport(catalog="", source=source, file="", rows=0)
     records = _known_bands(records, factory.library, True, scratch)
-    plan = plan_assignment(uow, _match_records(records), attributes=_record_attributes(records, source))
+    plan = plan_assignment(uow, matches.of(records), attributes=_record_attributes(records, source))
     targets = plan.targets()
     existing_ids = sorted({t for t in targets if t is not None and t >= 0})
     rows = _measurement_rows(
@@ -327,13 +339,23 @@ def _run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
         rows=len(records) + len(rejected),
         rejected=rejected,
     )
-    factory = make_design_factory(command.settings.spectra_dir)
+    factory, matches = make_design_factory(command.settings.spectra_dir), MatchRecords()
     with uow:  # the fits, computed before the write transaction (other writers do not wait for them)
-        ahead = _fits_ahead(uow, command, records, digest=digest, source=source_label, factory=factory)
+        ahead = _fits_ahead(
+            uow, command, records, digest=digest, source=source_label, factory=factory, matches=matches
+        )
     return store_or_report_conflict(
         uow,
         lambda fresh: _store_catalog(
-            uow, command, records, fresh, label=label, digest=digest, factory=factory, ahead=ahead
+            uow,
+            command,
+            records,
+            fresh,
+            label=label,
+            digest=digest,
+            factory=factory,
+            ahead=ahead,
+            matches=matches,
         ),
         report,
         lambda _: [digest],
@@ -341,12 +363,29 @@ def _run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
 
 
 def _store_catalog(
-    uow, command: IngestCatalog, records, report: CatalogReport, *, label: str, digest: str, factory, ahead
+    uow,
+    command: IngestCatalog,
+    records,
+    report: CatalogReport,
+    *,
+    label: str,
+    digest: str,
+    factory,
+    ahead,
+    matches,
 ) -> CatalogReport:
     """The writes of a catalog ingest: one transaction, as a writer."""
     try:
         return _store_catalog_rows(
-            uow, command, records, report, label=label, digest=digest, factory=factory, ahead=ahead
+            uow,
+            command,
+            records,
+            report,
+            label=label,
+            digest=digest,
+            factory=factory,
+            ahead=ahead,
+            matches=matches,
         )
     except BaseException:
         # The ingest did not happen: the list of its rejected rows must not stay behind.
@@ -357,7 +396,16 @@ def _store_catalog(
 
 
 def _store_catalog_rows(
-    uow, command: IngestCatalog, records, report: CatalogReport, *, label: str, digest: str, factory, ahead
+    uow,
+    command: IngestCatalog,
+    records,
+    report: CatalogReport,
+    *,
+    label: str,
+    digest: str,
+    factory,
+    ahead,
+    matches,
 ) -> CatalogReport:
     spec = catalog_spec(command.name)
     source_label = report.source
@@ -384,7 +432,7 @@ def _store_catalog_rows(
             )
         )
         uow.sources.add_files(source_id, [(Path(label).name if not command.vizier else label, digest)])
-        star_of = _assign(uow, records, report)
+        star_of = _assign(uow, records, report, matches)
         touched = _add_measurements(uow, records, star_of, source_id, library=factory.library, report=report)
         uow.flush()
         if report.rejected:

@@ -11,12 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from polstd.cached_attribute import cached_attribute
 from polstd.db.records import BandValue, FitRecord
 from polstd.errors import InputError
 from polstd.polarimetry.band_designs import DesignFactory
 from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement
 from polstd.polarimetry.spectra import estimate_teff
-from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, fit_dict, fit_stars
+from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, StarFit, fit_dict, fit_stars
 from polstd.polarimetry.variability import object_type_varies
 from polstd.progress import StageProgress
 
@@ -61,14 +62,46 @@ class PredictionChange:
 
 @dataclass
 class RefitSummary:
-    """The outcome of refitting one star."""
+    """The outcome of refitting one star: its status, and (made when first asked: a catalog ingest refits
+    tens of thousands of stars and reports only their statuses) the stored fit as JSON and how its Band 1
+    and 4 predictions moved."""
 
     star: str
     status: str
     reason: str
     became_current: bool
-    fit: dict[str, Any]
-    changes: list[PredictionChange] = field(default_factory=list)
+    fit_id: int
+    stored: StarFit = field(repr=False, compare=False)
+    #: The star's stored values before the refit, by band.
+    values_before: dict[str, BandValue] = field(repr=False, compare=False)
+
+    @cached_attribute
+    def previous(self) -> dict[str, PredictionState | None]:
+        """The star's predictions before the refit, by band."""
+        return {band: _state(self.values_before.get(band)) for band in SUMMARY_BANDS}
+
+    @cached_attribute
+    def fit(self) -> dict[str, Any]:
+        return fit_dict(
+            self.stored.values, self.stored.predictions, self.star, self.fit_id, self.stored.has_model
+        )
+
+    @cached_attribute
+    def changes(self) -> list[PredictionChange]:
+        after = self.previous
+        if self.stored.has_model:
+            new = {p["band"]: p for p in self.stored.predictions}
+            after = {
+                band: PredictionState(
+                    new[band]["p"],
+                    new[band]["p_err"],
+                    new[band]["pa"],
+                    new[band]["pa_err"],
+                    f"serkowski fit #{self.fit_id}",
+                )
+                for band in SUMMARY_BANDS
+            }
+        return [PredictionChange(band, self.previous[band], after[band]) for band in SUMMARY_BANDS]
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -116,28 +149,15 @@ def refit_in(
     fit_ids = uow.fits.insert([f.values for f in fitted], [f.predictions for f in fitted])
     summaries = []
     for star, fit, fit_id in zip(inputs, fitted, fit_ids, strict=True):
-        previous = {band: _state(before[star.star_id].get(band)) for band in SUMMARY_BANDS}
-        after = previous
-        if fit.has_model:
-            new = {p["band"]: p for p in fit.predictions}
-            after = {
-                band: PredictionState(
-                    new[band]["p"],
-                    new[band]["p_err"],
-                    new[band]["pa"],
-                    new[band]["pa_err"],
-                    f"serkowski fit #{fit_id}",
-                )
-                for band in SUMMARY_BANDS
-            }
         summaries.append(
             RefitSummary(
                 star=star.name,
                 status=fit.values["status"],
                 reason=fit.reason,
                 became_current=fit.has_model,
-                fit=fit_dict(fit.values, fit.predictions, star.name, fit_id, fit.has_model),
-                changes=[PredictionChange(band, previous[band], after[band]) for band in SUMMARY_BANDS],
+                fit_id=fit_id,
+                stored=fit,
+                values_before=before[star.star_id],
             )
         )
     return summaries

@@ -28,7 +28,10 @@ def test_listings_in_every_format(cli):
     assert cli("nights", "--json", "--format", "csv").exit_code == 1
 
 
-def test_long_steps_report_their_progress(ready_engine, tmp_path):
+def test_long_steps_report_their_progress(ready_engine, tmp_path, monkeypatch):
+    import polstd.polarimetry.star_fits
+
+    monkeypatch.setattr(polstd.polarimetry.star_fits, "PROGRESS_BLOCK", 200)  # reports every 200 stars
     path = tmp_path / "m.csv"
     path.write_text(
         "star,ra,dec,filter,p,p_err,pa,pa_err,reference\n"

@@ -110,7 +110,10 @@ def bulk_insert(executor, table, rows: list[dict[str, Any]]) -> None:
     )
     # the compiled statement also binds the columns that have Python-side defaults
     bound = {name: bind.key for name, bind in compiled.binds.items()}
-    values = {name: _bound_column(rows, columns[key], dialect) for name, key in bound.items()}
+    raw = _raw_columns(rows, [columns[key].key for key in bound.values()])
+    values = {
+        name: _bound_column(raw[columns[key].key], columns[key], dialect) for name, key in bound.items()
+    }
     order = list(compiled.positiontup or []) if dialect.positional else list(values)
     tuples = zip(*(values[name] for name in order), strict=True)
     parameters = (
@@ -119,16 +122,31 @@ def bulk_insert(executor, table, rows: list[dict[str, Any]]) -> None:
     connection.exec_driver_sql(str(compiled), parameters)
 
 
-def _bound_column(rows: list[dict[str, Any]], column, dialect) -> list[Any]:
+def _raw_columns(rows: list[dict[str, Any]], keys: list[str]) -> dict[str, list[Any]]:
+    """The batch's values column by column (None where a row lacks the key).  Rows with the same keys in the
+    same order (what one caller builds) are transposed at C speed; a key lookup per row and column cost
+    more than the driver's insert."""
+    first = tuple(rows[0])
+    if all(tuple(row) == first for row in rows):
+        columns = dict(
+            zip(first, (list(c) for c in zip(*(row.values() for row in rows), strict=True)), strict=True)
+        )
+        return {key: columns[key] if key in columns else [None] * len(rows) for key in keys}
+    return {key: [row.get(key) for row in rows] for key in keys}
+
+
+def _bound_column(raw: list[Any], column, dialect) -> list[Any]:
     """One column of a batch as the driver receives it: None replaced by the column's default, then the
-    column type's bind processor."""
+    column type's bind processor (once for a column of one object, such as a batch's creation time)."""
     default = _default_value(column.default) if column.default is not None else None
-    key = column.key
-    raw = [row.get(key) for row in rows]
     if default is not None:
         raw = [default if value is None else value for value in raw]
     process = column.type.dialect_impl(dialect).bind_processor(dialect)
-    return raw if process is None else [process(value) for value in raw]
+    if process is None:
+        return raw
+    if len(set(map(id, raw))) == 1:  # one object throughout (equal values may bind differently: 1, True)
+        return [process(raw[0])] * len(raw)
+    return [process(value) for value in raw]
 
 
 def _default_value(default) -> Any:
