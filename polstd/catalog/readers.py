@@ -23,6 +23,7 @@ Catalogs (``CATALOGS``):
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -471,38 +472,68 @@ def python_cells(column) -> list | None:
     return [None if masked else value for value, masked in zip(data, mask, strict=True)]
 
 
-def _record(
-    i: int, cols: dict, values: _RowValues, extra: dict[str, np.ndarray], *, spec: CatalogSpec, where: str
-) -> CatalogRecord:
+def _finite_cells(values: np.ndarray) -> list[float | None]:
+    """A float column as Python floats, None where not finite."""
+    return [x if math.isfinite(x) else None for x in np.asarray(values, dtype=float).tolist()]
+
+
+@dataclass(frozen=True)
+class _RowNumbers:
+    """A table's numbers as Python lists (per-row numpy indexing and scalar ufuncs cost more than the
+    reading): the position, p and σp (NaN kept: the error flags read it), the PA folded into [0, 180) and
+    the optional numbers (None where missing)."""
+
+    ra: list[float]
+    dec: list[float]
+    p: list[float]
+    p_err: list[float]
+    pa: list[float]
+    optional: dict[str, list[float | None]]
+
+    @classmethod
+    def of(cls, values: _RowValues, extra: dict[str, np.ndarray]) -> _RowNumbers:
+        optional = {"pa_err": _finite_cells(values.pa_err)} | {f: _finite_cells(a) for f, a in extra.items()}
+        return cls(
+            values.ra.tolist(),
+            values.dec.tolist(),
+            values.p.tolist(),
+            values.p_err.tolist(),
+            normalize_pa(values.pa).tolist(),
+            optional,
+        )
+
+
+def _record(i: int, cols: dict, numbers: _RowNumbers, *, spec: CatalogSpec, where: str) -> CatalogRecord:
     file, line = split_where(where)
     gaia_id = _gaia_id(cols["gaia_source_id"], i, file=file, line=line)
     names = [check_name(n, file=file, line=line) for n in [_cell(cols["name"], i)] if n]
     if gaia_id is not None:
         names.append(f"Gaia DR3 {gaia_id}")
 
-    p_err = values.p_err[i]
-    error = float(p_err) if np.isfinite(p_err) and p_err > 0 else None
+    p_err = numbers.p_err[i]
+    error = p_err if math.isfinite(p_err) and p_err > 0 else None
     flags = "" if error is not None else ("zero_error" if p_err == 0 else "no_error")
     reference = _cell(cols["reference"], i) or spec.bibcode or spec.title
+    optional = numbers.optional
     measurement = CatalogMeasurement(
         _cell(cols["band"], i) or spec.default_band,
-        float(values.p[i]),
+        numbers.p[i],
         error,
-        float(normalize_pa(values.pa[i])),
-        _finite(values.pa_err[i]),
+        numbers.pa[i],
+        optional["pa_err"][i],
         reference,
-        _finite(extra["wavelength_nm"][i]),
+        optional["wavelength_nm"][i],
         flags,
     )
     return CatalogRecord(
         where=where,
         names=names,
-        ra=float(values.ra[i]),
-        dec=float(values.dec[i]),
+        ra=numbers.ra[i],
+        dec=numbers.dec[i],
         gaia_source_id=gaia_id,
-        v_mag=_finite(extra["v_mag"][i]),
-        g_mag=_finite(extra["g_mag"][i]),
-        distance_pc=_finite(extra["distance_pc"][i]),
+        v_mag=optional["v_mag"][i],
+        g_mag=optional["g_mag"][i],
+        distance_pc=optional["distance_pc"][i],
         spectral_type=_cell(cols["spectral_type"], i),
         object_type=_cell(cols["object_type"], i),
         measurements=[measurement],
@@ -540,13 +571,14 @@ def records_from_table(
     extra = {f: _floats(cols[f], n) for f in ("v_mag", "g_mag", "distance_pc", "wavelength_nm")}
     text_fields = ("name", "gaia_source_id", "reference", "band", "spectral_type", "object_type")
     cols = {**cols, **{f: python_cells(cols[f]) for f in text_fields}}
+    numbers = _RowNumbers.of(values, extra)
     records, rejected = [], []
     for i in range(n):
         reason = values.reasons[i]
         if reason is not None:
             rejected.append(RejectedRow(where[i], reason))
         else:
-            record = _record(i, cols, values, extra, spec=spec, where=where[i])
+            record = _record(i, cols, numbers, spec=spec, where=where[i])
             if named and not record.names:
                 file, line = split_where(where[i])
                 raise InputError(
@@ -554,10 +586,6 @@ def records_from_table(
                 )
             records.append(record)
     return records, rejected
-
-
-def _finite(x) -> float | None:
-    return float(x) if x is not None and np.isfinite(x) else None
 
 
 #: Heiles (2000) positions are J2000 with RA to 1 s of time; the epoch of the compiled positions is taken as

@@ -112,8 +112,15 @@ def fit_one(star: FitInput, k_mode: str, factory: DesignFactory):
 
 def variability(star: FitInput) -> tuple[list, str | None]:
     """The across-epoch tests of a star's filters, and why it is flagged variable (None when it is not)."""
-    tests = epoch_tests(
-        [EpochMeasurement(m.filter_name, v[0], v[1], v[2], m.epoch, m.reference) for m, v in _usable(star)]
+    usable = _usable(star)
+    filters = [m.filter_name for m, _ in usable]
+    # A filter measured once has nothing to compare (most catalog stars: every filter).
+    tests = (
+        epoch_tests(
+            [EpochMeasurement(m.filter_name, v[0], v[1], v[2], m.epoch, m.reference) for m, v in usable]
+        )
+        if len(set(filters)) < len(filters)
+        else []
     )
     reasons = [
         f"{t.filter_name}: {t.epochs} epochs inconsistent (χ² {t.chi2:.1f} for {t.dof} dof)"

@@ -71,7 +71,8 @@ def _new_star_rows(
     rows: list[dict[str, Any]] = []
     taken, batch = _taken_names(uow, matcher), set()
     for cluster in clusters:
-        first = next(records[i] for i in cluster if records[i].ra is not None)
+        positioned = next(i for i in cluster if records[i].ra is not None)
+        first = records[positioned]
         gaia_ids = [records[i].gaia_source_id for i in cluster if records[i].gaia_source_id]
         name = " ".join(first.names[0].split())
         if name.casefold() in taken or name.casefold() in batch:  # canonical names are unique: a clash
@@ -83,15 +84,23 @@ def _new_star_rows(
             "dec_deg": first.dec,
             "gaia_source_id": gaia_ids[0] if gaia_ids and gaia_ids[0] not in matcher.gaia else None,
         }
-        for key in STAR_ATTRIBUTES:
-            row[key] = next((attributes[i][key] for i in cluster if attributes[i].get(key) is not None), None)
-        positioned = next(i for i in cluster if records[i].ra is not None)
+        row.update(_first_attributes([attributes[i] for i in cluster]))
         row.update({key: attributes[positioned].get(key) for key in POSITION_ATTRIBUTES})
         rows.append(row)
     betas = np.atleast_1d(ecliptic_latitude([r["ra_deg"] for r in rows], [r["dec_deg"] for r in rows]))
     for row, beta in zip(rows, betas, strict=True):
         row["ecl_lat_deg"] = float(beta)
     return rows
+
+
+def _first_attributes(attributes: list[dict[str, Any]]) -> dict[str, Any]:
+    """Each star attribute's first value among a cluster's records (None when none has it)."""
+    if len(attributes) == 1:  # most new stars come from one record
+        only = attributes[0]
+        return {key: only.get(key) for key in STAR_ATTRIBUTES}
+    return {
+        key: next((a[key] for a in attributes if a.get(key) is not None), None) for key in STAR_ATTRIBUTES
+    }
 
 
 def _new_identifiers(
