@@ -8,6 +8,7 @@ every (filter, grid model) pair are computed once and blended per star.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -19,7 +20,7 @@ from polstd.polarimetry.serkowski import (
     passband_nodes,
     unnormalized_node_weights,
 )
-from polstd.polarimetry.spectra import KuruczGrid, blackbody
+from polstd.polarimetry.spectra import KuruczGrid, TeffEstimate, blackbody, estimate_teff
 
 N_NODES_FILTER = 24
 N_NODES_TOP_HAT = 16
@@ -29,6 +30,15 @@ _BLACKBODY_GRID = np.geomspace(90.0, 30000.0, 4000)
 #: The designs (about 1 kB each) and the spectrum labels a factory keeps: bounded whatever the number of
 #: distinct Teffs.
 MAX_CACHED_DESIGNS = 4096
+
+
+class StarSpectrum(NamedTuple):
+    """What a star's colour or spectral type gives its fit: the Teff estimate, the label of the spectrum
+    stored with the fit, and the designs of the four CGI bands (shared by the stars of one Teff)."""
+
+    teff: TeffEstimate
+    label: str
+    cgi_designs: dict[str, BandDesign]
 
 
 @dataclass
@@ -52,6 +62,25 @@ class DesignFactory:
     _designs: dict[tuple[float, str], BandDesign] = field(default_factory=dict, repr=False)
     #: Spectrum labels made, by Teff (bounded as the designs are).
     _labels: dict[float, str] = field(default_factory=dict, repr=False)
+    #: Star spectra made, by (BP−RP, spectral type): a catalog's stars share a few hundred spectral types.
+    _star_spectra: dict[tuple, StarSpectrum] = field(default_factory=dict, repr=False)
+
+    def star_spectrum(self, bp_rp: float | None, spectral_type: str | None) -> StarSpectrum:
+        """The spectrum of a star of colour ``bp_rp`` or type ``spectral_type`` (InputError when a CGI band's
+        design cannot be made)."""
+        key = (bp_rp, spectral_type)
+        cached = self._star_spectra.get(key)
+        if cached is None:
+            teff = estimate_teff(bp_rp, spectral_type)
+            cached = StarSpectrum(
+                teff,
+                f"{self.spectrum_label(teff.teff_k)}; Teff from {teff.method}",
+                self.cgi_designs(teff.teff_k),
+            )
+            if len(self._star_spectra) >= MAX_CACHED_DESIGNS:
+                self._star_spectra.clear()
+            self._star_spectra[key] = cached
+        return cached
 
     def spectrum_label(self, teff: float) -> str:
         """What spectrum a star at ``teff`` gets."""

@@ -257,15 +257,15 @@ def _multi_band_inputs(star: FitInput, factory: DesignFactory) -> MultiBandInput
     values = [v for _, v in usable]
     if not all(math.isfinite(x) for v in values for x in v) or not all(v[2] > 0 for v in values):
         return None
-    teff = estimate_teff(star.bp_rp, star.spectral_type)
     try:
-        designs = [factory.design(teff.teff_k, m.filter_name, m.wavelength_nm) for m, _ in usable]
-        cgi_designs = factory.cgi_designs(teff.teff_k)
+        spectrum = factory.star_spectrum(star.bp_rp, star.spectral_type)
+        designs = [factory.design(spectrum.teff.teff_k, m.filter_name, m.wavelength_nm) for m, _ in usable]
     except InputError:
         return None
-    spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
     q, u, sigma = (np.array(column, dtype=float) for column in zip(*values, strict=True))
-    return MultiBandInputs(teff, spectrum, StarData(designs, q, u, sigma), cgi_designs)
+    return MultiBandInputs(
+        spectrum.teff, spectrum.label, StarData(designs, q, u, sigma), spectrum.cgi_designs
+    )
 
 
 @dataclass(frozen=True)
@@ -291,14 +291,12 @@ def _one_band_inputs(star: FitInput, factory: DesignFactory) -> OneBandInputs | 
     values = [v for _, v in usable]
     if not all(math.isfinite(x) for v in values for x in v) or not all(v[2] > 0 for v in values):
         return None
-    teff = estimate_teff(star.bp_rp, star.spectral_type)
     try:
-        design = factory.design(teff.teff_k, usable[0][0].filter_name, usable[0][0].wavelength_nm)
-        cgi_designs = factory.cgi_designs(teff.teff_k)
+        spectrum = factory.star_spectrum(star.bp_rp, star.spectral_type)
+        design = factory.design(spectrum.teff.teff_k, usable[0][0].filter_name, usable[0][0].wavelength_nm)
     except InputError:
         return None
-    spectrum = f"{factory.spectrum_label(teff.teff_k)}; Teff from {teff.method}"
-    return OneBandInputs(teff, spectrum, design, values, cgi_designs)
+    return OneBandInputs(spectrum.teff, spectrum.label, design, values, spectrum.cgi_designs)
 
 
 def star_fit(star: FitInput, result, teff, spectrum: str, predictions, *, code_version: str) -> StarFit:
