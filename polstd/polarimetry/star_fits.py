@@ -42,10 +42,13 @@ from polstd.polarimetry.variability import EpochMeasurement, epoch_tests, object
 from polstd.progress import StageProgress, report
 
 #: Batches of at least this much work are fitted in worker processes, one per core; below it the workers'
-#: start-up (about two seconds) costs more than it saves.  Work: a star measured at two or more wavelengths
-#: (an iterated fit) counts one, a star measured in one band (fitted with the others at once) a tenth.
-PARALLEL_MIN_WORK = 3000
-ONE_BAND_WORK = 0.1
+#: start-up (imports, design factories, about 3.5 s) and the pickling of inputs and fits cost more than they
+#: save.  Work: a star measured in one band counts ONE_BAND_WORK, a star measured at two or more
+#: wavelengths one (both are fitted in batches: about 0.13 and 0.25 ms a star in one process).  Measured
+#: on the Panopoulou-sized catalog (40,482 stars, 13,260 of them multi-band: 0.6 of this threshold): 24.6 s
+#: in one process, 26.2 s on two workers.
+PARALLEL_MIN_WORK = 45_000
+ONE_BAND_WORK = 0.5
 
 
 @dataclass(frozen=True)
