@@ -251,14 +251,23 @@ class MultiBandInputs:
     cgi_designs: dict[str, BandDesign]
 
 
+def _finite_values(usable) -> list[tuple[float, float, float]] | None:
+    """The (q, u, σ) of a star's usable measurements when all are finite with σ > 0 (what the batched fits
+    take), else None (the one-star fit reports what is wrong)."""
+    values = [v for _, v in usable]
+    if not all(math.isfinite(x) for v in values for x in v) or not all(v[2] > 0 for v in values):
+        return None
+    return values
+
+
 def _multi_band_inputs(star: FitInput, factory: DesignFactory) -> MultiBandInputs | None:
     """The inputs of a star measured in two or more band shapes with finite values and positive σ; None for
     any other star (or when a design cannot be made: the one-by-one fit reports why)."""
     usable = _usable(star)
     if len({(m.filter_name, m.wavelength_nm) for m, _ in usable}) < 2:
         return None
-    values = [v for _, v in usable]
-    if not all(math.isfinite(x) for v in values for x in v) or not all(v[2] > 0 for v in values):
+    values = _finite_values(usable)
+    if values is None:
         return None
     try:
         spectrum = factory.star_spectrum(star.bp_rp, star.spectral_type)
@@ -291,8 +300,8 @@ def _one_band_inputs(star: FitInput, factory: DesignFactory) -> OneBandInputs | 
     shapes = {(m.filter_name, m.wavelength_nm if m.filter_name == "mono" else None) for m, _ in usable}
     if len(shapes) != 1:
         return None
-    values = [v for _, v in usable]
-    if not all(math.isfinite(x) for v in values for x in v) or not all(v[2] > 0 for v in values):
+    values = _finite_values(usable)
+    if values is None:
         return None
     try:
         spectrum = factory.star_spectrum(star.bp_rp, star.spectral_type)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -362,6 +364,18 @@ def _run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
     )
 
 
+@contextmanager
+def _rejected_file_removed_on_failure(report: CatalogReport) -> Iterator[None]:
+    """If the writes fail, the ingest did not happen: the list of its rejected rows must not stay behind."""
+    try:
+        yield
+    except BaseException:
+        if report.rejected_file:
+            Path(report.rejected_file).unlink(missing_ok=True)
+            report.rejected_file = None
+        raise
+
+
 def _store_catalog(
     uow,
     command: IngestCatalog,
@@ -375,41 +389,9 @@ def _store_catalog(
     matches,
 ) -> CatalogReport:
     """The writes of a catalog ingest: one transaction, as a writer."""
-    try:
-        return _store_catalog_rows(
-            uow,
-            command,
-            records,
-            report,
-            label=label,
-            digest=digest,
-            factory=factory,
-            ahead=ahead,
-            matches=matches,
-        )
-    except BaseException:
-        # The ingest did not happen: the list of its rejected rows must not stay behind.
-        if report.rejected_file:
-            Path(report.rejected_file).unlink(missing_ok=True)
-            report.rejected_file = None
-        raise
-
-
-def _store_catalog_rows(
-    uow,
-    command: IngestCatalog,
-    records,
-    report: CatalogReport,
-    *,
-    label: str,
-    digest: str,
-    factory,
-    ahead,
-    matches,
-) -> CatalogReport:
     spec = catalog_spec(command.name)
     source_label = report.source
-    with uow.writes():
+    with _rejected_file_removed_on_failure(report), uow.writes():
         previous = uow.sources.by_file_sha(digest)
         if previous is not None:
             report.already_ingested, report.source = True, previous.name
