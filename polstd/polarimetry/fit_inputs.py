@@ -10,7 +10,7 @@ import operator
 from dataclasses import dataclass
 
 from polstd.cached_attribute import cached_attribute
-from polstd.polarimetry.stokes import qu_from_p_pa
+from polstd.polarimetry.stokes import qu_of
 
 #: Statuses of fits that have a model (and so predictions): λmax fitted, from the prior, or fixed (stored by
 #: polstd 0.1).
@@ -74,8 +74,8 @@ class FitMeasurement:
             )
             # sum / len is np.mean for one or two values, bit for bit, without numpy's per-call cost
             return self.q, self.u, float(sum(errors) / len(errors)) if errors else float("nan")
-        q, u = qu_from_p_pa(self.p, self.pa)
-        return float(q), float(u), self.p_err if self.p_err is not None else float("nan")
+        q, u = qu_of(float(self.p), float(self.pa))
+        return q, u, self.p_err if self.p_err is not None else float("nan")
 
 
 @dataclass(frozen=True)

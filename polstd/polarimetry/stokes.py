@@ -1,11 +1,14 @@
 """Normalized Stokes parameters and position angles.
 
-All functions are vectorized over numpy arrays.  Polarization degrees are in
+All functions are vectorized over numpy arrays, except :func:`fold_pa_deg` and :func:`qu_of`, the same
+rules for one Python float (what per-star code calls).  Polarization degrees are in
 the same unit in and out (percent or fraction: these relations are linear);
 angles are in degrees, position angles east of north.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -16,6 +19,7 @@ __all__ = [
     "fold_pa_deg",
     "normalize_pa",
     "p_pa_from_qu",
+    "qu_of",
     "pa_error_from_p",
     "qu_from_p_pa",
 ]
@@ -43,6 +47,13 @@ def qu_from_p_pa(p: Values, pa_deg: Values) -> tuple[np.ndarray, np.ndarray]:
     two_theta = np.deg2rad(2.0 * np.asarray(pa_deg, dtype=float))
     p = np.asarray(p, dtype=float)
     return p * np.cos(two_theta), p * np.sin(two_theta)
+
+
+def qu_of(p: float, pa_deg: float) -> tuple[float, float]:
+    """:func:`qu_from_p_pa` of one value, in Python floats (math, not numpy: a refit converts every
+    measurement, and numpy's per-call cost on scalars was most of that)."""
+    two_theta = math.radians(2.0 * pa_deg)
+    return p * math.cos(two_theta), p * math.sin(two_theta)
 
 
 def p_pa_from_qu(q: Values, u: Values) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,14 @@ from polstd.budget.psf import (
 )
 from polstd.errors import InputError
 from polstd.polarimetry.mueller import MODEL_MUELLER_4X4, load_mueller_table, reduce_to_iqu, resolve_mueller
-from polstd.polarimetry.stokes import normalize_pa, p_pa_from_qu, pa_error_from_p, qu_from_p_pa
+from polstd.polarimetry.stokes import (
+    fold_pa_deg,
+    normalize_pa,
+    p_pa_from_qu,
+    pa_error_from_p,
+    qu_from_p_pa,
+    qu_of,
+)
 
 
 @given(st.floats(0.0, 50.0), st.floats(-720.0, 720.0))
@@ -37,6 +44,19 @@ def test_position_angle_conventions():
     assert normalize_pa(-10.0) == pytest.approx(170.0)
     assert normalize_pa(180.0) == 0.0
     assert pa_error_from_p(2.0, 0.1) == pytest.approx(28.6479 * 0.05, rel=1e-4)
+
+
+def test_the_scalar_forms_follow_the_array_rules():
+    rng = np.random.default_rng(3)
+    pa = np.concatenate([rng.uniform(-400, 400, 2000), [-1e-17, -0.0, 0.0, 180.0, 360.0, 179.99999999999997]])
+    p = rng.uniform(0, 10, pa.size)
+    folded = normalize_pa(pa)
+    assert [fold_pa_deg(x) for x in pa.tolist()] == folded.tolist()
+    assert all(0.0 <= x < 180.0 for x in folded.tolist())
+    q, u = qu_from_p_pa(p, pa)
+    scalar = np.array([qu_of(pi, ai) for pi, ai in zip(p.tolist(), pa.tolist(), strict=True)])
+    assert np.allclose(scalar[:, 0], q, rtol=1e-15, atol=1e-15)
+    assert np.allclose(scalar[:, 1], u, rtol=1e-15, atol=1e-15)
 
 
 def test_model_mueller_leakage_matches_the_paper():
