@@ -11,9 +11,13 @@ of stars.  Each star's iteration stops when the χ² reduction left to make is n
 small fraction of each parameter's uncertainty (a test compares them on real Whittet stars), and the batch
 agrees with MINPACK run to tolerances of 1e-15 more closely still.  Each star's iteration is its own
 (damping included): a star gets the same fit alone or in a batch.
-A star the iteration does not settle (no convergence in :data:`MAX_ITERATIONS`, a singular normal matrix,
-a non-finite value) and a star whose measurements share one band shape get ``None``: the caller fits those
-with :func:`fit_serkowski`.  Percent, nm.
+A star the iteration does not settle (no convergence in :data:`MAX_ITERATIONS`, a singular or degenerate
+normal matrix — a χ² flat in λmax, see :data:`INVERSE_TOLERANCE` —, a non-finite value) and a star whose
+measurements share one band shape get ``None``: the caller fits those with :func:`fit_serkowski`
+(measured: none of 1,500 synthetic V+R and BVRI stars with K = 1.15, 7 % with Wilking's K).  Where χ² is
+flat in λmax the two solvers stop a little apart, so the reason of a star whose λmax is not constrained,
+which quotes the discarded fit's λmax and σλmax rounded to 1 nm, can differ in that last digit (1 to 4
+stars in 1,500).  Percent, nm.
 """
 
 from __future__ import annotations
@@ -286,13 +290,24 @@ def _solve_group(problem: _Problem) -> list[tuple[np.ndarray, np.ndarray, float]
     return [(params[i], cov[i], chi2[i]) if ok else None for i, ok in enumerate(settled.tolist())]
 
 
+#: The covariance of a star is kept when (JᵀJ)(JᵀJ)⁻¹ is the identity to this (each element) and its diagonal
+#: is positive; else the star goes to the one-star fit, whose pseudo-inverse handles a degenerate JᵀJ (a χ²
+#: flat in λmax, where a batched inverse is rounding noise).
+INVERSE_TOLERANCE = 1e-6
+
+
 def _covariances(jac: np.ndarray, lam: np.ndarray, fit_k: bool) -> np.ndarray:
-    """(JᵀJ)⁻¹ of each star over (q_max, u_max, λmax, K), zero for a fixed K, λmax in nm (NaN: singular)."""
+    """(JᵀJ)⁻¹ of each star over (q_max, u_max, λmax, K), zero for a fixed K, λmax in nm (NaN: singular or
+    too ill-conditioned to trust, see :data:`INVERSE_TOLERANCE`)."""
     hessian = np.einsum("sri,srj->sij", jac, jac)
     try:
         inverse = np.linalg.inv(hessian)
     except np.linalg.LinAlgError:  # one singular star: the others one by one
         inverse = np.stack([_inverse_or_nan(h) for h in hessian])
+    with np.errstate(invalid="ignore", over="ignore"):
+        identity = np.abs(hessian @ inverse - np.eye(hessian.shape[1])).max(axis=(1, 2))
+    trusted = (identity <= INVERSE_TOLERANCE) & np.all(np.diagonal(inverse, axis1=1, axis2=2) > 0, axis=1)
+    inverse[~trusted] = np.nan
     index = [0, 1, 2] + ([3] if fit_k else [])
     cov = np.zeros((lam.size, 4, 4))
     cov[:, np.array(index)[:, None], np.array(index)[None, :]] = inverse

@@ -7,6 +7,8 @@ status, reason and flag, and on every value to a small fraction of its uncertain
 comes from.
 """
 
+import re
+
 import numpy as np
 import pytest
 from helpers import shared_file
@@ -26,6 +28,7 @@ from polstd.polarimetry.serkowski import (
 )
 from polstd.polarimetry.spectra import estimate_teff
 from polstd.polarimetry.star_fits import fit_values, fit_values_many, make_design_factory
+from polstd.polarimetry.synthetic import synthetic_star
 
 K_MODES = ["1.15", "wilking", "whittet", "free"]
 #: Fitted values agree to this fraction of their σ; uncertainties to this relative difference.
@@ -73,6 +76,19 @@ def _star_data(star: FitInput, factory) -> StarData:
     return StarData(designs, values[:, 0], values[:, 1], values[:, 2])
 
 
+NUMBER = re.compile(r"\d+(?:\.\d+)?")
+
+
+def _same_reason(batch: str, one: str) -> bool:
+    """The same reason, but for the numbers it quotes from a fit whose λmax is not constrained (its λmax and
+    σλmax, rounded to 1 nm): where χ² is flat in λmax the two solvers stop a little apart, so a rounded
+    value can differ in its last digit (at most 1 % apart)."""
+    if NUMBER.sub("#", batch) != NUMBER.sub("#", one):
+        return False
+    pairs = zip(map(float, NUMBER.findall(batch)), map(float, NUMBER.findall(one)), strict=True)
+    return all(abs(a - b) <= 0.01 * abs(b) for a, b in pairs)
+
+
 def _assert_within_sigma(batch: dict, one: dict, pairs, name: str) -> None:
     for key, sigma_key in pairs:
         sigma = one[sigma_key] or 1.0
@@ -92,8 +108,9 @@ def test_batch_equals_one_by_one_on_whittet_stars(k_mode, whittet):
         one = fit_values(star, k_mode, factory, "test").values
         b = fit.values
         statuses.add(one["status"])
-        for key in ("status", "reason", "flags", "n_meas", "is_current", "spectrum", "k_mode"):
+        for key in ("status", "flags", "n_meas", "is_current", "spectrum", "k_mode"):
             assert b[key] == one[key], (star.name, key)
+        assert _same_reason(b["reason"] or "", one["reason"] or ""), star.name
         assert b["provenance"] == one["provenance"], star.name
         if not one["is_current"]:
             continue
@@ -210,3 +227,41 @@ def test_one_singular_system_does_not_stop_the_others():
     assert solved[0] == pytest.approx([1.0, 1.0])
     assert np.all(np.isnan(solved[1]))
     assert solved[2] == pytest.approx([1.0, 1.0])
+
+
+@pytest.mark.parametrize("k_mode", ["1.15", "wilking"])
+def test_two_band_stars_take_the_same_branches_as_one_by_one(k_mode, whittet):
+    """Stars measured in V and R only (as most of a polarimetric compilation's multi-band stars): weak ones,
+    λmax not constrained (too uncertain, at a bound) and constrained ones, all three statuses' reasons."""
+    _, factory = whittet
+    rng = np.random.default_rng(2026)
+    data = []
+    for _ in range(400):
+        star = synthetic_star(
+            factory,
+            ("V", "R") if rng.random() < 0.7 else ("B", "V", "R", "I"),
+            p_max=float(rng.uniform(0.05, 6.0)),
+            lambda_max_nm=float(rng.uniform(400, 800)),
+            pa_deg=float(rng.uniform(0, 180)),
+            sigma=float(rng.uniform(0.02, 0.2)),
+            k_mode=k_mode,
+            rng=rng,
+        )
+        data.append(star.data)
+    batch = fit_multi_band_stars(data, k_mode)
+    # Left to the one-star fit: stars whose χ² is flat in λmax where the iteration ends (with Wilking's K,
+    # V and R alone have a stationary point of their ratio near 270 nm, where JᵀJ is degenerate).
+    assert sum(r is None for r in batch) <= 0.1 * len(batch)
+    reasons = set()
+    for star_data, result in zip(data, batch, strict=True):
+        one = fit_serkowski(star_data, k_mode)
+        if result is None:
+            continue
+        assert result.status == one.status
+        assert _same_reason(result.reason, one.reason), (result.reason, one.reason)
+        reasons.add(one.reason.split(" (")[0].split(":")[0])
+        errors = np.sqrt(np.diag(one.covariance))
+        fitted = np.array([result.q_max, result.u_max, result.lambda_max_nm, result.k])
+        expected = np.array([one.q_max, one.u_max, one.lambda_max_nm, one.k])
+        assert np.all(np.abs(fitted - expected) <= SIGMA_FRACTION * np.where(errors > 0, errors, 1.0))
+    assert {"", "weakly polarized", "λmax not constrained"} <= reasons
