@@ -74,8 +74,13 @@ class FitMeasurement:
             )
             # sum / len is np.mean for one or two values, bit for bit, without numpy's per-call cost
             return self.q, self.u, float(sum(errors) / len(errors)) if errors else float("nan")
-        q, u = qu_of(float(self.p), float(self.pa))
+        q, u = qu_of(_number(self.p), _number(self.pa))
         return q, u, self.p_err if self.p_err is not None else float("nan")
+
+
+def _number(value: float | None) -> float:
+    """A value as a float, NaN when missing (as numpy reads None)."""
+    return float("nan") if value is None else float(value)
 
 
 @dataclass(frozen=True)
