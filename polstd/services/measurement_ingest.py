@@ -22,7 +22,7 @@ from polstd.io.polarization_units import p_scale
 from polstd.io.text_tables import file_digest, read_table
 from polstd.polarimetry.fit_inputs import FitMeasurement
 from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, make_design_factory
-from polstd.polarimetry.stokes import qu_from_p_pa
+from polstd.polarimetry.stokes import qu_of
 from polstd.progress import StageProgress
 from polstd.progress import report as report_progress
 from polstd.services.ingest_conflicts import store_or_report_conflict
@@ -84,14 +84,14 @@ def _counts(refits: list[RefitSummary]) -> dict[str, int]:
 
 
 def measurement_values(row: MeasurementRow, star_id: int, source_id: int, reference: str | None) -> dict:
-    q, u = qu_from_p_pa(row.p, row.pa)
+    q, u = qu_of(row.p, row.pa)  # one row's floats: numpy's per-call cost was a tenth of the ingest
     return {
         "star_id": star_id,
         "source_id": source_id,
         "filter_name": row.filter_name,
         "wavelength_nm": row.wavelength_nm,
-        "q": float(q),
-        "u": float(u),
+        "q": q,
+        "u": u,
         "q_err": row.p_err,
         "u_err": row.p_err,
         "p": row.p,

@@ -150,6 +150,26 @@ def test_a_long_set_name_is_refused_the_same_on_both_backends(ready_engine):
     assert create_set(UnitOfWork(ready_engine), "s" * 128, **ND_MEMBERS)
 
 
+def test_one_instant_in_several_zones_is_stored_as_one_utc_time(ready_engine, tmp_path):
+    # A batch binds each distinct time once: equal instants written in different zones, and a naive time
+    # (UTC by convention) beside them, must each be stored as their own UTC instant.
+    path = tmp_path / "zones.csv"
+    path.write_text(
+        "star,ra,dec,filter,p,p_err,pa,pa_err,reference,epoch\n"
+        "Zone Star,10.0,-70.0,V,3.00,0.05,39.8,0.5,X,2020-01-02T21:04:05+09:00\n"
+        "Zone Star,,,R,2.95,0.05,40.1,0.5,X,2020-01-02T12:04:05Z\n"
+        "Zone Star,,,I,2.90,0.05,40.3,0.5,X,2020-01-02T07:04:05-05:00\n"
+        "Zone Star,,,B,2.80,0.05,40.0,0.5,X,2020-01-02T21:04:05\n"
+    )
+    ingest_measurements(UnitOfWork(ready_engine), str(path))
+    with session_scope(ready_engine) as session:
+        epochs = session.execute(
+            select(Measurement.filter_name, Measurement.epoch).join(Star).where(Star.name == "Zone Star")
+        ).all()
+    noon = dt.datetime(2020, 1, 2, 12, 4, 5, tzinfo=dt.UTC)
+    assert dict(epochs) == {"V": noon, "R": noon, "I": noon, "B": noon.replace(hour=21)}
+
+
 def test_times_with_an_offset_are_stored_in_utc_on_both_backends(ready_engine, tmp_path):
     path = tmp_path / "epochs.csv"
     path.write_text(MEASUREMENTS)

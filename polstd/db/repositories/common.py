@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import insert
+from sqlalchemy import DateTime, insert
 
 if TYPE_CHECKING:
     from sqlalchemy import Connection
@@ -146,7 +146,15 @@ def _bound_column(raw: list[Any], column, dialect) -> list[Any]:
         return raw
     if len(set(map(id, raw))) == 1:  # one object throughout (equal values may bind differently: 1, True)
         return [process(raw[0])] * len(raw)
+    if _is_time(column.type):  # a file's epochs repeat across its stars: each distinct time bound once
+        bound: dict[Any, Any] = {}
+        return [bound[v] if v in bound else bound.setdefault(v, process(v)) for v in raw]
     return [process(value) for value in raw]
+
+
+def _is_time(column_type) -> bool:
+    """A date-time column (equal times bind to equal values: an aware time is bound as its UTC instant)."""
+    return isinstance(column_type, DateTime) or isinstance(getattr(column_type, "impl", None), DateTime)
 
 
 def _default_value(default) -> Any:
