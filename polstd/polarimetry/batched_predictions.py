@@ -11,34 +11,15 @@ from __future__ import annotations
 import numpy as np
 
 from polstd.polarimetry.serkowski import (
-    FIXED_LAMBDA_MAX_NM,
     MAX_PA_ERROR_DEG,
     RAD_TO_DEG_HALF,
     BandDesign,
     BandPredictionValue,
     SerkowskiResult,
     k_of_lambda,
+    padded_designs,
 )
-from polstd.polarimetry.stokes import normalize_pa
-
-
-def padded(designs: list[BandDesign]) -> tuple[np.ndarray, np.ndarray]:
-    """Nodes and weights of the designs as (S, width) arrays (zero weights pad).  Each distinct design object
-    is copied in once (stars of one Teff share their designs: a catalog has a few hundred for 40,000 stars)."""
-    distinct: dict[int, BandDesign] = {}
-    position: dict[int, int] = {}
-    for d in designs:
-        if id(d) not in position:
-            position[id(d)] = len(distinct)
-            distinct[id(d)] = d
-    index = [position[id(d)] for d in designs]
-    width = max(d.nodes_nm.size for d in distinct.values())
-    nodes = np.full((len(distinct), width), FIXED_LAMBDA_MAX_NM)
-    weights = np.zeros((len(distinct), width))
-    for i, d in enumerate(distinct.values()):
-        nodes[i, : d.nodes_nm.size] = d.nodes_nm
-        weights[i, : d.weights.size] = d.weights
-    return nodes[index], weights[index]
+from polstd.polarimetry.stokes import p_pa_from_qu
 
 
 def band_average(log_nodes: np.ndarray, weights: np.ndarray, lam, k) -> np.ndarray:
@@ -88,7 +69,7 @@ def predict_many(
     excursion and no derivative; a K that was not fitted follows the fit's prescription."""
     if not results:
         return []
-    nodes, weights = padded(designs)
+    nodes, weights = padded_designs(designs)
     cov = np.array([r.covariance for r in results])
     lams, ks, h_lam, h_k = _evaluation_points(results, cov)
     lam_free = np.array([r.lambda_max_free for r in results])
@@ -99,7 +80,7 @@ def predict_many(
     v = band_average(np.log(nodes)[:, None, :], weights[:, None, :], lams, ks)  # (S, 9)
     q_max = np.array([r.q_max for r in results])
     u_max = np.array([r.u_max for r in results])
-    p_max = np.hypot(q_max, u_max)
+    p_max, pa = p_pa_from_qu(q_max, u_max)
     p_max_err = polarization_errors(q_max, u_max, cov[:, 0, 0], cov[:, 1, 1], cov[:, 0, 1])
     s = v[:, 0]
     lam_term = np.where(lam_free, p_max * (v[:, 1] - v[:, 2]) / 2, 0.0)
@@ -115,7 +96,6 @@ def predict_many(
     q, u = q_max * s, u_max * s
     p_err_cov = polarization_errors(q, u, cov_qu[:, 0, 0], cov_qu[:, 1, 1], cov_qu[:, 0, 1])
     pa_err = position_angle_errors(q, u, cov_qu[:, 0, 0], cov_qu[:, 1, 1], cov_qu[:, 0, 1])
-    pa = normalize_pa(0.5 * np.rad2deg(np.arctan2(u_max, q_max)))
     larger = np.where(p_err_cov > paper, p_err_cov, paper)  # max(paper, p_err_cov), NaN as max() has it
     columns = zip(
         *(x.tolist() for x in (p_max * s, larger, p_err_cov, pa, pa_err, q, u)),

@@ -39,8 +39,11 @@ from polstd.polarimetry.serkowski import (
     StarData,
     distinct_wavelengths,
     fit_result,
+    full_covariance,
     k_of_lambda,
+    k_prescription,
     lambda_max_constrained,
+    padded_designs,
     prior_fit_reason,
     prior_terms,
     unconstrained_reason,
@@ -83,9 +86,7 @@ class MultiBandStars:
         weights = np.zeros((size, depth, width))
         values = np.zeros((3, size, depth))
         for i, star in enumerate(stars):
-            for j, d in enumerate(star.designs):
-                nodes[i, j, : d.nodes_nm.size] = d.nodes_nm
-                weights[i, j, : d.weights.size] = d.weights
+            nodes[i, : star.n], weights[i, : star.n] = padded_designs(star.designs, width)
             values[:, i, : star.n] = star.q, star.u, 1.0 / star.sigma
         return cls(
             np.log(nodes),
@@ -126,7 +127,7 @@ class _Problem:
 
     @property
     def prescription(self) -> str:
-        return "1.15" if self.k_mode == "free" else self.k_mode
+        return k_prescription(self.k_mode)
 
     def unpack(self, x: np.ndarray):
         lam = np.exp(x[:, 2])
@@ -308,12 +309,7 @@ def _covariances(jac: np.ndarray, lam: np.ndarray, fit_k: bool) -> np.ndarray:
         identity = np.abs(hessian @ inverse - np.eye(hessian.shape[1])).max(axis=(1, 2))
     trusted = (identity <= INVERSE_TOLERANCE) & np.all(np.diagonal(inverse, axis1=1, axis2=2) > 0, axis=1)
     inverse[~trusted] = np.nan
-    index = [0, 1, 2] + ([3] if fit_k else [])
-    cov = np.zeros((lam.size, 4, 4))
-    cov[:, np.array(index)[:, None], np.array(index)[None, :]] = inverse
-    cov[:, 2, :] *= lam[:, None]  # from ln λmax back to λmax
-    cov[:, :, 2] *= lam[:, None]
-    return cov
+    return full_covariance(inverse, lam, free_lambda=True, free_k=fit_k)
 
 
 def _inverse_or_nan(matrix: np.ndarray) -> np.ndarray:
@@ -325,7 +321,7 @@ def _inverse_or_nan(matrix: np.ndarray) -> np.ndarray:
 
 def _preliminary_p_max(stars: MultiBandStars, k_mode: str) -> np.ndarray:
     """p_max of the λmax- and K-fixed linear fit that classifies each star (K free: K = 1.15)."""
-    k_fixed = k_of_lambda("1.15" if k_mode == "free" else k_mode, FIXED_LAMBDA_MAX_NM)[0]
+    k_fixed = k_of_lambda(k_prescription(k_mode), FIXED_LAMBDA_MAX_NM)[0]
     s = band_average(stars.log_nodes, stars.weights, np.full(stars.q.shape, FIXED_LAMBDA_MAX_NM), k_fixed)
     w = stars.inv_sigma**2
     norm = np.sum(w * s**2, axis=1)

@@ -29,7 +29,7 @@ from polstd.errors import InputError
 from polstd.polarimetry.fit_inputs import MODEL_STATUSES
 from polstd.polarimetry.passbands import Passband
 from polstd.polarimetry.spectra import Spectrum
-from polstd.polarimetry.stokes import MAX_PA_ERROR_DEG, fold_pa_deg
+from polstd.polarimetry.stokes import MAX_PA_ERROR_DEG, pa_of
 
 __all__ = [
     "ADOPTED_PRIOR",
@@ -43,8 +43,11 @@ __all__ = [
     "band_average_serkowski",
     "band_design",
     "fit_serkowski",
+    "full_covariance",
     "k_of_lambda",
+    "k_prescription",
     "monochromatic_design",
+    "padded_designs",
     "polarization_error",
     "position_angle_error",
     "predict_band_polarization",
@@ -54,7 +57,6 @@ __all__ = [
 ]
 
 K_MODES = ("1.15", "wilking", "whittet", "free")
-RAD_TO_DEG = 180.0 / np.pi  # what np.rad2deg multiplies by
 RAD_TO_DEG_HALF = float(np.rad2deg(0.5))  # 28.65°: σθ = 28.65° σp / p
 
 
@@ -103,6 +105,12 @@ def validate_k_mode(k_mode: str) -> str:
             f"unknown K prescription {k_mode!r}: choose 1.15, wilking, whittet or free", field="k_mode"
         )
     return mode
+
+
+def k_prescription(k_mode: str) -> str:
+    """The prescription K follows where it is not fitted: the mode's own, 1.15 for K free (the λmax-fixed
+    fit, the prior's centre, the start)."""
+    return "1.15" if k_mode == "free" else k_mode
 
 
 def k_of_lambda(k_mode: str, lambda_max_nm: Any) -> tuple[Any, float]:
@@ -238,7 +246,7 @@ class SerkowskiResult:
 
     @cached_attribute
     def pa(self) -> float:
-        return fold_pa_deg(0.5 * (math.atan2(self.u_max, self.q_max) * RAD_TO_DEG))
+        return pa_of(self.q_max, self.u_max)
 
     @cached_attribute
     def pa_err(self) -> float:
@@ -300,13 +308,28 @@ class StarData:
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray]:
         """Nodes and weights padded to one (n, m) array each (zero weights pad)."""
-        width = max(d.nodes_nm.size for d in self.designs)
-        nodes = np.full((self.n, width), FIXED_LAMBDA_MAX_NM)
-        weights = np.zeros((self.n, width))
-        for i, d in enumerate(self.designs):
-            nodes[i, : d.nodes_nm.size] = d.nodes_nm
-            weights[i, : d.weights.size] = d.weights
-        return nodes, weights
+        return padded_designs(self.designs)
+
+
+def padded_designs(designs: list[BandDesign], width: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and weights of the designs as (len(designs), width) arrays, ``width`` at least the most nodes of
+    any (zero weights pad; padded nodes sit at 545 nm, so their logarithm is finite).  Each distinct design
+    object is copied in once (the stars of one Teff share their designs: a catalog has a few hundred for
+    40,000 stars)."""
+    position: dict[int, int] = {}
+    distinct: list[BandDesign] = []
+    for d in designs:
+        if id(d) not in position:
+            position[id(d)] = len(distinct)
+            distinct.append(d)
+    width = max([d.nodes_nm.size for d in distinct] + ([width] if width is not None else []))
+    nodes = np.full((len(distinct), width), FIXED_LAMBDA_MAX_NM)
+    weights = np.zeros((len(distinct), width))
+    for i, d in enumerate(distinct):
+        nodes[i, : d.nodes_nm.size] = d.nodes_nm
+        weights[i, : d.weights.size] = d.weights
+    index = [position[id(d)] for d in designs]
+    return nodes[index], weights[index]
 
 
 def distinct_wavelengths(designs: list[BandDesign]) -> int:
@@ -367,7 +390,7 @@ class _NonlinearModel:
 
     @property
     def prescription(self) -> str:
-        return "1.15" if self.k_mode == "free" else self.k_mode
+        return k_prescription(self.k_mode)
 
     def unpack(self, x):
         lam = float(np.exp(x[2])) if self.free_lambda else FIXED_LAMBDA_MAX_NM
@@ -469,12 +492,19 @@ class _NonlinearModel:
             cov_free = np.linalg.inv(jac.T @ jac)
         except np.linalg.LinAlgError:
             cov_free = np.linalg.pinv(jac.T @ jac)
-        cov = np.zeros((4, 4))
-        index = [0, 1] + ([2] if self.free_lambda else []) + ([3] if self.free_k else [])
-        cov[np.ix_(index, index)] = cov_free
-        cov[2, :] *= lam  # from ln λmax back to λmax
-        cov[:, 2] *= lam
-        return cov
+        return full_covariance(cov_free, lam, free_lambda=self.free_lambda, free_k=self.free_k)
+
+
+def full_covariance(cov_free: np.ndarray, lam, *, free_lambda: bool, free_k: bool) -> np.ndarray:
+    """The (q_max, u_max, λmax, K) covariance from the free parameters' (q_max, u_max[, ln λmax][, K]),
+    zero for fixed parameters, λmax in nm (``cov_free`` may have leading axes, one per star, as ``lam``)."""
+    index = np.array([0, 1] + ([2] if free_lambda else []) + ([3] if free_k else []))
+    cov = np.zeros(cov_free.shape[:-2] + (4, 4))
+    cov[..., index[:, None], index[None, :]] = cov_free
+    scale = np.asarray(lam, dtype=float)[..., None]
+    cov[..., 2, :] *= scale  # from ln λmax back to λmax
+    cov[..., :, 2] *= scale
+    return cov
 
 
 def _solve(
@@ -556,7 +586,7 @@ def fit_result(
 
 def _fixed_fit(data: StarData, k_mode: str) -> SerkowskiResult:
     """The λmax-fixed (linear) fit that classifies a star; K free becomes K = 1.15."""
-    mode = "1.15" if k_mode == "free" else k_mode
+    mode = k_prescription(k_mode)
     return fit_result(
         data.n,
         _solve(data, mode, False, False, FIXED_LAMBDA_MAX_NM),
@@ -571,7 +601,7 @@ def _fixed_fit(data: StarData, k_mode: str) -> SerkowskiResult:
 def prior_terms(k_mode: str, prior: InterstellarPrior) -> tuple[tuple[str, float, float], ...]:
     """The priors of a prior fit as :attr:`SerkowskiResult.priors` lists them: λmax, and K about the
     prescription (1.15 for K free) at the prior's λmax."""
-    prescription = "1.15" if k_mode == "free" else k_mode
+    prescription = k_prescription(k_mode)
     return (
         ("lambda_max_nm", prior.lambda_max_nm, prior.lambda_max_sigma_nm),
         ("K", k_of_lambda(prescription, prior.lambda_max_nm)[0], prior.k_sigma),

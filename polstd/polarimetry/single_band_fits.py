@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from polstd.polarimetry.batched_predictions import band_average, padded
+from polstd.polarimetry.batched_predictions import band_average
 from polstd.polarimetry.serkowski import (
     ADOPTED_PRIOR,
     FIXED_LAMBDA_MAX_NM,
@@ -25,6 +25,8 @@ from polstd.polarimetry.serkowski import (
     InterstellarPrior,
     SerkowskiResult,
     k_of_lambda,
+    k_prescription,
+    padded_designs,
     prior_fit_reason,
     prior_terms,
     underdetermined_reason,
@@ -85,8 +87,7 @@ def _covariances(stars: OneBandStars, x: dict[str, np.ndarray], prior: Interstel
 
 def _weak_reasons(stars: OneBandStars, log_nodes, weights, k_mode: str) -> list[str]:
     """Why each star takes the prior: weakly polarized at λmax fixed, else λmax not constrained."""
-    mode = "1.15" if k_mode == "free" else k_mode
-    k_fixed = k_of_lambda(mode, FIXED_LAMBDA_MAX_NM)[0]
+    k_fixed = k_of_lambda(k_prescription(k_mode), FIXED_LAMBDA_MAX_NM)[0]
     s = band_average(
         log_nodes, weights, np.full(stars.size, FIXED_LAMBDA_MAX_NM), np.full(stars.size, k_fixed)
     )
@@ -108,9 +109,9 @@ def fit_one_band_stars(
     """The prior fits of one-band stars (status ``lambda_max_prior``), as :func:`fit_serkowski` makes them."""
     if stars.size == 0:
         return []
-    nodes, weights = padded(stars.designs)
+    nodes, weights = padded_designs(stars.designs)
     log_nodes = np.log(nodes)
-    prescription = "1.15" if k_mode == "free" else k_mode
+    prescription = k_prescription(k_mode)
     lam = np.full(stars.size, float(np.exp(np.log(prior.lambda_max_nm))))
     k = np.full(stars.size, k_of_lambda(prescription, prior.lambda_max_nm)[0])
     ln = np.log(lam)[:, None] - log_nodes

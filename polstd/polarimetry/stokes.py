@@ -1,7 +1,7 @@
 """Normalized Stokes parameters and position angles.
 
-All functions are vectorized over numpy arrays, except :func:`fold_pa_deg` and :func:`qu_of`, the same
-rules for one Python float (what per-star code calls).  Polarization degrees are in
+All functions are vectorized over numpy arrays, except :func:`fold_pa_deg`, :func:`qu_of` and
+:func:`pa_of`, the same rules for Python floats (what per-star code calls).  Polarization degrees are in
 the same unit in and out (percent or fraction: these relations are linear);
 angles are in degrees, position angles east of north.
 """
@@ -19,6 +19,7 @@ __all__ = [
     "fold_pa_deg",
     "normalize_pa",
     "p_pa_from_qu",
+    "pa_of",
     "qu_of",
     "pa_error_from_p",
     "qu_from_p_pa",
@@ -54,6 +55,12 @@ def qu_of(p: float, pa_deg: float) -> tuple[float, float]:
     measurement, and numpy's per-call cost on scalars was most of that)."""
     two_theta = math.radians(2.0 * pa_deg)
     return p * math.cos(two_theta), p * math.sin(two_theta)
+
+
+def pa_of(q: float, u: float) -> float:
+    """The position angle of :func:`p_pa_from_qu` for one (q, u), in Python floats (``np.rad2deg``
+    multiplies by 180/π, as this does)."""
+    return fold_pa_deg(0.5 * (math.atan2(u, q) * (180.0 / math.pi)))
 
 
 def p_pa_from_qu(q: Values, u: Values) -> tuple[np.ndarray, np.ndarray]:

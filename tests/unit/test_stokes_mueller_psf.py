@@ -21,6 +21,7 @@ from polstd.polarimetry.stokes import (
     normalize_pa,
     p_pa_from_qu,
     pa_error_from_p,
+    pa_of,
     qu_from_p_pa,
     qu_of,
 )
@@ -57,6 +58,9 @@ def test_the_scalar_forms_follow_the_array_rules():
     scalar = np.array([qu_of(pi, ai) for pi, ai in zip(p.tolist(), pa.tolist(), strict=True)])
     assert np.allclose(scalar[:, 0], q, rtol=1e-15, atol=1e-15)
     assert np.allclose(scalar[:, 1], u, rtol=1e-15, atol=1e-15)
+    assert [pa_of(qi, ui) for qi, ui in zip(q.tolist(), u.tolist(), strict=True)] == p_pa_from_qu(q, u)[
+        1
+    ].tolist()
 
 
 def test_model_mueller_leakage_matches_the_paper():
