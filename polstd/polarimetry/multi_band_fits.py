@@ -204,19 +204,21 @@ class _Problem:
         return np.stack(x, axis=1)
 
 
-def _solve_each(matrices: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    """x with ``matrices[i] @ x[i] = vectors[i]`` for every star; NaN for a singular matrix (which numpy's
-    batched solve would raise on for the whole batch)."""
+def _solve_each(matrices: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """X with ``matrices[i] @ X[i] = right[i]`` for every star (``right``: (S, P) vectors or (S, P, K)
+    matrices); NaN for a singular matrix (which numpy's batched solve would raise on for the whole batch)."""
+    vectors = right.ndim == matrices.ndim - 1
+    columns = right[..., None] if vectors else right
     try:
-        return np.linalg.solve(matrices, vectors[..., None])[..., 0]
+        solved = np.linalg.solve(matrices, columns)
     except np.linalg.LinAlgError:
-        out = np.full(vectors.shape, np.nan)
-        for i, (matrix, vector) in enumerate(zip(matrices, vectors, strict=True)):
+        solved = np.full(columns.shape, np.nan)
+        for i, (matrix, rhs) in enumerate(zip(matrices, columns, strict=True)):
             try:
-                out[i] = np.linalg.solve(matrix, vector)
+                solved[i] = np.linalg.solve(matrix, rhs)
             except np.linalg.LinAlgError:
                 continue
-        return out
+    return solved[..., 0] if vectors else solved
 
 
 def _converged(hessian: np.ndarray, gradient: np.ndarray, cost: np.ndarray) -> np.ndarray:
@@ -301,22 +303,12 @@ def _covariances(jac: np.ndarray, lam: np.ndarray, fit_k: bool) -> np.ndarray:
     """(JᵀJ)⁻¹ of each star over (q_max, u_max, λmax, K), zero for a fixed K, λmax in nm (NaN: singular or
     too ill-conditioned to trust, see :data:`INVERSE_TOLERANCE`)."""
     hessian = np.einsum("sri,srj->sij", jac, jac)
-    try:
-        inverse = np.linalg.inv(hessian)
-    except np.linalg.LinAlgError:  # one singular star: the others one by one
-        inverse = np.stack([_inverse_or_nan(h) for h in hessian])
+    inverse = _solve_each(hessian, np.broadcast_to(np.eye(hessian.shape[1]), hessian.shape))
     with np.errstate(invalid="ignore", over="ignore"):
         identity = np.abs(hessian @ inverse - np.eye(hessian.shape[1])).max(axis=(1, 2))
     trusted = (identity <= INVERSE_TOLERANCE) & np.all(np.diagonal(inverse, axis1=1, axis2=2) > 0, axis=1)
     inverse[~trusted] = np.nan
     return full_covariance(inverse, lam, free_lambda=True, free_k=fit_k)
-
-
-def _inverse_or_nan(matrix: np.ndarray) -> np.ndarray:
-    try:
-        return np.linalg.inv(matrix)
-    except np.linalg.LinAlgError:
-        return np.full(matrix.shape, np.nan)
 
 
 def _preliminary_p_max(stars: MultiBandStars, k_mode: str) -> np.ndarray:
