@@ -180,11 +180,11 @@ def fit_values_many(
     one_band: list[tuple[int, OneBandInputs]] = []
     multi_band: list[tuple[int, MultiBandInputs]] = []
     for i, star in enumerate(stars):
-        prepared = _one_band_inputs(star, factory)
-        if prepared is not None:
+        prepared = _batched_inputs(star, factory)
+        if isinstance(prepared, OneBandInputs):
             one_band.append((i, prepared))
-        elif (several := _multi_band_inputs(star, factory)) is not None:
-            multi_band.append((i, several))
+        elif prepared is not None:
+            multi_band.append((i, prepared))
     fitted = _fit_one_band(one_band, k_mode) + _fit_multi_band(multi_band, k_mode)
     fits: list[StarFit | None] = [None] * len(stars)
     for (i, result, prepared), predictions in zip(fitted, _predictions(fitted), strict=True):
@@ -251,35 +251,6 @@ class MultiBandInputs:
     cgi_designs: dict[str, BandDesign]
 
 
-def _finite_values(usable) -> list[tuple[float, float, float]] | None:
-    """The (q, u, σ) of a star's usable measurements when all are finite with σ > 0 (what the batched fits
-    take), else None (the one-star fit reports what is wrong)."""
-    values = [v for _, v in usable]
-    if not all(math.isfinite(x) for v in values for x in v) or not all(v[2] > 0 for v in values):
-        return None
-    return values
-
-
-def _multi_band_inputs(star: FitInput, factory: DesignFactory) -> MultiBandInputs | None:
-    """The inputs of a star measured in two or more band shapes with finite values and positive σ; None for
-    any other star (or when a design cannot be made: the one-by-one fit reports why)."""
-    usable = _usable(star)
-    if len({(m.filter_name, m.wavelength_nm) for m, _ in usable}) < 2:
-        return None
-    values = _finite_values(usable)
-    if values is None:
-        return None
-    try:
-        spectrum = factory.star_spectrum(star.bp_rp, star.spectral_type)
-        designs = [factory.design(spectrum.teff.teff_k, m.filter_name, m.wavelength_nm) for m, _ in usable]
-    except InputError:
-        return None
-    q, u, sigma = (np.array(column, dtype=float) for column in zip(*values, strict=True))
-    return MultiBandInputs(
-        spectrum.teff, spectrum.label, StarData(designs, q, u, sigma), spectrum.cgi_designs
-    )
-
-
 @dataclass(frozen=True)
 class OneBandInputs:
     """What the fit of a one-band star needs: its Teff estimate, spectrum label, design and (q, u, σ), and
@@ -292,23 +263,35 @@ class OneBandInputs:
     cgi_designs: dict[str, BandDesign]
 
 
-def _one_band_inputs(star: FitInput, factory: DesignFactory) -> OneBandInputs | None:
-    """The inputs of a star whose usable measurements all have one band shape and finite values; None for
-    any other star (fitted one by one).  Plain floats: numpy's per-call cost on a star's few values was most
-    of this step (the factory keeps the designs and labels of each Teff)."""
+def _batched_inputs(star: FitInput, factory: DesignFactory) -> OneBandInputs | MultiBandInputs | None:
+    """The inputs of a star the batched fits take: its usable measurements all finite with σ > 0, in one
+    band shape (one filter, or one wavelength) or several; None for any other star, or when a design cannot
+    be made (fitted one by one, which reports what is wrong).  Plain floats: numpy's per-call cost on a
+    star's few values was most of this step (the factory keeps the spectra and designs of each Teff)."""
     usable = _usable(star)
     shapes = {(m.filter_name, m.wavelength_nm if m.filter_name == "mono" else None) for m, _ in usable}
-    if len(shapes) != 1:
+    values = [v for _, v in usable]
+    if (
+        not shapes
+        or not all(math.isfinite(x) for v in values for x in v)
+        or not all(v[2] > 0 for v in values)
+    ):
         return None
-    values = _finite_values(usable)
-    if values is None:
-        return None
+    one_shape = len(shapes) == 1
     try:
         spectrum = factory.star_spectrum(star.bp_rp, star.spectral_type)
-        design = factory.design(spectrum.teff.teff_k, usable[0][0].filter_name, usable[0][0].wavelength_nm)
+        designs = [
+            factory.design(spectrum.teff.teff_k, m.filter_name, m.wavelength_nm)
+            for m, _ in (usable[:1] if one_shape else usable)
+        ]
     except InputError:
         return None
-    return OneBandInputs(spectrum.teff, spectrum.label, design, values, spectrum.cgi_designs)
+    if one_shape:
+        return OneBandInputs(spectrum.teff, spectrum.label, designs[0], values, spectrum.cgi_designs)
+    q, u, sigma = (np.array(column, dtype=float) for column in zip(*values, strict=True))
+    return MultiBandInputs(
+        spectrum.teff, spectrum.label, StarData(designs, q, u, sigma), spectrum.cgi_designs
+    )
 
 
 def star_fit(star: FitInput, result, teff, spectrum: str, predictions, *, code_version: str) -> StarFit:
