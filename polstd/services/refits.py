@@ -67,13 +67,22 @@ class RefitSummary:
     and 4 predictions moved."""
 
     star: str
-    status: str
-    reason: str
-    became_current: bool
     fit_id: int
-    stored: StarFit = field(repr=False, compare=False)
+    stored: StarFit = field(repr=False)
     #: The star's stored values before the refit, by band.
     values_before: dict[str, BandValue] = field(repr=False, compare=False)
+
+    @property
+    def status(self) -> str:
+        return self.stored.values["status"]
+
+    @property
+    def reason(self) -> str:
+        return self.stored.reason
+
+    @property
+    def became_current(self) -> bool:
+        return self.stored.has_model
 
     @cached_attribute
     def previous(self) -> dict[str, PredictionState | None]:
@@ -150,15 +159,7 @@ def refit_in(
     summaries = []
     for star, fit, fit_id in zip(inputs, fitted, fit_ids, strict=True):
         summaries.append(
-            RefitSummary(
-                star=star.name,
-                status=fit.values["status"],
-                reason=fit.reason,
-                became_current=fit.has_model,
-                fit_id=fit_id,
-                stored=fit,
-                values_before=before[star.star_id],
-            )
+            RefitSummary(star=star.name, fit_id=fit_id, stored=fit, values_before=before[star.star_id])
         )
     return summaries
 
