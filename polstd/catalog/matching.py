@@ -15,14 +15,17 @@ search on unit vectors (a KD-tree), vectorized over records.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Generic, TypeVar
 
 import numpy as np
 
 from polstd.cached_attribute import cached_attribute
 from polstd.catalog.identifiers import contradicts, normalize_identifier
 from polstd.sky import unit_vectors
+
+T = TypeVar("T")
 
 if TYPE_CHECKING:
     from scipy.spatial import cKDTree
@@ -59,6 +62,26 @@ class MatchRecord:
     def normalized(self) -> frozenset[str]:
         """The names normalized, as a set."""
         return frozenset(self.keys)
+
+
+class MatchRecordCache(Generic[T]):
+    """Each input record's :class:`MatchRecord`, made once (``make``) for an ingest: the plan before its
+    write transaction and the assignment inside it match the same records, and a match record caches its
+    normalized names, most of the matching's cost.  Keyed by the records' identity: the ingest holds its
+    records until the end, so their ids stay theirs."""
+
+    def __init__(self, make: Callable[[T], MatchRecord]):
+        self._make = make
+        self._by_record: dict[int, MatchRecord] = {}
+
+    def of(self, records: Sequence[T]) -> list[MatchRecord]:
+        out = []
+        for record in records:
+            match = self._by_record.get(id(record))
+            if match is None:
+                match = self._by_record[id(record)] = self._make(record)
+            out.append(match)
+        return out
 
 
 @dataclass

@@ -20,7 +20,7 @@ import numpy as np
 
 from polstd.catalog.identifiers import normalize_identifier
 from polstd.catalog.listings import band_name, listings_agree
-from polstd.catalog.matching import MatchRecord
+from polstd.catalog.matching import MatchRecord, MatchRecordCache
 from polstd.catalog.readers import CatalogRecord, RejectedRow, catalog_spec, load_catalog, split_where
 from polstd.errors import InputError
 from polstd.garbage_collection import cyclic_gc_paused
@@ -137,22 +137,8 @@ def _write_rejected(rejected: list[RejectedRow], path: str | None, label: str, *
     return str(write_text(target, buffer.getvalue(), overwrite=True))
 
 
-class MatchRecords:
-    """Each catalog record's :class:`MatchRecord`, made once for an ingest: the plan before the write
-    transaction and the assignment inside it match the same records, and a record's normalized names
-    (cached on its match record) are most of the matching's cost."""
-
-    def __init__(self) -> None:
-        self._by_record: dict[int, MatchRecord] = {}
-
-    def of(self, records: list[CatalogRecord]) -> list[MatchRecord]:
-        out = []
-        for r in records:
-            match = self._by_record.get(id(r))
-            if match is None:  # the ingest holds its records until the end: their ids stay theirs
-                match = self._by_record[id(r)] = MatchRecord(tuple(r.names), r.gaia_source_id, r.ra, r.dec)
-            out.append(match)
-        return out
+def _match_record(record: CatalogRecord) -> MatchRecord:
+    return MatchRecord(tuple(record.names), record.gaia_source_id, record.ra, record.dec)
 
 
 def _record_attributes(records: list[CatalogRecord], source: str) -> list[dict[str, Any]]:
@@ -171,7 +157,7 @@ def _record_attributes(records: list[CatalogRecord], source: str) -> list[dict[s
     ]
 
 
-def _assign(uow, records: list[CatalogRecord], report: CatalogReport, matches: MatchRecords) -> list[int]:
+def _assign(uow, records: list[CatalogRecord], report: CatalogReport, matches: MatchRecordCache) -> list[int]:
     assignment = assign_stars(uow, matches.of(records), attributes=_record_attributes(records, report.source))
     report.matched_stars, report.new_stars = assignment.matched_stars, len(assignment.created)
     return assignment.assigned()  # every record has a position: all assigned
@@ -261,7 +247,7 @@ def _measurement_rows(
 
 
 def _fits_ahead(
-    uow, command: IngestCatalog, records, *, digest: str, source: str, factory, matches: MatchRecords
+    uow, command: IngestCatalog, records, *, digest: str, source: str, factory, matches: MatchRecordCache
 ) -> PrecomputedFits | None:
     """The fits of the stars the catalog touches, from a read of the catalog before the write transaction
     (None: the file was ingested before)."""
@@ -341,7 +327,7 @@ def _run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
         rows=len(records) + len(rejected),
         rejected=rejected,
     )
-    factory, matches = make_design_factory(command.settings.spectra_dir), MatchRecords()
+    factory, matches = make_design_factory(command.settings.spectra_dir), MatchRecordCache(_match_record)
     with uow:  # the fits, computed before the write transaction (other writers do not wait for them)
         ahead = _fits_ahead(
             uow, command, records, digest=digest, source=source_label, factory=factory, matches=matches

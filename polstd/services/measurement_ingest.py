@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from polstd.catalog.matching import MatchRecord
+from polstd.catalog.matching import MatchRecord, MatchRecordCache
 from polstd.errors import InputError
 from polstd.garbage_collection import cyclic_gc_paused
 from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_measurement_rows
@@ -113,9 +113,10 @@ def _store_rows(
     reference: str | None,
     path: str,
     report: IngestReport,
+    matches: MatchRecordCache,
     matcher=None,
 ) -> set[int]:
-    assignment = assign_stars(uow, _match_records(rows), attributes=_attributes(rows), matcher=matcher)
+    assignment = assign_stars(uow, matches.of(rows), attributes=_attributes(rows), matcher=matcher)
     for i in assignment.unknown:
         raise InputError(
             f"star {rows[i].star!r} is not in the catalog and the row has no ra/dec to create it",
@@ -196,6 +197,7 @@ def _ingest_whole_file(uow, path, source_name, reference, settings, *, p_unit, p
         rows=len(rows),
         ignored_columns=sorted(set(table.columns) - KNOWN_COLUMNS),
     )
+    matches = MatchRecordCache(_match_record)
     with uow:  # the fits, computed before the write transaction (other writers do not wait for them)
         ahead = _fits_ahead(
             uow,
@@ -206,6 +208,7 @@ def _ingest_whole_file(uow, path, source_name, reference, settings, *, p_unit, p
             settings=settings,
             factory=factory,
             progress=progress,
+            matches=matches,
         )
     return store_or_report_conflict(
         uow,
@@ -219,17 +222,20 @@ def _ingest_whole_file(uow, path, source_name, reference, settings, *, p_unit, p
             settings=settings,
             factory=factory,
             ahead=ahead,
+            matches=matches,
         ),
         report,
         lambda _: [table.sha256],
     )
 
 
-def _fits_ahead(uow, rows, sha256, *, name, reference, settings, factory, progress) -> PrecomputedFits | None:
+def _fits_ahead(
+    uow, rows, sha256, *, name, reference, settings, factory, progress, matches
+) -> PrecomputedFits | None:
     """The fits of the stars the file touches, from a read of the catalog (None: nothing to fit ahead)."""
     if uow.sources.by_file_sha(sha256) is not None:
         return None
-    plan = plan_assignment(uow, _match_records(rows), attributes=_attributes(rows))
+    plan = plan_assignment(uow, matches.of(rows), attributes=_attributes(rows))
     added: dict[int, list[FitMeasurement]] = {}
     for row, target in zip(rows, plan.targets(), strict=True):
         if target is None:
@@ -239,8 +245,8 @@ def _fits_ahead(uow, rows, sha256, *, name, reference, settings, factory, progre
     return precompute_planned_fits(uow, plan, added, settings=settings, factory=factory, progress=progress)
 
 
-def _match_records(rows: list[MeasurementRow]) -> list[MatchRecord]:
-    return [MatchRecord((row.star,), row.gaia_source_id, row.ra, row.dec) for row in rows]
+def _match_record(row: MeasurementRow) -> MatchRecord:
+    return MatchRecord((row.star,), row.gaia_source_id, row.ra, row.dec)
 
 
 def _attributes(rows: list[MeasurementRow]) -> list[dict]:
@@ -262,13 +268,17 @@ def _source_of_file(uow, path, report: IngestReport, *, name: str, reference: st
     return source_id
 
 
-def _store_file(uow, table, rows, report, *, name, reference, settings, factory, ahead) -> IngestReport:
+def _store_file(
+    uow, table, rows, report, *, name, reference, settings, factory, ahead, matches
+) -> IngestReport:
     """The writes of an ingest: one transaction, as a writer."""
     with uow.writes():
         source_id = _source_of_file(uow, table.path, report, name=name, reference=reference)
         if source_id is None:
             return report
-        touched = _store_rows(uow, rows, source_id, reference=reference, path=table.path, report=report)
+        touched = _store_rows(
+            uow, rows, source_id, reference=reference, path=table.path, report=report, matches=matches
+        )
         uow.flush()
         report.refits = refit_in(uow, touched, settings, factory, precomputed=ahead)
         uow.commit()
@@ -366,6 +376,7 @@ def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_
                         reference=reference,
                         path=str(path),
                         report=block_report,
+                        matches=MatchRecordCache(_match_record),  # one plan per block: nothing to share
                         matcher=matcher,
                     )
                 report.rows += len(rows)
