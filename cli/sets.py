@@ -287,6 +287,17 @@ def _suggestion_header(result: dict) -> str:
     )
 
 
+def _member_sources(line: dict) -> str:
+    """Where each member's values of a suggestion line come from (``published (…) #12``, ``serkowski fit #7 (…)``)."""
+    parts = []
+    for member in line["members"]:
+        origin, fit_id = member["origin"], member["provenance"]["fit_id"]
+        parts.append(
+            f"{member['star']}: {origin}" + ("" if "#" in origin or fit_id is None else f" #{fit_id}")
+        )
+    return "; ".join(parts)
+
+
 def _print_suggestions(result: dict, scenario: str, band: int) -> None:
     console = stdout_console()
     console.print(_suggestion_header(result))
@@ -327,6 +338,8 @@ def _print_suggestions(result: dict, scenario: str, band: int) -> None:
             ", ".join(line.get("dates", [])) if plan else " → ".join(line["common_visibility"]) or "—",
         )
     console.print(table)
+    if result["suggestions"] and result["suggestions"][0].get("members"):
+        console.print(f"values of #1: {_member_sources(result['suggestions'][0])}")
     tied = [line for line in result["suggestions"] if line.get("tied")]
     if len(tied) > 1:
         console.print(

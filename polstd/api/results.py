@@ -210,13 +210,20 @@ SUGGESTION_COLUMNS = {
     "polarized_1_date": ("time", None),
     "polarized_2_date": ("time", None),
     "flagged": ("text", None),
+    "weak_fit_id": ("int", None),
+    "polarized_1_fit_id": ("int", None),
+    "polarized_2_fit_id": ("int", None),
 }
+
+#: The members of a suggestion line, in the order of its ``members``.
+_MEMBER_LABELS = ("weak", "polarized_1", "polarized_2")
 
 
 @dataclass(frozen=True)
 class SuggestionResult:
     """The ranked triplets of a pool: ``polstd set suggest --json`` as ``to_dict()``, a QTable of the
-    suggestions (LPF errors in percentage points, given the unit ``%``; the members' dates as Time, UTC)."""
+    suggestions (LPF errors in percentage points, given the unit ``%``; the members' dates as Time, UTC; the
+    fit or published prediction each member's values come from)."""
 
     report: dict[str, Any] = field(repr=False)
 
@@ -247,6 +254,10 @@ class SuggestionResult:
                     "polarized_1_date": dates[1],
                     "polarized_2_date": dates[2],
                     "flagged": ", ".join(line.get("flagged", [])),
+                    **{
+                        f"{label}_fit_id": member["provenance"]["fit_id"]
+                        for label, member in zip(_MEMBER_LABELS, line.get("members", []), strict=False)
+                    },
                 }
             )
         keys = ("model", "scenario", "band", "objective", "sign", "triplets", "realizations", "seed")

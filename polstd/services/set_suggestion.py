@@ -11,7 +11,7 @@ from __future__ import annotations
 import datetime as dt
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -37,10 +37,16 @@ if TYPE_CHECKING:
     from polstd.db.records import StarRecord
 
 
-def candidate_pool(
-    uow, scenario: str, band: str, selection: str | None
-) -> list[tuple[PoolMember, StarRecord]]:
-    """(member, star record) of every candidate in the scenario's sample with a class in the band."""
+class Candidate(NamedTuple):
+    """A member of the pool, its star and the fit (or published prediction) its values come from."""
+
+    member: PoolMember
+    star: StarRecord
+    fit_id: int
+
+
+def candidate_pool(uow, scenario: str, band: str, selection: str | None) -> list[Candidate]:
+    """Every candidate in the scenario's sample with a class in the band."""
     with uow:
         ids = uow.selections.star_ids(selection) if selection else uow.stars.all_ids()
         stars = uow.stars.by_ids(ids)
@@ -57,22 +63,38 @@ def candidate_pool(
             star_flags = [f for f in (flags.get(star.id) or "").split(",") if f]
             if object_type_varies(star.object_type) and "variable" not in star_flags:
                 star_flags.append("variable")
-            pool.append(
-                (
-                    PoolMember(
-                        star.name,
-                        role,
-                        value.p,
-                        value.p_err,
-                        value.pa,
-                        value.pa_err,
-                        tuple(star_flags),
-                        len(filters.get(star.id, ())),
-                    ),
-                    star,
-                )
+            member = PoolMember(
+                star.name,
+                role,
+                value.p,
+                value.p_err,
+                value.pa,
+                value.pa_err,
+                tuple(star_flags),
+                len(filters.get(star.id, ())),
             )
+            pool.append(Candidate(member, star, value.fit_id))
     return pool
+
+
+def with_member_values(uow, lines: list[dict[str, Any]], candidates: list[Candidate]) -> list[dict[str, Any]]:
+    """The lines with their members' values and provenance (``members``: weak first, as in ``polstd set show
+    --json``), from the fits the pool took them from."""
+    from polstd.budget.calibrator_values import MemberValue
+    from polstd.services.set_values import origin_of
+
+    by_name = {c.member.name: c for c in candidates}
+    names = [[line["weak"], *line["polarized"]] for line in lines]
+    with uow:
+        fits = uow.fits.by_ids({by_name[n].fit_id for members in names for n in members})
+    out = []
+    for line, members in zip(lines, names, strict=True):
+        values = []
+        for name, role in zip(members, ("weak", "polarized", "polarized"), strict=True):
+            origin = origin_of(fits[by_name[name].fit_id])
+            values.append(MemberValue(by_name[name].member.as_calibrator(role), origin.describe(), origin))
+        out.append({**line, "members": [v.to_dict() for v in values]})
+    return out
 
 
 def _builtin_line(uow, scenario: str, band: str, template, *, realizations: int, seed: int) -> dict | None:
@@ -86,7 +108,8 @@ def _builtin_line(uow, scenario: str, band: str, template, *, realizations: int,
     weak, first, second = (PoolMember.of(m.calibrator) for m in values.members)
     chosen = (weak, first, second)
     result, cond = confirm_triplet(template, chosen, realizations, seed)
-    return {**suggestion_line(chosen, result, cond, None, []), "set": values.name}
+    line = suggestion_line(chosen, result, cond, None, [])
+    return {**line, "set": values.name, "members": [m.to_dict() for m in values.members]}
 
 
 #: The default of :attr:`SuggestionRequest.per_pair`.
@@ -164,9 +187,9 @@ def run_suggestion(
     realizations, seed = request.realizations, request.seed
     start, end = request.start, request.end
     clock = time.perf_counter()
-    pool = candidate_pool(uow, scenario, band, selection)
-    weak, polarized = _roles(pool, scenario, band)
-    stars = {m.name: star for m, star in pool}
+    candidates = candidate_pool(uow, scenario, band, selection)
+    weak, polarized = _roles(candidates, scenario, band)
+    stars = {c.member.name: c.star for c in candidates}
     first, last = date_range(start, end)
     times = daily_times(first, last)
     members = weak + polarized
@@ -193,7 +216,7 @@ def run_suggestion(
         raise InputError(
             "no triplet of the pool is observable by Roman on a common date in the range", field="start"
         )
-    confirmed = ranked["confirmed"]
+    confirmed = with_member_values(uow, ranked["confirmed"], candidates)
     return {
         "model": "common date",
         "scenario": scenario,
@@ -216,8 +239,8 @@ def run_suggestion(
 
 def _roles(pool, scenario: str, band: str) -> tuple[list[PoolMember], list[PoolMember]]:
     """The pool's weak and polarized members; InputError when it cannot make a triplet."""
-    weak = [m for m, _ in pool if m.role == "weak"]
-    polarized = [m for m, _ in pool if m.role == "polarized"]
+    weak = [c.member for c in pool if c.member.role == "weak"]
+    polarized = [c.member for c in pool if c.member.role == "polarized"]
     if not weak or len(polarized) < 2:
         raise InputError(
             f"the pool has {len(weak)} weak and {len(polarized)} polarized candidates for {scenario} in "
@@ -313,7 +336,11 @@ def _plan_builtin(uow, request: SuggestionRequest, band: str, convention) -> dic
         members[:1], members[1:], pool, confirm=1, realizations=request.realizations, seed=request.seed
     )
     line = ranked["confirmed"][0]
-    return {**_with_dates(line, sky, members), "set": values.name}
+    return {
+        **_with_dates(line, sky, members),
+        "set": values.name,
+        "members": [m.to_dict() for m in values.members],
+    }
 
 
 def _with_dates(line: dict[str, Any], sky: DailySky, members) -> dict[str, Any]:
@@ -342,7 +369,7 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
     candidates = candidate_pool(uow, request.scenario, band, request.selection)
     weak, polarized = _roles(candidates, request.scenario, band)
     check_triplet_count(len(weak), len(polarized), request.max_triplets)
-    stars = {m.name: star for m, star in candidates}
+    stars = {c.member.name: c.star for c in candidates}
     weak, polarized, pool, sky = _visible_members(
         weak, polarized, stars, request=request, band=band, convention=convention
     )
@@ -357,7 +384,9 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
         executor=executor,
         progress=progress,
     )
-    ranked["confirmed"] = [_with_dates(line, sky, weak + polarized) for line in ranked["confirmed"]]
+    ranked["confirmed"] = with_member_values(
+        uow, [_with_dates(line, sky, weak + polarized) for line in ranked["confirmed"]], candidates
+    )
     return {
         "model": "plan",
         "scenario": request.scenario,

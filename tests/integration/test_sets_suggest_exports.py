@@ -11,11 +11,13 @@ from helpers import set_create_args, shared_file
 from pool_generator import add_pool
 from scipy.stats import spearmanr
 
+from polstd.api.results import SuggestionResult
 from polstd.budget.geometry import axis_alignment_cost
 from polstd.budget.screening import alignment_roll_deg
 from polstd.db import UnitOfWork, make_engine, session_scope
 from polstd.errors import InputError
 from polstd.services.set_suggestion import suggest_sets
+from polstd.services.set_values import resolve_set
 
 
 def test_closed_form_alignment_roll_is_the_grid_minimum():
@@ -148,6 +150,37 @@ def test_confirmed_triplets_share_a_pair_at_most_per_pair_times(ready_sqlite_url
     engine.dispose()
 
 
+def test_suggestion_lines_name_each_members_values_and_the_fit_they_come_from(ready_sqlite_url):
+    engine = make_engine(ready_sqlite_url)
+    with session_scope(engine) as session:
+        add_pool(session, 3, 5, planted=True, selection="pool")
+    options = {"selection": "pool", "confirm": 4, "top": 2, "realizations": 2000}
+    for common_date in (False, True):
+        result = suggest_sets(UnitOfWork(engine), "fpm", 1, common_date=common_date, **options)
+        for line in result["all_confirmed"]:
+            members = line["members"]
+            assert [m["star"] for m in members] == [line["weak"], *line["polarized"]]
+            assert [m["role"] for m in members] == ["weak", "polarized", "polarized"]
+            for member in members:
+                uow = UnitOfWork(engine)
+                with uow:
+                    star = uow.stars.get(member["star"])
+                    fit = uow.fits.by_id(member["provenance"]["fit_id"])
+                assert fit is not None and fit.star_id == star.id and fit.method == "published"
+                prediction = fit.prediction("1")
+                assert (member["p_pct"], member["pa_deg"]) == (prediction.p, prediction.pa)
+                assert member["provenance"]["source"] == "synthetic pool 3"
+                assert member["origin"] == "published (synthetic pool 3)"
+        uow = UnitOfWork(engine)
+        builtin = resolve_set(uow, "fpm", "1")
+        assert result["builtin"]["members"] == [m.to_dict() for m in builtin.members]
+    table = SuggestionResult(result).to_table()
+    assert list(table["weak_fit_id"]) == [
+        line["members"][0]["provenance"]["fit_id"] for line in result["suggestions"]
+    ]
+    engine.dispose()
+
+
 def test_suggest_refuses_an_empty_pool(ready_engine):
     with pytest.raises(InputError, match="at least one and two"):
         suggest_sets(UnitOfWork(ready_engine), "nd", 1)
@@ -189,6 +222,45 @@ def test_set_commands_and_suggest_save(cli):
     if [m["name"] for m in shown["members"]][0] != "Planted W":
         assert any(s["weak"] == "Planted W" and s["tied"] for s in data["all_confirmed"])
     assert cli("set", "list").exit_code == 0 and "best" in cli("set", "list").stdout
+    human = cli(
+        "set",
+        "suggest",
+        "--scenario",
+        "fpm",
+        "--band",
+        "1",
+        "--confirm",
+        "3",
+        "--top",
+        "1",
+        "-n",
+        "2000",
+        "--select",
+        "pool",
+    )
+    assert human.exit_code == 0, human.output
+    sources = " ".join(human.stdout.split("values of #1: ")[1].split())  # the line, unwrapped
+    top = json.loads(
+        cli(
+            "set",
+            "suggest",
+            "--scenario",
+            "fpm",
+            "--band",
+            "1",
+            "--confirm",
+            "3",
+            "--top",
+            "1",
+            "-n",
+            "2000",
+            "--select",
+            "pool",
+            "--json",
+        ).stdout
+    )["suggestions"][0]
+    for member in top["members"]:
+        assert f"{member['star']}: published (synthetic pool 3) #{member['provenance']['fit_id']}" in sources
     created = cli(
         *set_create_args("mine", "TYC 3963-164-1", ("TYC 3152-569-1", "Glass C"), band=4),
     )

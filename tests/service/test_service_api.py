@@ -532,6 +532,10 @@ def test_a_suggestion_job_is_polstd_set_suggest(http_service):
         and best["dates"][0] in page.text
         and "each member on its own date" in page.text
     )
+    # ... and where the best triplet's values come from (the built-in stars' published predictions here).
+    values = page.text.split('id="suggestion-values"')[1].split("</p>")[0]
+    for member in best["members"]:
+        assert member["star"] in values and member["origin"] in values
     assert client.get(f"/jobs/{job['id']}/figure.svg").status_code == 404
 
 

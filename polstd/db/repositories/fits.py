@@ -92,6 +92,13 @@ class FitRepository(Repository):
         found = self._fits(fits_table.c.id == fit_id)
         return found[0] if found else None
 
+    def by_ids(self, fit_ids) -> dict[int, FitRecord]:
+        """The fits of ``fit_ids`` (those that exist), with their predictions."""
+        out = {}
+        for chunk in chunks(sorted({int(i) for i in fit_ids})):
+            out.update({f.id: f for f in self._fits(fits_table.c.id.in_(chunk))})
+        return out
+
     def newest_published(self, star_ids) -> dict[int, FitRecord]:
         """Each star's newest published prediction."""
         out = {}
