@@ -1,7 +1,7 @@
 """Positions on the sky: unit vectors, separations, position angles and ecliptic latitudes (ICRS degrees).
 
 Ecliptic latitudes are in the barycentric true ecliptic and equinox of
-J2000.0 (astropy ``BarycentricTrueEcliptic(equinox="J2000")``): for stars the
+J2000.0 (:func:`ecliptic_frame`): for stars the
 observer's position does not matter, and the mean ecliptic of J2000 differs
 from it by at most the nutation in obliquity (~9″).  Everything is vectorized.
 """
@@ -14,6 +14,7 @@ from polstd.arraytypes import Values
 
 __all__ = [
     "angular_separation_arcsec",
+    "ecliptic_frame",
     "ecliptic_latitude",
     "position_angle_deg",
     "propagate_proper_motion",
@@ -44,15 +45,27 @@ def position_angle_deg(ra1, dec1, ra2, dec2) -> np.ndarray:
     return np.mod(np.rad2deg(pa), 360.0)
 
 
+def ecliptic_frame():
+    """The barycentric true ecliptic and equinox of J2000.0 (TT), the frame of every ecliptic latitude.
+
+    The equinox is given as a number: astropy reads the string ``"J2000"`` by trying its time formats in
+    turn, and the exceptions it catches on the way keep the callers' frames (an ingest's records) in
+    reference cycles until the cyclic collector runs: 0.2 s of collection after a catalog ingest."""
+    from astropy.coordinates import BarycentricTrueEcliptic
+    from astropy.time import Time
+
+    return BarycentricTrueEcliptic(equinox=Time(2000.0, format="jyear", scale="tt"))
+
+
 def ecliptic_latitude(ra_deg: Values, dec_deg: Values) -> np.ndarray:
     """Ecliptic latitude β (degrees) of ICRS positions, vectorized."""
     from astropy import units as u
-    from astropy.coordinates import BarycentricTrueEcliptic, SkyCoord
+    from astropy.coordinates import SkyCoord
 
     coords = SkyCoord(
         ra=np.asarray(ra_deg, dtype=float) * u.deg, dec=np.asarray(dec_deg, dtype=float) * u.deg, frame="icrs"
     )
-    return coords.transform_to(BarycentricTrueEcliptic(equinox="J2000")).lat.to_value(u.deg)
+    return coords.transform_to(ecliptic_frame()).lat.to_value(u.deg)
 
 
 def propagate_proper_motion(

@@ -36,14 +36,16 @@ def _to_frame(ra_deg, dec_deg, frame: str):
 def _zone_edges(min_abs_deg: float, frame: str):
     """The curves β = ±min_abs_deg, as (longitude, latitude) in ``frame``."""
     import astropy.units as u
-    from astropy.coordinates import BarycentricTrueEcliptic, SkyCoord
+    from astropy.coordinates import SkyCoord
+
+    from polstd.sky import ecliptic_frame
 
     lon = np.linspace(0.0, 360.0, 361)
     for sign in (1.0, -1.0):
         edge = SkyCoord(
             lon=lon * u.deg,
             lat=np.full_like(lon, sign * min_abs_deg) * u.deg,
-            frame=BarycentricTrueEcliptic(equinox="J2000"),
+            frame=ecliptic_frame(),
         ).icrs
         yield _to_frame(edge.ra.deg, edge.dec.deg, frame)
 
