@@ -227,11 +227,16 @@ def catalog_spec(name: str) -> CatalogSpec:
 # ---- helpers ------------------------------------------------------------------------------------------------
 
 
+#: Cells that say "no value" (compared after stripping; the case of the words does not matter).
+_NO_VALUE = frozenset(MISSING)
+_NO_VALUE_WORDS = frozenset({"nan", "--", "none"})
+
+
 def _text(value) -> str | None:
-    if value is None or value is np.ma.masked:
+    if value is None or value is np.ma.masked:  # most cells of a catalog's optional columns
         return None
     text = str(value).strip()
-    return None if text in MISSING or text.lower() in ("nan", "--", "none") else text
+    return None if text in _NO_VALUE or text.lower() in _NO_VALUE_WORDS else text
 
 
 #: Files read as CSV proper (with each row's physical line); the others through astropy (ECSV keeps its
@@ -347,31 +352,59 @@ def sexagesimal_step_arcsec(values, unit) -> np.ndarray:
     return out
 
 
+def _sexagesimal_cell(text: str) -> float | None:
+    """Degrees (before the hour scale) of one ``d:m:s``/``d m s`` cell; None when it needs astropy's parser."""
+    parts = text.replace(":", " ").split()
+    try:
+        numbers = [float(x) for x in parts]
+    except ValueError:
+        return None
+    if not 1 <= len(numbers) <= 3 or any(x < 0 for x in numbers[1:]) or any(x >= 60 for x in numbers[1:]):
+        return None
+    sign = -1.0 if text.lstrip().startswith("-") else 1.0
+    return sign * (abs(numbers[0]) + sum(x / 60.0**k for k, x in enumerate(numbers[1:], start=1)))
+
+
+def _three_part_cells(texts: list[str | None]) -> tuple[np.ndarray, np.ndarray | None]:
+    """The cells written as three numbers (``d m s``, the catalogs' usual form) and their degrees, all at once
+    (numpy reads the numbers); None when one of them is not a number (every cell is then read alone)."""
+    parts = [t.replace(":", " ").split() if t is not None else () for t in texts]
+    rows = np.array([len(p) == 3 for p in parts], dtype=bool)
+    try:
+        numbers = np.array([x for p, three in zip(parts, rows, strict=True) if three for x in p], dtype=float)
+    except ValueError:
+        return rows, None
+    numbers = numbers.reshape(-1, 3)
+    good = np.all((numbers[:, 1:] >= 0) & (numbers[:, 1:] < 60), axis=1)
+    sign = np.array([t.lstrip().startswith("-") for t, three in zip(texts, rows, strict=True) if three])
+    degrees = np.where(sign, -1.0, 1.0) * (
+        np.abs(numbers[:, 0]) + (numbers[:, 1] / 60.0 + numbers[:, 2] / 3600.0)
+    )
+    rows[np.flatnonzero(rows)[~good]] = False  # out-of-range minutes or seconds: read alone
+    return rows, degrees[good]
+
+
 def sexagesimal_degrees(values, unit) -> np.ndarray:
-    """Angles from sexagesimal strings (``h:m:s``/``d:m:s`` or spaces) or numbers; NaN where unparseable."""
+    """Angles from sexagesimal strings (``h:m:s``/``d:m:s`` or spaces) or numbers; NaN where unparseable.
+    Split by hand (astropy's parser is 40× slower), the three-number cells all at once."""
     scale = 15.0 if unit == u.hourangle else 1.0
-    out = np.full(len(values), np.nan)
-    fallback = []
-    values = python_cells(values) or []
-    for i, value in enumerate(values):  # "d:m:s" / "d m s" split by hand: astropy's parser is 40x slower
-        text = _text(value)
+    texts = [_text(value) for value in python_cells(values) or []]
+    out = np.full(len(texts), np.nan)
+    done, degrees = _three_part_cells(texts)
+    if degrees is not None:
+        out[done] = degrees * scale
+    else:
+        done[:] = False
+    for i in np.flatnonzero(~done).tolist():
+        text = texts[i]
         if text is None:
             continue
-        parts = text.replace(":", " ").split()
-        try:
-            numbers = [float(x) for x in parts]
-        except ValueError:
-            fallback.append(i)
+        value = _sexagesimal_cell(text)
+        if value is not None:
+            out[i] = value * scale
             continue
-        if not 1 <= len(numbers) <= 3 or any(x < 0 for x in numbers[1:]) or any(x >= 60 for x in numbers[1:]):
-            fallback.append(i)
-            continue
-        sign = -1.0 if text.lstrip().startswith("-") else 1.0
-        degrees = abs(numbers[0]) + sum(x / 60.0**k for k, x in enumerate(numbers[1:], start=1))
-        out[i] = sign * degrees * scale
-    for i in fallback:  # anything else astropy can read (e.g. "12h30m"); NaN when nothing can
-        try:
-            out[i] = Angle((_text(values[i]) or "").replace(":", " "), unit=unit).deg
+        try:  # anything else astropy can read (e.g. "12h30m"); NaN when nothing can
+            out[i] = Angle(text.replace(":", " "), unit=unit).deg
         except (ValueError, u.UnitsError):
             pass
     return out
