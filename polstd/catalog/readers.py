@@ -376,7 +376,9 @@ def _three_part_cells(texts: list[str | None]) -> tuple[np.ndarray, np.ndarray |
         return rows, None
     numbers = numbers.reshape(-1, 3)
     good = np.all((numbers[:, 1:] >= 0) & (numbers[:, 1:] < 60), axis=1)
-    sign = np.array([t.lstrip().startswith("-") for t, three in zip(texts, rows, strict=True) if three])
+    sign = np.array(
+        [(t or "").lstrip().startswith("-") for t, three in zip(texts, rows, strict=True) if three]
+    )
     degrees = np.where(sign, -1.0, 1.0) * (
         np.abs(numbers[:, 0]) + (numbers[:, 1] / 60.0 + numbers[:, 2] / 3600.0)
     )
