@@ -129,6 +129,18 @@ class StarMatcher:
             self._tree_size = len(self.star_ids)
         return self._tree
 
+    def same_catalog(self, other: StarMatcher) -> bool:
+        """True when ``other`` sees the same stars (ids, positions, identifiers, Gaia ids) at the same radius:
+        every match it makes is then this one's."""
+        return (
+            self.radius_arcsec == other.radius_arcsec
+            and self.star_ids == other.star_ids
+            and self.ra == other.ra
+            and self.dec == other.dec
+            and self.gaia == other.gaia
+            and self.identifiers == other.identifiers
+        )
+
     def by_id_or_name(self, record: MatchRecord) -> int | None:
         """Steps 1 and 2: the Gaia id, then an identifier."""
         if record.gaia_source_id is not None and record.gaia_source_id in self.gaia:

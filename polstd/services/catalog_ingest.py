@@ -25,11 +25,11 @@ from polstd.catalog.readers import CatalogRecord, RejectedRow, catalog_spec, loa
 from polstd.errors import InputError
 from polstd.garbage_collection import cyclic_gc_paused
 from polstd.polarimetry.fit_inputs import FitMeasurement
-from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, make_design_factory
+from polstd.polarimetry.star_fits import FitSettings, make_design_factory
 from polstd.polarimetry.stokes import pa_error_from_p
 from polstd.progress import StageProgress
 from polstd.services.ingest_conflicts import store_or_report_conflict
-from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
+from polstd.services.refits import ReadAhead, RefitSummary, precompute_planned_fits, refit_in
 from polstd.services.star_assignment import assign_stars, plan_assignment
 
 
@@ -157,8 +157,12 @@ def _record_attributes(records: list[CatalogRecord], source: str) -> list[dict[s
     ]
 
 
-def _assign(uow, records: list[CatalogRecord], report: CatalogReport, matches: MatchRecordCache) -> list[int]:
-    assignment = assign_stars(uow, matches.of(records), attributes=_record_attributes(records, report.source))
+def _assign(
+    uow, records: list[CatalogRecord], report: CatalogReport, matches: MatchRecordCache, planned
+) -> list[int]:
+    assignment = assign_stars(
+        uow, matches.of(records), attributes=_record_attributes(records, report.source), planned=planned
+    )
     report.matched_stars, report.new_stars = assignment.matched_stars, len(assignment.created)
     return assignment.assigned()  # every record has a position: all assigned
 
@@ -248,9 +252,9 @@ def _measurement_rows(
 
 def _fits_ahead(
     uow, command: IngestCatalog, records, *, digest: str, source: str, factory, matches: MatchRecordCache
-) -> PrecomputedFits | None:
-    """The fits of the stars the catalog touches, from a read of the catalog before the write transaction
-    (None: the file was ingested before)."""
+) -> ReadAhead | None:
+    """Where the records go and the fits of the stars they touch, from a read of the catalog before the
+    write transaction (None: the file was ingested before)."""
     if uow.sources.by_file_sha(digest) is not None:
         return None
     scratch = CatalogReport(catalog="", source=source, file="", rows=0)
@@ -270,8 +274,11 @@ def _fits_ahead(
     added: dict[int, list[FitMeasurement]] = {}
     for row in rows:
         added.setdefault(row["star_id"], []).append(FitMeasurement.from_row(row, source))
-    return precompute_planned_fits(
-        uow, plan, added, settings=command.settings, factory=factory, progress=command.progress
+    return ReadAhead(
+        plan,
+        precompute_planned_fits(
+            uow, plan, added, settings=command.settings, factory=factory, progress=command.progress
+        ),
     )
 
 
@@ -400,13 +407,15 @@ def _store_catalog(
             )
         )
         uow.sources.add_files(source_id, [(Path(label).name if not command.vizier else label, digest)])
-        star_of = _assign(uow, records, report, matches)
+        star_of = _assign(uow, records, report, matches, ahead.plan if ahead else None)
         touched = _add_measurements(uow, records, star_of, source_id, library=factory.library, report=report)
         uow.flush()
         if report.rejected:
             report.rejected_file = _write_rejected(
                 report.rejected, command.rejected_file, label, vizier=command.vizier
             )
-        report.refits = refit_in(uow, touched, command.settings, factory, precomputed=ahead)
+        report.refits = refit_in(
+            uow, touched, command.settings, factory, precomputed=ahead.fits if ahead else None
+        )
         uow.commit()
     return report

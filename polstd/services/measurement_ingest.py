@@ -21,12 +21,12 @@ from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_mea
 from polstd.io.polarization_units import p_scale
 from polstd.io.text_tables import file_digest, read_table
 from polstd.polarimetry.fit_inputs import FitMeasurement
-from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, make_design_factory
+from polstd.polarimetry.star_fits import FitSettings, make_design_factory
 from polstd.polarimetry.stokes import qu_of
 from polstd.progress import StageProgress
 from polstd.progress import report as report_progress
 from polstd.services.ingest_conflicts import store_or_report_conflict
-from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
+from polstd.services.refits import ReadAhead, RefitSummary, precompute_planned_fits, refit_in
 from polstd.services.star_assignment import assign_stars, plan_assignment
 from polstd.services.watched_sets import moved_stars, queue_watched_budgets
 
@@ -115,8 +115,11 @@ def _store_rows(
     report: IngestReport,
     matches: MatchRecordCache,
     matcher=None,
+    planned=None,
 ) -> set[int]:
-    assignment = assign_stars(uow, matches.of(rows), attributes=_attributes(rows), matcher=matcher)
+    assignment = assign_stars(
+        uow, matches.of(rows), attributes=_attributes(rows), matcher=matcher, planned=planned
+    )
     for i in assignment.unknown:
         raise InputError(
             f"star {rows[i].star!r} is not in the catalog and the row has no ra/dec to create it",
@@ -231,8 +234,9 @@ def _ingest_whole_file(uow, path, source_name, reference, settings, *, p_unit, p
 
 def _fits_ahead(
     uow, rows, sha256, *, name, reference, settings, factory, progress, matches
-) -> PrecomputedFits | None:
-    """The fits of the stars the file touches, from a read of the catalog (None: nothing to fit ahead)."""
+) -> ReadAhead | None:
+    """Where the rows go and the fits of the stars they touch, from a read of the catalog (None: nothing to
+    work out ahead)."""
     if uow.sources.by_file_sha(sha256) is not None:
         return None
     plan = plan_assignment(uow, matches.of(rows), attributes=_attributes(rows))
@@ -242,7 +246,9 @@ def _fits_ahead(
             return None  # the write fails on this row
         values = measurement_values(row, target, 0, reference)
         added.setdefault(target, []).append(FitMeasurement.from_row(values, name))
-    return precompute_planned_fits(uow, plan, added, settings=settings, factory=factory, progress=progress)
+    return ReadAhead(
+        plan, precompute_planned_fits(uow, plan, added, settings=settings, factory=factory, progress=progress)
+    )
 
 
 def _match_record(row: MeasurementRow) -> MatchRecord:
@@ -277,10 +283,17 @@ def _store_file(
         if source_id is None:
             return report
         touched = _store_rows(
-            uow, rows, source_id, reference=reference, path=table.path, report=report, matches=matches
+            uow,
+            rows,
+            source_id,
+            reference=reference,
+            path=table.path,
+            report=report,
+            matches=matches,
+            planned=ahead.plan if ahead else None,
         )
         uow.flush()
-        report.refits = refit_in(uow, touched, settings, factory, precomputed=ahead)
+        report.refits = refit_in(uow, touched, settings, factory, precomputed=ahead.fits if ahead else None)
         uow.commit()
     return report
 

@@ -9,7 +9,7 @@ so the calibrator values) as they were.  Percent and degrees throughout.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from polstd.cached_attribute import cached_attribute
 from polstd.db.records import BandValue, FitRecord
@@ -20,6 +20,9 @@ from polstd.polarimetry.spectra import estimate_teff
 from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, StarFit, fit_dict, fit_stars
 from polstd.polarimetry.variability import object_type_varies
 from polstd.progress import StageProgress
+
+if TYPE_CHECKING:
+    from polstd.services.star_assignment import AssignmentPlan
 
 SUMMARY_BANDS = ("1", "4")
 #: The star attributes a fit reads, in the order of ``uow.fits.star_inputs`` (after the name).
@@ -212,6 +215,15 @@ def precompute_fits(
     return PrecomputedFits.of(
         with_measurements(inputs, extra or {}), settings, code_version(), factory, progress
     )
+
+
+class ReadAhead(NamedTuple):
+    """What an ingest works out before its write transaction: where its records go (an
+    :class:`~polstd.services.star_assignment.AssignmentPlan`, kept if the catalog is unchanged when it
+    writes) and the fits of the stars they touch."""
+
+    plan: AssignmentPlan
+    fits: PrecomputedFits
 
 
 def precompute_planned_fits(

@@ -198,6 +198,23 @@ def plan_assignment(
     return plan
 
 
+def _still_valid(
+    uow, planned: AssignmentPlan, records: list[MatchRecord], attributes, radius_arcsec: float | None
+) -> bool:
+    """Whether ``planned`` (made from these records before this transaction) still holds: the same records
+    and attributes, and the catalog, read again now, as it was then (the plan is a function of those)."""
+    if len(planned.records) != len(records) or any(
+        a is not b for a, b in zip(planned.records, records, strict=True)
+    ):
+        return False
+    if attributes is not None and planned.attributes != attributes:
+        return False
+    fresh = new_matcher(uow, radius_arcsec)
+    if not planned.matcher.same_catalog(fresh):
+        return False
+    return planned.matcher.taken_names is None or _taken_names(uow, fresh) == planned.matcher.taken_names
+
+
 def assign_stars(
     uow,
     records: list[MatchRecord],
@@ -206,14 +223,24 @@ def assign_stars(
     create: bool = True,
     radius_arcsec: float | None = None,
     matcher: StarMatcher | None = None,
+    planned: AssignmentPlan | None = None,
 ) -> Assignment:
     """Match every record (Gaia id, identifier, position) and, with ``create``, create the unmatched stars
     (a star that no record of it places on the sky stays unassigned: None).  New identifiers and missing
     photometry are stored.  With ``matcher`` (kept by the caller across the blocks of one file) the stars
-    created and the names learned are added to it, so that the next block matches them."""
-    plan = plan_assignment(
-        uow, records, attributes=attributes, create=create, radius_arcsec=radius_arcsec, matcher=matcher
-    )
+    created and the names learned are added to it, so that the next block matches them.  ``planned``: the
+    :func:`plan_assignment` of the same records and options made before this transaction, used when the
+    catalog has not changed since (else the records are matched again)."""
+    if (
+        planned is not None
+        and matcher is None
+        and _still_valid(uow, planned, records, attributes, radius_arcsec)
+    ):
+        plan = planned
+    else:
+        plan = plan_assignment(
+            uow, records, attributes=attributes, create=create, radius_arcsec=radius_arcsec, matcher=matcher
+        )
     matcher, attributes = plan.matcher, plan.attributes
     # the matcher's maps as they were before this batch (read, not copied: a whole catalog's worth per block)
     stored, gaia_owner = matcher.identifiers, ChainMap({}, matcher.gaia)
