@@ -629,11 +629,22 @@ HEILES_EPOCH = 2000.0
 HEILES_IDENTIFIER_COLUMNS = ("HD", "HIP", "BD", "CD", "CPD")
 
 
-def _heiles_names(identifiers: dict[str, list], i: int, record: CatalogRecord) -> None:
-    """The identifiers of a Heiles row (HD, HIP, BD, CD, CPD); unreadable numbers are kept as suspects."""
+def _heiles_identifiers(table: Table) -> list[dict[int, tuple]]:
+    """Per identifier column (HD, HIP, BD, CD, CPD, in that order): row → (name, suspect) of its filled
+    cells (most cells are empty: read column by column, the empty ones cost nothing)."""
+    out = []
+    for prefix in HEILES_IDENTIFIER_COLUMNS:
+        if prefix in table.colnames:
+            texts = [_text(cell) for cell in python_cells(table[prefix]) or []]
+            out.append({i: survey_identifier(prefix, t) for i, t in enumerate(texts) if t is not None})
+    return out
+
+
+def _heiles_names(identifiers: list[dict[int, tuple]], i: int, record: CatalogRecord) -> None:
+    """The identifiers of a Heiles row; unreadable numbers are kept as suspects."""
     names = []
-    for prefix, cells in identifiers.items():
-        name, suspect = survey_identifier(prefix, _text(cells[i]))
+    for column in identifiers:
+        name, suspect = column.get(i, (None, None))
         if name:
             names.append(name)
         if suspect:
@@ -675,7 +686,7 @@ def heiles_records(
     records, rejected = records_from_table(table, spec, path, where, skip_bad=skip_bad, named=False)
     rejected_at = {r.where for r in rejected}
     good = [i for i in range(len(table)) if where[i] not in rejected_at]
-    identifiers = {c: python_cells(table[c]) or [] for c in HEILES_IDENTIFIER_COLUMNS if c in table.colnames}
+    identifiers = _heiles_identifiers(table)
     doubles = python_cells(table["WDSC"]) if "WDSC" in table.colnames else None
     for record, i in zip(records, good, strict=True):
         _heiles_names(identifiers, i, record)
