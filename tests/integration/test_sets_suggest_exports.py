@@ -222,43 +222,11 @@ def test_set_commands_and_suggest_save(cli):
     if [m["name"] for m in shown["members"]][0] != "Planted W":
         assert any(s["weak"] == "Planted W" and s["tied"] for s in data["all_confirmed"])
     assert cli("set", "list").exit_code == 0 and "best" in cli("set", "list").stdout
-    human = cli(
-        "set",
-        "suggest",
-        "--scenario",
-        "fpm",
-        "--band",
-        "1",
-        "--confirm",
-        "3",
-        "--top",
-        "1",
-        "-n",
-        "2000",
-        "--select",
-        "pool",
-    )
+    one = ("set", "suggest", "--scenario", "fpm", "--band", "1", "--confirm", "3", "--top", "1", "-n", "2000")
+    human = cli(*one, "--select", "pool")
     assert human.exit_code == 0, human.output
     sources = " ".join(human.stdout.split("values of #1: ")[1].split())  # the line, unwrapped
-    top = json.loads(
-        cli(
-            "set",
-            "suggest",
-            "--scenario",
-            "fpm",
-            "--band",
-            "1",
-            "--confirm",
-            "3",
-            "--top",
-            "1",
-            "-n",
-            "2000",
-            "--select",
-            "pool",
-            "--json",
-        ).stdout
-    )["suggestions"][0]
+    top = json.loads(cli(*one, "--select", "pool", "--json").stdout)["suggestions"][0]
     for member in top["members"]:
         assert f"{member['star']}: published (synthetic pool 3) #{member['provenance']['fit_id']}" in sources
     created = cli(
