@@ -3,7 +3,7 @@ HONIR night is ingested and a budget runs.
 
 Issue 13's targets: no errors; p95 ≤ 150 ms for a star page and ≤ 100 ms for a catalog page of 50 rows, on a
 10,000-star PostgreSQL catalog.  The baseline printed beside them is the same pages asked one at a time by one
-client on the idle server.  Run with ``python bench/bench_service.py --url postgresql+psycopg://...`` (a
+client on the idle server.  Run with ``python bench/bench_service.py --url postgresql+psycopg://... [--processes N]`` (a
 database the user may create tables in: it is filled with ``--stars`` synthetic stars first), or without
 ``--url`` on a temporary SQLite catalog.
 """
@@ -61,13 +61,16 @@ def fill(url: str, stars: int, folder: Path) -> str:
     return token
 
 
-def start_server(url: str, log: Path) -> tuple[subprocess.Popen, int]:
+def start_server(url: str, log: Path, processes: int = 1) -> tuple[subprocess.Popen, int]:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     env = {**os.environ, "POLSTD_DB": url}
     process = subprocess.Popen(
-        [sys.executable, "-m", "polstd_cli.main", "serve", "--port", str(port), "--workers", "1"],
+        [
+            *(sys.executable, "-m", "polstd_cli.main", "serve", "--port", str(port), "--workers", "1"),
+            *("--processes", str(processes)),
+        ],
         env=env,
         stdout=log.open("w"),
         stderr=subprocess.STDOUT,
@@ -176,6 +179,7 @@ def main() -> None:
     parser.add_argument("--stars", type=int, default=10_000)
     parser.add_argument("--clients", type=int, default=20)
     parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--processes", type=int, default=1, help="polstd serve --processes")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
@@ -185,7 +189,7 @@ def main() -> None:
         print(
             f"catalog: {args.stars:,} stars on {url.split('@')[-1].split('://')[0]} in {time.perf_counter() - start:.0f} s"
         )
-        server, port = start_server(url, folder / "serve.log")
+        server, port = start_server(url, folder / "serve.log", args.processes)
         try:
             baseline: list = []
             client_loop(port, args.stars, time.monotonic() + min(10.0, args.seconds), 99, baseline, [])
@@ -205,7 +209,10 @@ def main() -> None:
         finally:
             server.terminate()
             server.wait(30)
-    print(f"{args.clients} clients for {args.seconds:.0f} s; jobs meanwhile: {states}")
+    print(
+        f"{args.clients} clients for {args.seconds:.0f} s, {args.processes} server process(es); "
+        f"jobs meanwhile: {states}"
+    )
     print(f"errors: {len(errors)}" + (f" (first: {errors[:3]})" if errors else ""))
     print(
         f"{'page':10s} {'requests':>9s} {'median ms':>10s} {'p95 ms':>8s} {'max ms':>8s}  {'baseline p95 ms (1 client, idle)':>32s}  target"

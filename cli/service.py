@@ -34,15 +34,23 @@ def serve_command(
     jobs: Annotated[
         bool, typer.Option("--jobs/--no-jobs", help="run jobs here (--no-jobs: another server does)")
     ] = True,
+    processes: Annotated[
+        int,
+        typer.Option(
+            help="server processes answering requests (on one port; more use more cores), the jobs run by "
+            "the process that starts them"
+        ),
+    ] = 1,
 ) -> None:
     """Serve the catalog: web pages, the HTTP API (/api/v1, schema at /api/openapi.json), accounts and jobs."""
     import logging
 
-    import uvicorn
-
     from polstd.db.engine import resolve_database_url
-    from polstd.web import ServiceSettings, create_app
+    from polstd.errors import InputError
+    from polstd.web import ServiceSettings
 
+    if processes < 1:
+        raise InputError(f"must be 1 or more, got {processes}", field="processes")
     settings = ServiceSettings(
         url=resolve_database_url(state(ctx).db_url),
         private=private,
@@ -52,9 +60,54 @@ def serve_command(
         run_jobs=jobs,
     )
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s", stream=sys.stderr)
-    app = create_app(settings)
     typer.echo(f"polstd serving {settings.url.split('@')[-1]} on http://{host}:{port}/", err=True)
-    uvicorn.run(app, host=host, port=port, access_log=False, log_level="warning")
+    if processes == 1:
+        _serve_one(settings, host, port)
+    else:
+        _serve_many(settings, host, port, processes)
+
+
+def _serve_one(settings, host: str, port: int) -> None:
+    import uvicorn
+
+    from polstd.web import create_app
+
+    uvicorn.run(create_app(settings), host=host, port=port, access_log=False, log_level="warning")
+
+
+def _serve_many(settings, host: str, port: int, processes: int) -> None:
+    """uvicorn's ``processes`` server processes on one socket, each building its application from the
+    settings in its environment; this process supervises them and runs the jobs (one job thread for the
+    whole service, as with one process)."""
+    import dataclasses
+    import os
+
+    import uvicorn
+
+    from polstd.services.database import open_catalog
+    from polstd.web.worker import JobWorker
+
+    served = dataclasses.replace(settings, run_jobs=False, jobs_in_supervisor=settings.run_jobs)
+    os.environ.update(served.to_environment())  # the server processes are started with this environment
+    worker = None
+    if settings.run_jobs:
+        engine, _ = open_catalog(settings.url)
+        worker = JobWorker(engine, settings)
+        worker.start()
+    try:
+        uvicorn.run(
+            "polstd.web:app_from_environment",
+            factory=True,
+            host=host,
+            port=port,
+            workers=processes,
+            access_log=False,
+            log_level="warning",
+        )
+    finally:
+        if worker is not None:
+            worker.stop()
+            worker.engine.dispose()
 
 
 @user_app.command("add")

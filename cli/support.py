@@ -51,6 +51,7 @@ PARAMETER_FLAGS = {
     "reconstruction": "--reconstruction",
     "workers": "--workers",
     "scheduler": "--scheduler",
+    "processes": "--processes",
     "plan": "--plan",
     "sign": "--sign",
     "screen_realizations": "--screen-n",

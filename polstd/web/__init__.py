@@ -15,4 +15,10 @@ def create_app(settings: ServiceSettings):
     return build_app(settings)
 
 
-__all__ = ["ServiceSettings", "create_app"]
+def app_from_environment():
+    """The ASGI application of the settings in the environment: the factory each server process of
+    ``polstd serve --processes N`` builds its application with (:meth:`ServiceSettings.from_environment`)."""
+    return create_app(ServiceSettings.from_environment())
+
+
+__all__ = ["ServiceSettings", "app_from_environment", "create_app"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import time
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -206,13 +207,19 @@ def build_app(settings) -> FastAPI:
 
         database = database_health(engine)
         worker = app.state.worker
-        jobs = (
-            {"running": False, "error": "jobs are run by another server (--no-jobs)"}
-            if worker is None
-            else worker.status()
-        )
+        if worker is not None:
+            jobs = worker.status()
+        elif settings.jobs_in_supervisor:
+            jobs = {
+                "running": None,
+                "error": None,
+                "runner": "the process that started this one (--processes)",
+            }
+        else:
+            jobs = {"running": False, "error": "jobs are run by another server (--no-jobs)"}
         ok = database["reachable"] and database["current"] and (worker is None or jobs["running"])
-        return JSONResponse({"ok": ok, "database": database, "jobs": jobs}, status_code=200 if ok else 503)
+        body = {"ok": ok, "database": database, "jobs": jobs, "process": os.getpid()}
+        return JSONResponse(body, status_code=200 if ok else 503)
 
     @app.get("/api/docs", response_class=HTMLResponse, include_in_schema=False)
     def api_docs(request: Request):

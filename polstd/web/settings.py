@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import os
 from dataclasses import dataclass
 
 from polstd.errors import InputError
 from polstd.services.jobs import STALE_AFTER_S
+
+#: How ``polstd serve --processes N`` hands its settings to the server processes uvicorn starts.
+SETTINGS_ENV = "POLSTD_SERVE_SETTINGS"
 
 
 @dataclass(frozen=True)
@@ -14,7 +20,8 @@ class ServiceSettings:
 
     ``workers``: the Dask LocalCluster started with the server for the jobs (0: jobs run in the server's
     own job thread); ``scheduler``: an existing Dask cluster instead.  ``run_jobs=False`` serves without
-    running jobs (another server on the same database runs them).
+    running jobs (another server on the same database runs them, or ``jobs_in_supervisor``: the process
+    that started this one, under ``polstd serve --processes N``).
     """
 
     url: str
@@ -27,6 +34,7 @@ class ServiceSettings:
     stale_after_s: float = STALE_AFTER_S
     login_attempts: int = 5
     login_window_s: float = 300.0
+    jobs_in_supervisor: bool = False
 
     def __post_init__(self):
         if self.workers < 0:
@@ -35,3 +43,16 @@ class ServiceSettings:
             raise InputError("give a number of workers or a scheduler address, not both", field="workers")
         if not self.max_upload_mb > 0:
             raise InputError(f"must be positive, got {self.max_upload_mb}", field="max_upload_mb")
+
+    def to_environment(self) -> dict[str, str]:
+        """The environment variable that gives these settings to a server process (:meth:`from_environment`)."""
+        return {SETTINGS_ENV: json.dumps(dataclasses.asdict(self))}
+
+    @classmethod
+    def from_environment(cls) -> ServiceSettings:
+        """The settings a ``polstd serve --processes N`` gave this server process."""
+        if SETTINGS_ENV not in os.environ:
+            raise InputError(
+                f"${SETTINGS_ENV} is not set: start the server with 'polstd serve'", field="processes"
+            )
+        return cls(**json.loads(os.environ[SETTINGS_ENV]))
