@@ -127,6 +127,15 @@ def test_unknown_set_and_star(ready_engine):
         uow.sets.get("nope")
 
 
+def test_a_star_found_by_any_of_its_names_is_the_star_read_by_id(ready_engine):
+    uow = UnitOfWork(ready_engine)
+    with uow:
+        for name in ("HD 98143", "hd098143", "CD-75 527", "cd -75 00527", "TYC 3963-164-1"):
+            star_id = uow.stars.find_id(name)
+            assert star_id is not None and uow.stars.find(name) == uow.stars.by_ids([star_id])[0], name
+        assert uow.stars.find("HD 1234567") is None and uow.stars.find_id("HD 1234567") is None
+
+
 def test_foreign_tables_and_outdated_revisions_are_refused(sqlite_url):
     engine = make_engine(sqlite_url)
     with engine.begin() as connection:

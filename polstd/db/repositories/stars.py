@@ -55,8 +55,17 @@ class StarRepository(Repository):
         ).one_or_none()
 
     def find(self, name: str) -> StarRecord | None:
-        star_id = self.find_id(name)
-        return None if star_id is None else self.by_ids([star_id])[0]
+        """The star one of whose identifiers normalizes like ``name``, with its identifiers (two queries: a
+        star page asks for one on every request)."""
+        identifiers = tables.identifiers
+        owner = select(identifiers.c.star_id).where(identifiers.c.normalized == normalize_identifier(name))
+        row = self.core.execute(_STARS.where(tables.stars.c.id == owner.scalar_subquery())).one_or_none()
+        if row is None:
+            return None
+        names = self.core.scalars(
+            select(identifiers.c.name).where(identifiers.c.star_id == row.id).order_by(identifiers.c.id)
+        ).all()
+        return StarRecord(**columns_of(row, STAR_COLUMNS), identifiers=tuple(names))
 
     def get(self, name: str) -> StarRecord:
         """Like :meth:`find`; NotFoundError when there is no such star."""
