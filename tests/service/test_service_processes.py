@@ -81,8 +81,18 @@ def test_two_server_processes_answer_and_the_supervisor_runs_the_jobs(ready_sqli
         servers = _children(process.pid) if process.poll() is None else set()
         process.terminate()
         process.wait(60)
-    for pid in servers:  # nothing left behind
-        assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"
+    deadline = time.monotonic() + 20  # nothing left behind (multiprocessing's resource tracker, a child too,
+    while any(_alive(pid) for pid in servers):  # leaves when it sees its parent gone)
+        assert time.monotonic() < deadline, [pid for pid in servers if _alive(pid)]
+        time.sleep(0.1)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 def test_processes_must_be_one_or_more(cli):
