@@ -20,12 +20,20 @@ def unit_of_work(engine) -> UnitOfWork:
     return UnitOfWork(engine)
 
 
-def database_health(engine) -> dict:
-    """``{"reachable", "revision", "head", "current", "error"}`` of the catalog (for ``GET /healthz``)."""
-    from polstd.db.migrate import current_revision, shipped_head
+def shipped_revision() -> str:
+    """The newest migration this polstd ships: the revision of a current catalog."""
+    from polstd.db.migrate import shipped_head
+
+    return shipped_head()
+
+
+def database_health(engine, head: str | None = None) -> dict:
+    """``{"reachable", "revision", "head", "current", "error"}`` of the catalog (for ``GET /healthz``);
+    ``head``: :func:`shipped_revision`, when the caller has read it once already (a server does)."""
+    from polstd.db.migrate import current_revision
     from polstd.errors import PolstdError
 
-    head = shipped_head()
+    head = head if head is not None else shipped_revision()
     try:
         revision = current_revision(engine)
     except PolstdError as exc:

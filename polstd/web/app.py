@@ -159,10 +159,13 @@ def _csrf_cookie(scope, token: str) -> tuple[bytes, bytes]:
 
 def build_app(settings) -> FastAPI:
     from polstd import __version__
-    from polstd.services.database import open_catalog
+    from polstd.services.database import open_catalog, shipped_revision
     from polstd.web.worker import JobWorker
 
     engine, _ = open_catalog(settings.url)
+    shipped = (
+        shipped_revision()
+    )  # the migrations this server was installed with: read once, not per health check
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -205,7 +208,7 @@ def build_app(settings) -> FastAPI:
     def healthz():
         from polstd.services.database import database_health
 
-        database = database_health(engine)
+        database = database_health(engine, shipped)
         worker = app.state.worker
         if worker is not None:
             jobs = worker.status()
