@@ -16,6 +16,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+# Imported with this (ingest-only) module, before an ingest's records exist: astropy parses "J2000" while
+# importing its coordinates, and the exceptions it catches on the way would keep the frames of the ingest
+# that first needs an ecliptic latitude (new stars), and all their records, in reference cycles until the
+# collector runs. (Not in star_assignment: the night listings import it, and would pay 0.6 s for it.)
+import astropy.coordinates  # noqa: F401
 import numpy as np
 
 from polstd.catalog.identifiers import normalize_identifier

@@ -14,6 +14,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+# Imported with this (ingest-only) module, before an ingest's records exist: astropy parses "J2000" while
+# importing its coordinates, and the exceptions it catches on the way would keep the frames of the ingest
+# that first needs an ecliptic latitude (new stars), and all their records, in reference cycles until the
+# collector runs. (Not in star_assignment: the night listings import it, and would pay 0.6 s for it.)
+import astropy.coordinates  # noqa: F401
+
 from polstd.catalog.matching import MatchRecord, MatchRecordCache
 from polstd.errors import InputError
 from polstd.garbage_collection import cyclic_gc_paused

@@ -13,10 +13,6 @@ from collections.abc import Container, MutableMapping
 from dataclasses import dataclass, field
 from typing import Any
 
-# Imported with this module, before an ingest's records exist: astropy parses "J2000" while importing its
-# coordinates, and the exceptions it catches on the way would keep the frames of the ingest that first
-# needs an ecliptic latitude, and all their records, in reference cycles until the collector runs.
-import astropy.coordinates  # noqa: F401
 import numpy as np
 
 from polstd.catalog.matching import MatchRecord, StarMatcher, group_records

@@ -54,3 +54,18 @@ def test_every_command_of_the_lazy_tree_is_listed_and_builds():
     assert all(word in ingest for word in ("measurements", "catalog", "honir"))
     plan = CliRunner().invoke(app, ["plan", "--help"]).stdout
     assert all(word in plan for word in ("run", "list", "show", "conventions", "honir"))
+
+
+def test_the_night_listing_does_not_load_astropys_coordinates(ready_sqlite_url):
+    # The ingest services import them up front (their import leaves reference cycles that must not hold an
+    # ingest's records); the night listing shares a module with the night ingest and must not pay for that.
+    code = (
+        "import sys\n"
+        "from typer.testing import CliRunner\n"
+        "from polstd_cli.main import app\n"
+        f"result = CliRunner().invoke(app, ['--db', {ready_sqlite_url!r}, 'nights', '--json'])\n"
+        "assert result.exit_code == 0, result.output\n"
+        "print('astropy.coordinates' in sys.modules)\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.split()[-1] == "False"
