@@ -109,7 +109,7 @@ def _render_night_ingest(report) -> None:
 @constants_app.command("show")
 def constants_show(ctx: typer.Context, as_json: JsonOption = False) -> None:
     """Show every HONIR constants version."""
-    from polstd.services.night_ingest import list_constants
+    from polstd.services.night_listing import list_constants
 
     with catalog_uow(ctx) as uow:
         rows = list_constants(uow)
@@ -195,7 +195,7 @@ NIGHT_COLUMNS = {
 
 def nights_command(ctx: typer.Context, as_json: JsonOption = False, fmt: FormatOption = None) -> None:
     """List the ingested observing nights."""
-    from polstd.services.night_ingest import list_nights
+    from polstd.services.night_listing import list_nights
 
     chosen = listing_format(fmt, as_json)
     with catalog_uow(ctx) as uow:
@@ -229,7 +229,7 @@ def night_show(
     as_json: JsonOption = False,
 ) -> None:
     """Show one night: provenance and every set and combined value."""
-    from polstd.services.night_ingest import night_details
+    from polstd.services.night_listing import night_details
 
     with catalog_uow(ctx) as uow:
         details = night_details(uow, night)

@@ -11,13 +11,12 @@ night's measurements in the same transaction.
 
 from __future__ import annotations
 
-from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from polstd.catalog.matching import HONIR_MATCH_RADIUS_ARCSEC, MatchRecord
-from polstd.errors import InputError, NotFoundError, PolstdError
+from polstd.errors import InputError, PolstdError
 from polstd.honir.constants import read_constants_table, validate_constants
 from polstd.honir.night_files import (
     INSTRUMENT,
@@ -38,7 +37,6 @@ from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
 from polstd.services.star_assignment import assign_stars, plan_assignment
 from polstd.services.watched_sets import moved_stars, queue_watched_budgets
-from polstd.times import iso_utc
 
 IDENTITY_NOTE = (
     "no HONIR constants entered: the identity was used (efficiency 1, no instrumental polarization, "
@@ -360,92 +358,3 @@ def import_constants(uow, path: str | Path) -> int:
             _add_constants(uow, row, {"file": str(path), "line": line})
         uow.commit()
     return len(rows)
-
-
-def list_constants(uow) -> list[dict]:
-    """Every constants row, oldest first."""
-    with uow:
-        rows = uow.honir_constants.all()
-    return [
-        {
-            "version": r.version,
-            "band": r.band,
-            "efficiency": r.efficiency,
-            "q_inst": r.q_inst,
-            "u_inst": r.u_inst,
-            "pa_zero_deg": r.pa_zero_deg,
-            "note": r.note,
-            "created_at": iso_utc(r.created_at),
-        }
-        for r in rows
-    ]
-
-
-# ---- nights ----------------------------------------------------------------------------------------------
-
-
-def list_nights(uow, *, sources: Collection[str] | None = None) -> list[dict]:
-    """Ingested nights, newest first (only those of the ``sources``, by name, when given: a star's)."""
-    out: list[dict] = []
-    if sources is not None and not sources:
-        return out
-    with uow:
-        for source in uow.sources.nights(sources):
-            stars, sets = uow.measurements.counts_of_source(source.id)
-            out.append(
-                {
-                    "night": source.night_date.isoformat() if source.night_date else None,
-                    "source": source.name,
-                    "id": source.id,
-                    "files": [f.file_name for f in source.files],
-                    "constants_version": source.constants_version,
-                    "stars": stars,
-                    "sets": sets,
-                    "ingested_at": iso_utc(source.ingested_at),
-                }
-            )
-    return out
-
-
-def _measurement_dict(m) -> dict:
-    return {
-        "star": m.star_name,
-        "filter": m.filter_name,
-        "kind": m.kind,
-        "set": m.set_number,
-        "q": m.q,
-        "q_err": m.q_err,
-        "u": m.u,
-        "u_err": m.u_err,
-        "p": m.p,
-        "p_err": m.p_err,
-        "pa": m.pa,
-        "pa_err": m.pa_err,
-        "epoch": iso_utc(m.epoch),
-        "flags": m.flags,
-        "constants_version": m.constants_version,
-    }
-
-
-def night_details(uow, night: str) -> dict:
-    """One night (by date YYYY-MM-DD, source id or name) with its measurements."""
-    with uow:
-        for source in uow.sources.nights():
-            if night in (
-                str(source.id),
-                source.night_date.isoformat() if source.night_date else None,
-                source.name,
-            ):
-                rows = uow.measurements.of_source(source.id)
-                return {
-                    "night": source.night_date.isoformat(),
-                    "source": source.name,
-                    "instrument": source.instrument,
-                    "telescope": source.telescope,
-                    "site": source.site,
-                    "constants_version": source.constants_version,
-                    "files": [{"name": f.file_name, "sha256": f.sha256} for f in source.files],
-                    "ingested_at": iso_utc(source.ingested_at),
-                    "measurements": [_measurement_dict(m) for m in rows],
-                }
-    raise NotFoundError(f"no ingested night {night!r} (see 'polstd nights')")

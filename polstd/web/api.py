@@ -223,14 +223,14 @@ def submit_measurements(
 
 @router.get("/nights", summary="Ingested nights (= polstd nights --json)")
 def nights(request: Request) -> list[dict[str, Any]]:
-    from polstd.services.night_ingest import list_nights
+    from polstd.services.night_listing import list_nights
 
     return list_nights(uow(request))
 
 
 @router.get("/nights/{night}", summary="One night (= polstd night show DATE --json)")
 def night(request: Request, night: str) -> dict[str, Any]:
-    from polstd.services.night_ingest import night_details
+    from polstd.services.night_listing import night_details
 
     return night_details(uow(request), night)
 

@@ -133,7 +133,7 @@ def star_page(request: Request, name: str):
 
 def _observed_nights(page_uow, details: dict[str, Any]) -> list[dict[str, Any]]:
     """The ingested HONIR nights that measured the star (``details``: its ``polstd star --json``)."""
-    from polstd.services.night_ingest import list_nights
+    from polstd.services.night_listing import list_nights
 
     return list_nights(page_uow, sources={m["source"] for m in details["measurements"]})
 
@@ -303,14 +303,14 @@ def audit_page(request: Request):
 
 @router.get("/nights", response_class=HTMLResponse, dependencies=[Depends(reader)])
 def nights_page(request: Request):
-    from polstd.services.night_ingest import list_nights
+    from polstd.services.night_listing import list_nights
 
     return render(request, "nights.html", {"nights": list_nights(uow(request))})
 
 
 @router.get("/nights/{night}", response_class=HTMLResponse, dependencies=[Depends(reader)])
 def night_page(request: Request, night: str):
-    from polstd.services.night_ingest import night_details
+    from polstd.services.night_listing import night_details
 
     return render(request, "night.html", {"night": night_details(uow(request), night)})
 
