@@ -99,7 +99,7 @@ def list_command(
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
 ) -> None:
     """List the saved plans."""
-    from polstd.services.plans import list_plans
+    from polstd.services.plan_listing import list_plans
 
     with catalog_uow(ctx) as uow:
         plans = list_plans(uow)
@@ -139,7 +139,7 @@ def show_command(
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
 ) -> None:
     """Show a saved plan."""
-    from polstd.services.plans import saved_plan
+    from polstd.services.plan_listing import saved_plan
 
     with catalog_uow(ctx) as uow:
         plan = saved_plan(uow, name)
@@ -156,7 +156,7 @@ def conventions_command(
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
 ) -> None:
     """The instrument (roll) convention versions of the catalog; the first is current."""
-    from polstd.services.plans import conventions
+    from polstd.services.plan_listing import conventions
 
     with catalog_uow(ctx) as uow:
         rows = conventions(uow)

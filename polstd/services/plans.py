@@ -16,7 +16,6 @@ from polstd.budget.planning import PlanObjective, SetPlan, make_plan
 from polstd.observing.rolls import member_calendars
 from polstd.services.budget_runs import prepare_budget
 from polstd.services.visibility_queries import stars_for
-from polstd.times import iso_utc
 
 #: The confirmation's realizations per run (each of the 13 runs, at every target, under both signs).
 DEFAULT_PLAN_REALIZATIONS = 20_000
@@ -103,36 +102,3 @@ def save_plan(uow, plan: dict[str, Any], name: str) -> int:
         )
         uow.commit()
     return plan_id
-
-
-def list_plans(uow) -> list[dict[str, Any]]:
-    """Saved plans, newest first (without their full objects)."""
-    with uow:
-        plans = uow.plans.all()
-    return [
-        {
-            "id": p.id,
-            "name": p.name,
-            "created_at": iso_utc(p.created_at),
-            "set": p.set_name,
-            "band": p.band,
-            "objective": p.objective,
-            "convention_version": p.convention_version,
-            "code_version": p.code_version,
-            "objective_pp": p.plan.get("summary", {}).get("mean_rmse_pp"),
-        }
-        for p in plans
-    ]
-
-
-def saved_plan(uow, name: str, *, set_name: str | None = None, band: str | None = None) -> dict[str, Any]:
-    """A saved plan's object, with its id, name and time."""
-    with uow:
-        plan = uow.plans.get(name, set_name=set_name, band=band)
-    return {**plan.plan, "id": plan.id, "name": plan.name, "created_at": iso_utc(plan.created_at)}
-
-
-def conventions(uow) -> list[dict[str, Any]]:
-    """The instrument convention versions, newest (current) first."""
-    with uow:
-        return [c.to_dict() for c in uow.plans.conventions()]

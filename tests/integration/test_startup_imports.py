@@ -56,21 +56,33 @@ def test_every_command_of_the_lazy_tree_is_listed_and_builds():
     assert all(word in plan for word in ("run", "list", "show", "conventions", "honir"))
 
 
-#: What listing the HONIR nights must not load: the ingest (its fits, the matcher) and astropy's coordinates
+#: What the read-only listings must not load: the ingest (its fits, the matcher) and astropy's coordinates
 #: (which the ingest services import up front: their import leaves reference cycles that must not hold an
-#: ingest's records).
-NOT_FOR_THE_NIGHTS = ("polstd.services.night_ingest", "polstd.polarimetry.star_fits", "astropy.coordinates")
+#: ingest's records); the planner and the budget configuration.
+NOT_FOR_THE_LISTINGS = (
+    "polstd.services.night_ingest",
+    "polstd.polarimetry.star_fits",
+    "astropy.coordinates",
+    "polstd.services.plans",
+    "polstd.budget.configuration",
+)
 
 
-def test_the_night_listings_load_nothing_of_the_ingest(ready_sqlite_url):
-    for command in (["nights", "--json"], ["honir", "constants", "show"]):
+def test_the_night_and_plan_listings_load_nothing_of_the_ingest_or_the_planner(ready_sqlite_url):
+    commands = (
+        ["nights", "--json"],
+        ["honir", "constants", "show"],
+        ["plan", "list"],
+        ["plan", "conventions"],
+    )
+    for command in commands:
         code = (
             "import json, sys\n"
             "from typer.testing import CliRunner\n"
             "from polstd_cli.main import app\n"
             f"result = CliRunner().invoke(app, ['--db', {ready_sqlite_url!r}, *{command!r}])\n"
             "assert result.exit_code == 0, result.output\n"
-            f"print(json.dumps([m for m in {NOT_FOR_THE_NIGHTS!r} if m in sys.modules]))\n"
+            f"print(json.dumps([m for m in {NOT_FOR_THE_LISTINGS!r} if m in sys.modules]))\n"
         )
         run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
         assert json.loads(run.stdout.splitlines()[-1]) == [], command
