@@ -456,7 +456,7 @@ def list_command(
     fmt: FormatOption = None,
 ) -> None:
     """List the saved budget runs."""
-    from polstd.services.budget_runs import list_saved_runs
+    from polstd.services.budget_listing import list_saved_runs
 
     chosen = listing_format(fmt, as_json)
     with catalog_uow(ctx) as uow:

@@ -169,7 +169,7 @@ class Catalog:
 
     def saved_budget(self, run_id: int) -> BudgetResult:
         """A saved budget run (``polstd budget show ID --json``, with ``stale``)."""
-        from polstd.services.budget_runs import saved_run_report
+        from polstd.services.budget_listing import saved_run_report
 
         return BudgetResult(saved_run_report(self._uow(), run_id))
 

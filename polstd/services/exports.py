@@ -332,7 +332,7 @@ def _run_provenance(uow, reports: list[dict[str, Any]]) -> dict[str, Any]:
 
 def export_budget_runs(uow, run_ids: list[int], fmt: str, path: str, *, overwrite: bool = False) -> Path:
     """Saved budget runs as the paper's budget table: error term, then CBE and LPF rms per run."""
-    from polstd.services.budget_runs import saved_run_report
+    from polstd.services.budget_listing import saved_run_report
 
     if fmt not in ("csv", "latex"):
         raise InputError(f"unknown format {fmt!r} for a budget table: csv or latex", field="fmt")

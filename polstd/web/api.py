@@ -134,14 +134,14 @@ def submit_budget(
 
 @router.get("/budgets", summary="Saved budget runs (= polstd budget list --json)")
 def budgets(request: Request) -> list[dict[str, Any]]:
-    from polstd.services.budget_runs import list_saved_runs
+    from polstd.services.budget_listing import list_saved_runs
 
     return [r.to_dict() for r in list_saved_runs(uow(request))]
 
 
 @router.get("/budgets/{run_id}", summary="A saved budget run (= polstd budget show ID --json)")
 def budget(request: Request, run_id: int) -> dict[str, Any]:
-    from polstd.services.budget_runs import saved_run_report
+    from polstd.services.budget_listing import saved_run_report
 
     return saved_run_report(uow(request), run_id)
 

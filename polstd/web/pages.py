@@ -177,7 +177,7 @@ def sets_page(request: Request, left: str = "", right: str = ""):
 def set_page(
     request: Request, name: str, created: bool = False, warning: Annotated[list[str] | None, Query()] = None
 ):
-    from polstd.services.budget_runs import list_saved_runs
+    from polstd.services.budget_listing import list_saved_runs
     from polstd.services.set_management import show_set
 
     summary = show_set(uow(request), name)

@@ -58,17 +58,18 @@ def test_every_command_of_the_lazy_tree_is_listed_and_builds():
 
 #: What the read-only listings must not load: the ingest (its fits, the matcher) and astropy's coordinates
 #: (which the ingest services import up front: their import leaves reference cycles that must not hold an
-#: ingest's records); the planner and the budget configuration.
+#: ingest's records); the planner, the budget and its configuration.
 NOT_FOR_THE_LISTINGS = (
     "polstd.services.night_ingest",
     "polstd.polarimetry.star_fits",
     "astropy.coordinates",
     "polstd.services.plans",
     "polstd.budget.configuration",
+    "polstd.services.budget_runs",
 )
 
 
-def test_the_night_and_plan_listings_load_nothing_of_the_ingest_or_the_planner(ready_sqlite_url):
+def test_the_night_plan_and_budget_listings_load_nothing_of_the_ingest_planner_or_budget(ready_sqlite_url):
     commands = (
         ["nights", "--json"],
         ["honir", "constants", "show"],
