@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from polstd.cached_attribute import cached_attribute
 from polstd.criteria import WEAK_MAX_PCT
@@ -529,6 +528,8 @@ def _solve(
         return np.array([q_max, u_max, lam, k]), model.covariance(model.jacobian(x), lam), model.data_chi2(x)
     # Levenberg-Marquardt (MINPACK) from a good start; a λmax that runs off to implausible values is caught
     # by the caller's bound check and refitted with the prior.
+    from scipy.optimize import least_squares  # imported here: reading a star's values needs no optimizer
+
     with np.errstate(over="ignore", invalid="ignore"):
         solution = least_squares(
             model.residuals, model.start(lambda_start), jac=model.jacobian, method="lm", x_scale="jac"

@@ -18,8 +18,6 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from scipy.special import chdtrc as chi2_survival  # χ² survival function, (dof, χ²)
-
 #: A star whose epochs disagree at more than this many σ (two-sided Gaussian equivalent) is variable.
 VARIABILITY_SIGMA = 3.0
 VARIABILITY_P_VALUE = 0.0027
@@ -163,6 +161,10 @@ def _testable(m: EpochMeasurement) -> bool:
 
 def epoch_tests(measurements: list[EpochMeasurement]) -> list[EpochTest]:
     """The across-epoch test of every filter measured at two or more epochs."""
+    # χ² survival function (dof, χ²), imported here: reading a star (polstd star) loads this module but
+    # tests no epochs, and scipy.special takes 0.2 s to import.
+    from scipy.special import chdtrc as chi2_survival
+
     by_filter: dict[str, list[EpochMeasurement]] = {}
     for m in measurements:
         if _testable(m):

@@ -87,3 +87,20 @@ def test_the_night_plan_and_budget_listings_load_nothing_of_the_ingest_planner_o
         )
         run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
         assert json.loads(run.stdout.splitlines()[-1]) == [], command
+
+
+def test_reading_a_star_loads_no_optimizer_and_no_budget(ready_sqlite_url):
+    # polstd star (and the star page) compute the model at each measurement, but fit nothing and test no
+    # epochs: scipy's optimizers and special functions, and the budget's PSF model, are for the fits and
+    # budgets (0.5 s of imports).
+    not_for_a_star = ("scipy.optimize", "scipy.special", "polstd.budget.configuration")
+    code = (
+        "import json, sys\n"
+        "from typer.testing import CliRunner\n"
+        "from polstd_cli.main import app\n"
+        f"result = CliRunner().invoke(app, ['--db', {ready_sqlite_url!r}, 'star', 'HD 98143', '--json'])\n"
+        "assert result.exit_code == 0, result.output\n"
+        f"print(json.dumps([m for m in {not_for_a_star!r} if m in sys.modules]))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert json.loads(run.stdout.splitlines()[-1]) == []
