@@ -7,7 +7,8 @@ temporary SQLite catalog created before the timing.  Run with ``python bench/ben
 
 Two reference lines show where the floor is: a one-option Typer command beside SQLAlchemy (Typer ≥ 0.29
 validates every option with pydantic, which the baseline does not import), and the same with numpy, rich and
-the Core tables that a listing cannot do without.
+the Core tables that a listing cannot do without.  Other read-only commands follow as references (the target
+names only the two).
 """
 
 from __future__ import annotations
@@ -60,10 +61,15 @@ def main() -> None:
             ("polstd sets", [polstd, "sets"]),
             ("polstd budget --help", [polstd, "budget", "--help"]),
             ('python -c "import polstd"', [sys.executable, "-c", "import polstd"]),
+            ("other listings: polstd star HD 98143", [polstd, "star", "HD 98143"]),
+            ("other listings: polstd nights", [polstd, "nights"]),
+            ("other listings: polstd plan list", [polstd, "plan", "list"]),
+            ("other listings: polstd budget list", [polstd, "budget", "list"]),
         ):
             seconds = _median_seconds(command, env, args.repeat)
             ratio = seconds / baseline
-            verdict = "(reference)" if label.startswith("floor") else "met" if ratio <= 1.5 else "NOT met"
+            untargeted = label.startswith(("floor", "other"))
+            verdict = "(reference)" if untargeted else "met" if ratio <= 1.5 else "NOT met"
             print(f"{label:42s} {seconds:10.3f} {ratio:10.2f}  {verdict}")
 
 
