@@ -26,7 +26,7 @@ Conventions used throughout the package:
 The names are imported when first used, so ``import polstd`` stays fast.
 """
 
-from importlib import import_module
+from polstd.lazy_names import lazy_names
 
 _EXPORTS = {
     "Catalog": "polstd.api.catalog",
@@ -59,16 +59,11 @@ def _installed_version() -> str:
         return "0+unknown"
 
 
+_exported, __dir__ = lazy_names(__name__, globals(), _EXPORTS)
+
+
 def __getattr__(name: str):
     if name == "__version__":
         value = globals()["__version__"] = _installed_version()
         return value
-    if name in _EXPORTS:
-        value = getattr(import_module(_EXPORTS[name]), name)
-        globals()[name] = value  # resolved once: later lookups do not come here
-        return value
-    raise AttributeError(f"module 'polstd' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+    return _exported(name)

@@ -5,7 +5,7 @@ The names are imported when first used: reading a star through :class:`Catalog` 
 load the budget (its PSF model imports scipy.special, 0.2 s).
 """
 
-from importlib import import_module
+from polstd.lazy_names import lazy_names
 
 _EXPORTS = {
     "run_budget": "polstd.api.budget",
@@ -18,13 +18,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(import_module(_EXPORTS[name]), name)
-        globals()[name] = value  # resolved once: later lookups do not come here
-        return value
-    raise AttributeError(f"module 'polstd.api' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, globals(), _EXPORTS)

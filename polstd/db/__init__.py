@@ -4,7 +4,7 @@ Names are imported when first used (a command that only lists sets does not load
 does not touch, nor Alembic).
 """
 
-from importlib import import_module
+from polstd.lazy_names import lazy_names
 
 _EXPORTS = {
     "UnitOfWork": "polstd.db.unit_of_work",
@@ -22,13 +22,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'polstd.db' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, globals(), _EXPORTS)
