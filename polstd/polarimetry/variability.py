@@ -161,10 +161,6 @@ def _testable(m: EpochMeasurement) -> bool:
 
 def epoch_tests(measurements: list[EpochMeasurement]) -> list[EpochTest]:
     """The across-epoch test of every filter measured at two or more epochs."""
-    # χ² survival function (dof, χ²), imported here: reading a star (polstd star) loads this module but
-    # tests no epochs, and scipy.special takes 0.2 s to import.
-    from scipy.special import chdtrc as chi2_survival
-
     by_filter: dict[str, list[EpochMeasurement]] = {}
     for m in measurements:
         if _testable(m):
@@ -183,5 +179,9 @@ def epoch_tests(measurements: list[EpochMeasurement]) -> list[EpochTest]:
         chi2 = math.fsum(wi * ((qi - qm) ** 2 + (ui - um) ** 2) for wi, qi, ui in zip(w, q, u, strict=True))
         dof = 2 * (len(q) - 1)
         excess = math.sqrt(max(chi2 / dof - 1.0, 0.0) * math.fsum(si**2 for si in s) / len(s))
+        # The χ² survival function (dof, χ²), imported only when a filter has epochs to compare: reading a
+        # star, or fitting stars measured once per filter (a catalog), does not pay scipy.special's 0.2 s.
+        from scipy.special import chdtrc as chi2_survival
+
         tests.append(EpochTest(name, len(q), chi2, dof, float(chi2_survival(dof, chi2)), excess))
     return tests
