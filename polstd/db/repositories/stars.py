@@ -60,12 +60,7 @@ class StarRepository(Repository):
         identifiers = tables.identifiers
         owner = select(identifiers.c.star_id).where(identifiers.c.normalized == normalize_identifier(name))
         row = self.core.execute(_STARS.where(tables.stars.c.id == owner.scalar_subquery())).one_or_none()
-        if row is None:
-            return None
-        names = self.core.scalars(
-            select(identifiers.c.name).where(identifiers.c.star_id == row.id).order_by(identifiers.c.id)
-        ).all()
-        return StarRecord(**columns_of(row, STAR_COLUMNS), identifiers=tuple(names))
+        return None if row is None else self._records([row])[0]
 
     def get(self, name: str) -> StarRecord:
         """Like :meth:`find`; NotFoundError when there is no such star."""
@@ -83,20 +78,25 @@ class StarRepository(Repository):
     def by_ids(self, star_ids) -> list[StarRecord]:
         """Stars with their identifiers, in id order."""
         out = []
-        stars, identifiers = tables.stars, tables.identifiers
+        stars = tables.stars
         for chunk in chunks(sorted({int(i) for i in star_ids})):
-            names: dict[int, list[str]] = {i: [] for i in chunk}
-            for star_id, name in self.core.execute(
-                select(identifiers.c.star_id, identifiers.c.name)
-                .where(identifiers.c.star_id.in_(chunk))
-                .order_by(identifiers.c.id)
-            ):
-                names[star_id].append(name)
-            out += [
-                StarRecord(**columns_of(row, STAR_COLUMNS), identifiers=tuple(names[row.id]))
-                for row in self.core.execute(_STARS.where(stars.c.id.in_(chunk)).order_by(stars.c.id))
-            ]
+            out += self._records(self.core.execute(_STARS.where(stars.c.id.in_(chunk)).order_by(stars.c.id)))
         return out
+
+    def _records(self, rows) -> list[StarRecord]:
+        """Star rows (of :data:`_STARS`; at most one chunk) as records with their identifiers, in one query."""
+        rows = list(rows)
+        if not rows:
+            return []
+        identifiers = tables.identifiers
+        names: dict[int, list[str]] = {row.id: [] for row in rows}
+        for star_id, name in self.core.execute(
+            select(identifiers.c.star_id, identifiers.c.name)
+            .where(identifiers.c.star_id.in_(list(names)))
+            .order_by(identifiers.c.id)
+        ):
+            names[star_id].append(name)
+        return [StarRecord(**columns_of(row, STAR_COLUMNS), identifiers=tuple(names[row.id])) for row in rows]
 
     def identities(self, star_ids) -> list[StarIdentity]:
         """What a SIMBAD resolution needs of each star (identifiers, position and its quality)."""
