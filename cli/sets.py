@@ -288,14 +288,10 @@ def _suggestion_header(result: dict) -> str:
 
 
 def _member_sources(line: dict) -> str:
-    """Where each member's values of a suggestion line come from (``published (…) #12``, ``serkowski fit #7 (…)``)."""
-    parts = []
-    for member in line["members"]:
-        origin, fit_id = member["origin"], member["provenance"]["fit_id"]
-        parts.append(
-            f"{member['star']}: {origin}" + ("" if "#" in origin or fit_id is None else f" #{fit_id}")
-        )
-    return "; ".join(parts)
+    """Where each member's values of a suggestion line come from."""
+    from polstd.budget.calibrator_values import cited_origin
+
+    return "; ".join(f"{member['star']}: {cited_origin(member)}" for member in line["members"])
 
 
 def _print_suggestions(result: dict, scenario: str, band: int) -> None:

@@ -111,6 +111,14 @@ class ValueOrigin:
         }
 
 
+def cited_origin(member: dict[str, Any]) -> str:
+    """Where a member's values come from, naming the fit or published prediction by id: a
+    :meth:`MemberValue.to_dict` object as the suggestion lines print it (``published (…) #12``,
+    ``serkowski fit #7 (…)``)."""
+    origin, fit_id = member["origin"], member["provenance"]["fit_id"]
+    return origin if "#" in origin or fit_id is None else f"{origin} #{fit_id}"
+
+
 @dataclass(frozen=True)
 class MemberValue:
     """A member's calibrator values in one band (percent, degrees) and where they come from."""

@@ -81,6 +81,7 @@ def with_member_values(uow, lines: list[dict[str, Any]], candidates: list[Candid
     """The lines with their members' values and provenance (``members``: weak first, as in ``polstd set show
     --json``), from the fits the pool took them from."""
     from polstd.budget.calibrator_values import MemberValue
+    from polstd.budget.inputs import ROLES
     from polstd.services.set_values import origin_of
 
     by_name = {c.member.name: c for c in candidates}
@@ -90,7 +91,7 @@ def with_member_values(uow, lines: list[dict[str, Any]], candidates: list[Candid
     out = []
     for line, members in zip(lines, names, strict=True):
         values = []
-        for name, role in zip(members, ("weak", "polarized", "polarized"), strict=True):
+        for name, role in zip(members, ROLES, strict=True):
             origin = origin_of(fits[by_name[name].fit_id])
             values.append(MemberValue(by_name[name].member.as_calibrator(role), origin.describe(), origin))
         out.append({**line, "members": [v.to_dict() for v in values]})

@@ -33,11 +33,13 @@ PAGE_SIZE = 50
 def _templates(request: Request) -> Jinja2Templates:
     app = request.app
     if not hasattr(app.state, "templates"):
+        from polstd.budget.calibrator_values import cited_origin
         from polstd.web.app import HERE
 
         templates = Jinja2Templates(directory=HERE / "templates")
         templates.env.filters["pp"] = lambda x, d=2: "—" if x is None else f"{x:.{d}f}"
         templates.env.filters["urlname"] = lambda name: quote(str(name), safe="")
+        templates.env.filters["cited_origin"] = cited_origin
         app.state.templates = templates
     return app.state.templates
 
