@@ -59,7 +59,8 @@ def qu_of(p: float, pa_deg: float) -> tuple[float, float]:
 
 def pa_of(q: float, u: float) -> float:
     """The position angle of :func:`p_pa_from_qu` for one (q, u), in Python floats (``np.rad2deg``
-    multiplies by 180/π, as this does)."""
+    multiplies by 180/π, as this does).  The same value to the last bit or so: on CPUs with AVX-512 numpy's
+    arctan2 is its own SIMD code, not the C library's atan2 that :mod:`math` uses."""
     return fold_pa_deg(0.5 * (math.atan2(u, q) * (180.0 / math.pi)))
 
 

@@ -58,9 +58,13 @@ def test_the_scalar_forms_follow_the_array_rules():
     scalar = np.array([qu_of(pi, ai) for pi, ai in zip(p.tolist(), pa.tolist(), strict=True)])
     assert np.allclose(scalar[:, 0], q, rtol=1e-15, atol=1e-15)
     assert np.allclose(scalar[:, 1], u, rtol=1e-15, atol=1e-15)
-    assert [pa_of(qi, ui) for qi, ui in zip(q.tolist(), u.tolist(), strict=True)] == p_pa_from_qu(q, u)[
-        1
-    ].tolist()
+    scalar_pa = np.array([pa_of(qi, ui) for qi, ui in zip(q.tolist(), u.tolist(), strict=True)])
+    assert np.all((scalar_pa >= 0.0) & (scalar_pa < 180.0))
+    # numpy's arctan2 (like its cos and sin above) is its own SIMD code on CPUs with AVX-512, not the C
+    # library's atan2 that math uses: the two may differ in the last bit (seen at 104.23003267447618 against
+    # ...616), and a PA next to 0 may then fold to just below 180 on one side: compare on the circle.
+    difference = (scalar_pa - p_pa_from_qu(q, u)[1] + 90.0) % 180.0 - 90.0
+    assert np.max(np.abs(difference)) <= 1e-12
 
 
 def test_model_mueller_leakage_matches_the_paper():
