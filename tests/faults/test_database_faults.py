@@ -25,6 +25,8 @@ def _polstd(url: str, *args: str) -> subprocess.Popen:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # a process killed while printing may have cut a character (UTF-8 box drawing) in two
+        errors="replace",
         env={**os.environ, "POLSTD_DB": url},
     )
 
