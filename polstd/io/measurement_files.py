@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import datetime as dt
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -42,9 +43,10 @@ KNOWN_COLUMNS = {
 }
 
 
-@dataclass(frozen=True)
-class MeasurementRow:
-    """A validated row (percent, degrees, nm)."""
+class MeasurementRow(NamedTuple):
+    """A validated row (percent, degrees, nm).  A named tuple: one is made per row of a file, and a frozen
+    dataclass's constructor (each of its 15 fields set through ``object.__setattr__``) cost a fifth of
+    reading and validating a streamed file."""
 
     line: int
     star: str

@@ -4,10 +4,10 @@ Percent, degrees, nm."""
 
 from __future__ import annotations
 
-import dataclasses
 import datetime as dt
 import operator
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from polstd.cached_attribute import cached_attribute
 from polstd.polarimetry.stokes import qu_of
@@ -27,9 +27,11 @@ class FitSettings:
     spectra_dir: str | None = None
 
 
-@dataclass(frozen=True)
-class FitMeasurement:
-    """The part of a measurement a fit uses (percent, degrees, nm) and where it comes from."""
+class FitMeasurement(NamedTuple):
+    """The part of a measurement a fit uses (percent, degrees, nm) and where it comes from.  A named tuple:
+    one is made per measurement of every star an ingest refits (a frozen dataclass's constructor, which sets
+    each of its 14 fields through ``object.__setattr__``, cost a tenth of reading a streamed file's
+    measurements back for their fits)."""
 
     filter_name: str
     wavelength_nm: float | None
@@ -118,6 +120,4 @@ class FitInput:
 
 #: A measurement's fields other than the id the database gives (in C: a key is built per measurement of
 #: every star an ingest refits).
-_MEASUREMENT_CONTENT = operator.attrgetter(
-    *(f.name for f in dataclasses.fields(FitMeasurement) if f.name != "id")
-)
+_MEASUREMENT_CONTENT = operator.attrgetter(*(name for name in FitMeasurement._fields if name != "id"))
