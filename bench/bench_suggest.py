@@ -12,7 +12,9 @@ For each: the plan-objective ranking's time (screening, refinement, Monte Carlo 
 pairs pruned by the bound, the peak RSS of this process, and the rank correlation (Spearman) between the
 screening and the Monte Carlo over the confirmed triplets (target ≥ 0.8), beside the common-date model of
 earlier versions (``--common-date``: the baseline, run on the same pool when it has ≤ 2×10⁷ triplets) and its
-own correlation.  ``--workers N`` runs the screening and the confirmations on a local Dask cluster;
+own correlation.  The confirmation's own noise bounds what any screening can reach against it (the 50 best
+of a catalog are often within a few hundredths of a pp), so both are also compared with an independent Monte
+Carlo of ``--reference-n`` realizations (200,000; 0: none) of the same triplets.  ``--workers N`` runs the screening and the confirmations on a local Dask cluster;
 ``--per-pair K`` sets how many confirmed triplets may share a pair of polarized stars (0: no limit).
 """
 
@@ -76,6 +78,7 @@ def run(engine, scenario: str, selection: str, args, *, common_date: bool, execu
         top=min(10, args.confirm),
         realizations=args.n,
         common_date=common_date,
+        **({} if common_date else {"reference_realizations": args.reference_n}),
         executor=executor,
         **({} if common_date or args.per_pair is None else {"per_pair": args.per_pair}),
         **({"max_triplets": COMMON_DATE_LIMIT} if common_date else {}),
@@ -92,9 +95,16 @@ def report(label: str, result: dict) -> None:
         extra = (
             f"pairs {result['pairs']:,}, pruned by the bound {result['pairs_pruned']:,}; "
             f"triplets scored {result['triplets_scored']:,}; refined {result['refined']:,}; "
-            f"Spearman(screening, MC) over the {len(lines)} confirmed: {correlation:.2f} "
+            f"Spearman(screening, MC) over the {len(lines)} confirmed: {correlation:.3f} "
             f"(first-order stage alone {first_order:.2f}; target ≥ 0.8)"
         )
+        if "screening_vs_reference" in result["rank_correlation"]:
+            reference = result["rank_correlation"]
+            extra += (
+                f"; against an independent Monte Carlo of N = {reference['reference_realizations']:,}: "
+                f"the screening {reference['screening_vs_reference']:.3f}, the confirmation (N = "
+                f"{result['realizations']:,}) {reference['monte_carlo_vs_reference']:.3f}"
+            )
     else:
         correlation = spearman([x["screening_rmse_pp"] for x in lines], [x["total_rmse_pp"] for x in lines])
         extra = f"Spearman(screening, MC) over the {len(lines)} confirmed: {correlation:.2f}"
@@ -122,6 +132,12 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument(
         "--per-pair", type=int, default=None, help="confirmed triplets per pair [the default, 5]"
+    )
+    parser.add_argument(
+        "--reference-n",
+        type=int,
+        default=200_000,
+        help="realizations of the independent Monte Carlo the rankings are also checked against (0: none)",
     )
     parser.add_argument("--json", help="also write the plan-objective results (JSON) to this file prefix")
     args = parser.parse_args()

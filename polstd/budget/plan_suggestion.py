@@ -15,7 +15,10 @@ worst PA, or one PA) under the worse of the two roll signs (``robust``) — the 
 3. **Screening by Monte Carlo** of the best :data:`SCREEN_MC_FACTOR` × ``confirm``: ``polstd plan``'s own
    small Monte Carlo (:class:`polstd.budget.planning.Screen`, :data:`SCREEN_MC_REALIZATIONS` realizations on
    common random numbers), which has the heavy tails of ill-conditioned calibrations that no first-order
-   estimate has: among near-ties it is what ranks like the confirmation.
+   estimate has: among near-ties it is what ranks like the confirmation.  Then the best
+   :data:`SCREEN_FINE_FACTOR` × ``confirm`` of them again with :data:`SCREEN_FINE_REALIZATIONS` realizations:
+   the best ``confirm`` of a catalog are often within a few hundredths of a pp of each other, and the small
+   Monte Carlo's noise, not its model, was what ranked them differently from the confirmation.
 4. **Confirmation** of the best ``confirm`` — at most ``per_pair`` of them sharing a pair of polarized stars,
    each stage keeping the same multiple of ``per_pair`` as of ``confirm`` — by the Monte Carlo (the joint run
    over the target grid under both signs, N realizations), ranked with ties
@@ -50,11 +53,18 @@ from polstd.budget.plan_screening import (
 )
 from polstd.budget.planning import SIGNS, TARGET_ROLLS_DEG, PlanObjective, Screen
 from polstd.budget.targets import TargetGrid
+from polstd.rng import as_seed_sequence
 
 #: Stage 3 runs the plan's small Monte Carlo for this many times ``confirm`` of the refinement's best ...
 SCREEN_MC_FACTOR = 4
-#: ... with this many realizations (five times ``polstd plan``'s: its tails separate near-ties).
+#: ... with this many realizations (five times ``polstd plan``'s: its tails separate near-ties) ...
 SCREEN_MC_REALIZATIONS = 10_000
+#: ... then the best this many times ``confirm`` of those again, with this many realizations.  On the synthetic
+#: 4,000 × 800 pool (``bench/bench_suggest.py``) the 50 best lie within 0.05 pp: with 10,000 realizations
+#: alone the Spearman correlation of stage 3 with an independent N = 200,000 Monte Carlo was 0.71, with
+#: 40,000 0.98 (the confirmation's own, at N = 20,000: 0.84-0.93).
+SCREEN_FINE_FACTOR = 2
+SCREEN_FINE_REALIZATIONS = 40_000
 
 
 def refine_count(confirm: int) -> int:
@@ -297,14 +307,24 @@ def _at_most_per_pair(triplets: list[RefinedTriplet], per_pair: int) -> list[Ref
 
 
 def monte_carlo_screen(
-    pool: PlanPool, members, n_weak: int, refined, *, seed: int, executor=None, progress=None
+    pool: PlanPool,
+    members,
+    n_weak: int,
+    refined,
+    *,
+    seed: int,
+    realizations: int,
+    executor=None,
+    progress=None,
 ):
-    """Stage 3: the plan's own small Monte Carlo for the refined triplets, best first (ties by number)."""
+    """Stage 3: the plan's own small Monte Carlo (``realizations``) for the refined triplets, best first (ties
+    by number)."""
     tasks = [
-        ScreenTask(inputs, pool.grid, pool.objective, pool.signs, SCREEN_MC_REALIZATIONS, seed)
+        ScreenTask(inputs, pool.grid, pool.objective, pool.signs, realizations, seed)
         for inputs in _inputs_of(pool, members, n_weak, refined)
     ]
-    scores = _mapped(executor, screen_plan_triplet, tasks, progress, "screening by Monte Carlo")
+    stage = f"screening by Monte Carlo (N = {realizations:,})"
+    scores = _mapped(executor, screen_plan_triplet, tasks, progress, stage)
     screened = [replace(t, monte_carlo_pp=score) for t, score in zip(refined, scores, strict=True)]
     return sorted(screened, key=lambda t: (max(t.monte_carlo_pp.values()), t.number))
 
@@ -318,12 +338,16 @@ def rank_plan_triplets(
     realizations: int,
     seed: int,
     per_pair: int = 0,
+    reference_realizations: int = 0,
     executor=None,
     progress=None,
 ) -> dict[str, Any]:
     """Screen, refine, screen by a small Monte Carlo and confirm (see the module docstring); the confirmed
     lines ranked with ties.  ``per_pair`` (0: no limit): at most that many confirmed triplets share a pair of
-    polarized stars — the weak stars of a pair are often statistical ties, and alternatives are pairs."""
+    polarized stars — the weak stars of a pair are often statistical ties, and alternatives are pairs.
+    ``reference_realizations`` (0: none), a check of the ranking: the confirmed triplets' Monte Carlo again on
+    independent draws with that many realizations, and the rank correlations with it of the screening and of
+    the confirmation (whose own noise bounds what any screening can reach against it)."""
     import time
 
     from polstd.budget.triplets import rank_with_ties
@@ -339,7 +363,25 @@ def rank_plan_triplets(
     members = list(weak) + list(polarized)
     refined = monte_carlo_candidates(refine(pool, best), confirm, per_pair)
     screened = monte_carlo_screen(
-        pool, members, len(weak), refined, seed=seed, executor=executor, progress=progress
+        pool,
+        members,
+        len(weak),
+        refined,
+        seed=seed,
+        realizations=SCREEN_MC_REALIZATIONS,
+        executor=executor,
+        progress=progress,
+    )
+    finalists = _at_most_per_pair(screened, SCREEN_FINE_FACTOR * per_pair)[: SCREEN_FINE_FACTOR * confirm]
+    screened = monte_carlo_screen(
+        pool,
+        members,
+        len(weak),
+        finalists,
+        seed=seed,
+        realizations=SCREEN_FINE_REALIZATIONS,
+        executor=executor,
+        progress=progress,
     )
     screened = _at_most_per_pair(screened, per_pair)[:confirm]
     tasks = [
@@ -349,6 +391,9 @@ def rank_plan_triplets(
     confirmations = _mapped(executor, confirm_plan_triplet, tasks, progress, "confirming")
     lines = [plan_line(pool, members, len(weak), t, c) for t, c in zip(screened, confirmations, strict=True)]
     monte_carlo = [line["total_rmse_pp"] for line in lines]
+    reference = _reference_correlations(
+        tasks, lines, reference_realizations, seed=seed, executor=executor, progress=progress
+    )
     return {
         "triplets": pool.triplets,
         "pairs": pool.pairs,
@@ -356,6 +401,7 @@ def rank_plan_triplets(
         "triplets_scored": best.triplets_scored,
         "refined": int(best.number.size),
         "screened_by_monte_carlo": len(refined),
+        "screened_by_larger_monte_carlo": len(finalists),
         "per_pair": per_pair,
         "screening_seconds": screening_seconds,
         "rank_correlation": {
@@ -365,8 +411,46 @@ def rank_plan_triplets(
                 ("refined_first_order_vs_monte_carlo", "refined_rmse_pp"),
                 ("first_order_vs_monte_carlo", "first_order_rmse_pp"),
             )
-        },
+        }
+        | reference,
         "confirmed": rank_with_ties(lines),
+    }
+
+
+#: The random stream of the reference Monte Carlo (independent of the screening's and the confirmation's).
+REFERENCE_STREAM = 7
+
+
+def reference_objectives(
+    tasks: list[ConfirmTask], realizations: int, *, seed: int, executor=None, progress=None
+) -> list[float]:
+    """The worse sign's objective (pp) of each confirmation task run again with ``realizations`` on draws
+    independent of the confirmation's (a seed of their own, derived from ``seed``)."""
+    # an integer seed (the engine keys its chunks' streams by an integer seed's entropy)
+    stream = np.random.SeedSequence(as_seed_sequence(seed).entropy, spawn_key=(REFERENCE_STREAM,))
+    independent = int(stream.generate_state(1, np.uint64)[0])
+    again = _mapped(
+        executor,
+        confirm_plan_triplet,
+        [replace(task, realizations=realizations, seed=independent) for task in tasks],
+        progress,
+        "reference Monte Carlo",
+    )
+    return [max(c["objective_pp"].values()) for c in again]
+
+
+def _reference_correlations(
+    tasks: list[ConfirmTask], lines, realizations: int, *, seed: int, executor, progress
+) -> dict[str, Any]:
+    """Spearman's ρ of the screening and of the confirmation against the confirmed triplets' Monte Carlo on
+    independent draws with ``realizations`` (nothing when 0)."""
+    if realizations <= 0:
+        return {}
+    reference = reference_objectives(tasks, realizations, seed=seed, executor=executor, progress=progress)
+    return {
+        "reference_realizations": realizations,
+        "screening_vs_reference": spearman([line["screening_rmse_pp"] for line in lines], reference),
+        "monte_carlo_vs_reference": spearman([line["total_rmse_pp"] for line in lines], reference),
     }
 
 

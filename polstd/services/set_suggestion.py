@@ -148,6 +148,10 @@ class SuggestionRequest:
     #: objective only): the weak stars of the best pair are often all tied, and the alternatives worth
     #: showing are other pairs.
     per_pair: int = DEFAULT_PER_PAIR
+    #: A check of the ranking (0: none; the plan objective only): the confirmed triplets' Monte Carlo again on
+    #: independent draws with this many realizations, and the rank correlations of the screening and of the
+    #: confirmation with it (``rank_correlation``).
+    reference_realizations: int = 0
 
 
 def suggest_sets(
@@ -382,6 +386,7 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
         realizations=request.realizations,
         seed=request.seed,
         per_pair=request.per_pair,
+        reference_realizations=request.reference_realizations,
         executor=executor,
         progress=progress,
     )

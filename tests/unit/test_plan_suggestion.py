@@ -102,3 +102,53 @@ def test_refinement_picks_the_weak_date_that_minimizes_the_worse_sign():
         )
         worse = max(plan_suggestion.refined_objective_pp(pool, trial, s) for s in pool.signs)
         assert worse >= first.robust_pp - 1e-9
+
+
+def test_the_ranking_confirms_the_best_of_the_larger_monte_carlo_and_checks_itself(monkeypatch):
+    weak, polarized, pool = synthetic_pool(8, 10, seed=5)
+    monkeypatch.setattr(plan_suggestion, "SCREEN_MC_REALIZATIONS", 400)
+    monkeypatch.setattr(plan_suggestion, "SCREEN_FINE_REALIZATIONS", 1600)
+    stages = []
+    mapped = plan_suggestion._mapped
+
+    def recording(executor, function, tasks, progress, stage):
+        stages.append((stage, [getattr(t, "realizations", None) for t in tasks]))
+        return mapped(executor, function, tasks, progress, stage)
+
+    monkeypatch.setattr(plan_suggestion, "_mapped", recording)
+    ranked = plan_suggestion.rank_plan_triplets(
+        weak, polarized, pool, confirm=4, realizations=800, seed=11, reference_realizations=800
+    )
+    names = [name for name, _ in stages]
+    assert names[-4:] == [
+        "screening by Monte Carlo (N = 400)",
+        "screening by Monte Carlo (N = 1,600)",
+        "confirming",
+        "reference Monte Carlo",
+    ]
+    # the larger Monte Carlo screens twice `confirm` of the small one's best, and the confirmed are its best
+    assert ranked["screened_by_larger_monte_carlo"] == len(stages[-3][1]) == 8
+    assert set(stages[-3][1]) == {1600} and set(stages[-1][1]) == {800}
+    confirmed = ranked["confirmed"]
+    assert len(confirmed) == 4
+    correlations = ranked["rank_correlation"]
+    assert correlations["reference_realizations"] == 800
+    for key in ("screening_vs_reference", "monte_carlo_vs_reference"):
+        assert -1.0 <= correlations[key] <= 1.0
+
+
+def test_the_reference_monte_carlo_draws_its_own_numbers():
+    weak, polarized, pool = synthetic_pool(6, 8, seed=3)
+    members = list(weak) + list(polarized)
+    refined = plan_suggestion.refine(pool, plan_screening.run_screening(pool, 3))
+    tasks = [
+        plan_suggestion.ConfirmTask(inputs, pool.grid, pool.objective, 1000, 5)
+        for inputs in plan_suggestion._inputs_of(pool, members, len(weak), refined)
+    ]
+    confirmed = [max(plan_suggestion.confirm_plan_triplet(t)["objective_pp"].values()) for t in tasks]
+    reference = plan_suggestion.reference_objectives(tasks, 1000, seed=5)
+    # the same N, other draws: close, not equal; and the same seed gives the same reference again
+    assert all(r != c for r, c in zip(reference, confirmed, strict=True))
+    assert np.allclose(reference, confirmed, rtol=0.3)
+    assert plan_suggestion.reference_objectives(tasks, 1000, seed=5) == reference
+    assert plan_suggestion.reference_objectives(tasks, 1000, seed=6) != reference
