@@ -8,15 +8,15 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, overload
+from typing import Literal, NamedTuple, overload
 
 from polstd.errors import InputError
 from polstd.io.text_files import decoding_error, open_text
 
 
-@dataclass(frozen=True)
-class TableRow:
-    """One data row: its 1-based line number in the file and its cells by lower-case column name."""
+class TableRow(NamedTuple):
+    """One data row: its 1-based line number in the file and its cells by lower-case column name (a named
+    tuple: one is made per row of every file read)."""
 
     line: int
     values: dict[str, str | None]
