@@ -83,7 +83,9 @@ def run(engine, scenario: str, selection: str, args, *, common_date: bool, execu
         **({} if common_date or args.per_pair is None else {"per_pair": args.per_pair}),
         **({"max_triplets": COMMON_DATE_LIMIT} if common_date else {}),
     )
-    result["elapsed"] = time.perf_counter() - start
+    # the reference Monte Carlo is the bench's check, not part of the suggestion: timed apart
+    result["check_seconds"] = result.get("rank_correlation", {}).get("reference_seconds", 0.0)
+    result["elapsed"] = time.perf_counter() - start - result["check_seconds"]
     return result
 
 
@@ -103,7 +105,8 @@ def report(label: str, result: dict) -> None:
             extra += (
                 f"; against an independent Monte Carlo of N = {reference['reference_realizations']:,}: "
                 f"the screening {reference['screening_vs_reference']:.3f}, the confirmation (N = "
-                f"{result['realizations']:,}) {reference['monte_carlo_vs_reference']:.3f}"
+                f"{result['realizations']:,}) {reference['monte_carlo_vs_reference']:.3f} (the check: "
+                f"{result['check_seconds']:.0f} s more)"
             )
     else:
         correlation = spearman([x["screening_rmse_pp"] for x in lines], [x["total_rmse_pp"] for x in lines])

@@ -30,6 +30,7 @@ degrees at the interfaces, percentage points out.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -348,8 +349,6 @@ def rank_plan_triplets(
     ``reference_realizations`` (0: none), a check of the ranking: the confirmed triplets' Monte Carlo again on
     independent draws with that many realizations, and the rank correlations with it of the screening and of
     the confirmation (whose own noise bounds what any screening can reach against it)."""
-    import time
-
     from polstd.budget.triplets import rank_with_ties
 
     clock = time.perf_counter()
@@ -446,9 +445,11 @@ def _reference_correlations(
     independent draws with ``realizations`` (nothing when 0)."""
     if realizations <= 0:
         return {}
+    clock = time.perf_counter()
     reference = reference_objectives(tasks, realizations, seed=seed, executor=executor, progress=progress)
     return {
         "reference_realizations": realizations,
+        "reference_seconds": time.perf_counter() - clock,
         "screening_vs_reference": spearman([line["screening_rmse_pp"] for line in lines], reference),
         "monte_carlo_vs_reference": spearman([line["total_rmse_pp"] for line in lines], reference),
     }

@@ -132,7 +132,7 @@ def test_the_ranking_confirms_the_best_of_the_larger_monte_carlo_and_checks_itse
     confirmed = ranked["confirmed"]
     assert len(confirmed) == 4
     correlations = ranked["rank_correlation"]
-    assert correlations["reference_realizations"] == 800
+    assert correlations["reference_realizations"] == 800 and correlations["reference_seconds"] > 0
     for key in ("screening_vs_reference", "monte_carlo_vs_reference"):
         assert -1.0 <= correlations[key] <= 1.0
 
