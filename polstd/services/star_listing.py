@@ -7,6 +7,7 @@ published one: :meth:`FitRepository.band_values`); its class and sample are the 
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -68,6 +69,8 @@ class CatalogSnapshot:
     identifiers: tuple[tuple[int, str], ...]
     #: (band, sort) -> the entries' order, computed on first use (a cache: the snapshot never changes)
     orders: dict[tuple[str, str], tuple[int, ...]] = field(default_factory=dict, compare=False, repr=False)
+    #: The identifiers as one text and where each starts (:meth:`matching_ids`), made on first use.
+    search_index: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def stars(self, band: str) -> tuple[dict[str, Any], ...]:
         """Every star's entry in ``band`` (InputError for a band that is not a CGI band)."""
@@ -86,6 +89,38 @@ class CatalogSnapshot:
             self.orders[(band, sort)] = tuple(ranked)
         return self.orders[(band, sort)]
 
+    def matching_ids(self, keys) -> set[int]:
+        """The stars with an identifier that contains one of ``keys`` (``key in identifier``).  A search
+        scanned every identifier in Python (4 ms a page for 10,000 stars); the identifiers are one text
+        here, searched by ``str.find`` at C speed, each hit mapped to its identifier by bisection."""
+        if not self.identifiers:
+            return set()
+        if any(IDENTIFIER_SEPARATOR in key for key in keys):  # not a name: the plain scan gives the answer
+            return {star_id for star_id, name in self.identifiers if any(k in name for k in keys)}
+        if not self.search_index:
+            names = [name for _, name in self.identifiers]
+            starts, position = [], 0
+            for name in names:
+                starts.append(position)
+                position += len(name) + 1
+            self.search_index.update(text=IDENTIFIER_SEPARATOR.join(names), starts=starts)
+        text, starts = self.search_index["text"], self.search_index["starts"]
+        found: set[int] = set()
+        for key in keys:
+            position = text.find(key)
+            while position >= 0:
+                # a key without the separator lies within one identifier: the one that starts at or before it
+                k = bisect.bisect_right(starts, position) - 1
+                found.add(self.identifiers[k][0])
+                if k + 1 == len(starts):
+                    break
+                position = text.find(key, starts[k + 1])
+        return found
+
+
+#: Between identifiers in the search text: NUL, which no name may contain (:func:`polstd.names.check_name`).
+IDENTIFIER_SEPARATOR = "\x00"
+
 
 def catalog_snapshot(uow, previous: CatalogSnapshot | None = None) -> CatalogSnapshot:
     """The snapshot of the catalog now (``previous`` itself when nothing changed since it)."""
@@ -103,8 +138,7 @@ def catalog_snapshot(uow, previous: CatalogSnapshot | None = None) -> CatalogSna
 
 
 def _matching_ids(snapshot: CatalogSnapshot, search: str) -> set[int]:
-    keys = {normalize_identifier(search), normalize_text(search)}
-    return {star_id for star_id, name in snapshot.identifiers if any(k in name for k in keys)}
+    return snapshot.matching_ids({normalize_identifier(search), normalize_text(search)})
 
 
 def list_stars(
@@ -140,17 +174,16 @@ def list_stars(
             members = set(uow.selections.star_ids(selection))
         wanted = members if wanted is None else wanted & members
     ids, band_entries = snapshot.star_ids, snapshot.entries[band]
-    entries = [
-        band_entries[i]
-        for i in snapshot.order(band, sort)
-        if (wanted is None or ids[i] in wanted)
-        and (cls is None or band_entries[i]["class"] == cls)
-        and (sample is None or band_entries[i]["sample"] == sample)
-    ]
-    return {
-        "total": len(entries),
-        "offset": offset,
-        "limit": limit,
-        "band": band,
-        "stars": entries[offset : offset + limit],
-    }
+    order = snapshot.order(band, sort)
+    if wanted is None and cls is None and sample is None:  # every star: only the page's entries are made
+        total, page = len(order), [band_entries[i] for i in order[offset : offset + limit]]
+    else:
+        entries = [
+            band_entries[i]
+            for i in order
+            if (wanted is None or ids[i] in wanted)
+            and (cls is None or band_entries[i]["class"] == cls)
+            and (sample is None or band_entries[i]["sample"] == sample)
+        ]
+        total, page = len(entries), entries[offset : offset + limit]
+    return {"total": total, "offset": offset, "limit": limit, "band": band, "stars": page}
