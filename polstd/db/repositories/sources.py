@@ -149,14 +149,21 @@ class SourceRepository(Repository):
     def nights(self, names: Collection[str] | None = None) -> list[SourceRecord]:
         """Ingested observing nights, newest first, with their files (only the sources called ``names``
         when given)."""
-        query = select(Source).where(Source.kind == "night")
+        table, files = tables.sources, tables.source_files  # Core: a star page asks, mostly for none
+        query = select(*(table.c[c] for c in SOURCE_COLUMNS)).where(table.c.kind == "night")
         if names is not None:
-            query = query.where(Source.name.in_(sorted(names)))
+            query = query.where(table.c.name.in_(sorted(names)))
+        rows = self.core.execute(query.order_by(table.c.night_date.desc(), table.c.id.desc())).all()
+        by_source: dict[int, list[SourceFileRecord]] = {row.id: [] for row in rows}
+        for chunk in chunks(list(by_source)):
+            for source_id, file_name, sha256 in self.core.execute(
+                select(files.c.source_id, files.c.file_name, files.c.sha256)
+                .where(files.c.source_id.in_(chunk))
+                .order_by(files.c.id)
+            ):
+                by_source[source_id].append(SourceFileRecord(file_name, sha256))
         return [
-            source_record(s)
-            for s in self.session.scalars(
-                query.options(selectinload(Source.files)).order_by(Source.night_date.desc(), Source.id.desc())
-            )
+            SourceRecord(**columns_of(row, SOURCE_COLUMNS), files=tuple(by_source[row.id])) for row in rows
         ]
 
 
