@@ -11,6 +11,7 @@ zone is given), ``gaia_source_id``, ``bp_rp``, ``v``.  Any bad row raises
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -19,7 +20,7 @@ import numpy as np
 from polstd.catalog.identifiers import parse_gaia_source_id
 from polstd.errors import InputError
 from polstd.io.polarization_units import PERCENT_MAX, check_guessed_unit, p_scale
-from polstd.io.text_tables import RawTable, TableRow, parse_float, require_columns
+from polstd.io.text_tables import RawTable, RowBlock, TableRow, parse_float, require_columns
 from polstd.names import check_name, name_problem
 from polstd.polarimetry.passbands import canonical_filter_name
 from polstd.polarimetry.stokes import normalize_pa, pa_error_from_p
@@ -163,9 +164,18 @@ class _RowByRow(Exception):
     """A block that the columnar reader leaves to the row-by-row one (which reports the first problem)."""
 
 
-def _cells(rows: list[TableRow], column: str) -> list[str | None]:
+def _cells(rows: Sequence[TableRow], column: str) -> list[str | None]:
     """A column's cells as :meth:`TableRow.get` reads them: stripped, a blank cell None."""
+    if isinstance(rows, RowBlock):
+        cells = rows.column(column)
+        if cells is None:
+            return [None] * len(rows)
+        return [None if c is None or not (v := c.strip()) else v for c in cells]
     return [None if (v := r.values.get(column)) is None or not (v := v.strip()) else v for r in rows]
+
+
+def _lines(rows: Sequence[TableRow]) -> list[int]:
+    return list(rows.lines) if isinstance(rows, RowBlock) else [r.line for r in rows]
 
 
 def _numbers(cells: list[str | None], *, required: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -192,7 +202,7 @@ def _memo(cells: list[str | None], parse) -> list:
     return [known[c] if c in known else known.setdefault(c, parse(c)) for c in cells]
 
 
-def _filters(rows: list[TableRow], library) -> tuple[list[str], np.ndarray]:
+def _filters(rows: Sequence[TableRow], library) -> tuple[list[str], np.ndarray]:
     """(filter name, wavelength) of every row (``mono`` for a wavelength without a filter); a row with
     neither, or an unknown filter, is left to the row-by-row reader."""
     wavelength, no_wavelength = _numbers(_cells(rows, "wavelength_nm"))
@@ -232,7 +242,7 @@ def _quiet(parse):
     return wrapped
 
 
-def _columnar_rows(rows: list[TableRow], path: str, library, scale: float) -> list[MeasurementRow]:
+def _columnar_rows(rows: Sequence[TableRow], path: str, library, scale: float) -> list[MeasurementRow]:
     """The rows of a block read column by column with the checks of :func:`_row` (the same values);
     :class:`_RowByRow` when any row has a problem."""
     stars = _cells(rows, "star")
@@ -263,7 +273,7 @@ def _columnar_rows(rows: list[TableRow], path: str, library, scale: float) -> li
     gaia = _memo(_cells(rows, "gaia_source_id"), _quiet(lambda t: parse_gaia_source_id(t, file=path, line=0)))
     bp_rp, v_mag = (_or_none(*_numbers(_cells(rows, c))) for c in ("bp_rp", "v"))
     columns = (
-        [r.line for r in rows],
+        _lines(rows),
         stars,
         _or_none(ra, ra_blank),
         _or_none(dec, dec_blank),
@@ -282,7 +292,7 @@ def _columnar_rows(rows: list[TableRow], path: str, library, scale: float) -> li
     return [MeasurementRow(*values) for values in zip(*columns, strict=True)]
 
 
-def parse_rows(rows: list[TableRow], path: str, library, scale: float) -> list[MeasurementRow]:
+def parse_rows(rows: Sequence[TableRow], path: str, library, scale: float) -> list[MeasurementRow]:
     """Validate rows (``scale``: percent per unit of the file's p): column by column, and row by row when
     any row has a problem so that the first one raises ``FILE:LINE: field: reason``."""
     try:
@@ -324,7 +334,7 @@ class StreamedUnitCheck:
     p_max: float = 0.0
     p_err_max: float = 0.0
 
-    def parse(self, rows: list[TableRow], path: str, library) -> list[MeasurementRow]:
+    def parse(self, rows: Sequence[TableRow], path: str, library) -> list[MeasurementRow]:
         parsed = parse_rows(rows, path, library, self.scale)
         if parsed:
             self.p_max = max(self.p_max, max(r.p for r in parsed))

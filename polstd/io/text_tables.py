@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +24,40 @@ class TableRow(NamedTuple):
     def get(self, column: str) -> str | None:
         value = self.values.get(column)
         return None if value is None or value.strip() == "" else value.strip()
+
+
+class RowBlock(Sequence[TableRow]):
+    """Rows of a table read together, kept as the reader gave them: their lines, and their cells as lists in
+    the header's order.  :meth:`column` gives a column's cells at C speed (one transpose for the block);
+    a :class:`TableRow` is made only when a row is asked for (the row-by-row reader, which reports the first
+    problem).  A dict per row cost a tenth of reading a streamed file."""
+
+    def __init__(self, columns: list[str], lines: list[int], cells: list[list[str | None]]):
+        self.columns = columns
+        self.lines = lines
+        self._cells = cells
+        self._by_column: dict[str, tuple] | None = None
+
+    def __len__(self) -> int:
+        return len(self.lines)
+
+    @overload
+    def __getitem__(self, index: int) -> TableRow: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> list[TableRow]: ...
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[k] for k in range(*index.indices(len(self)))]
+        return TableRow(self.lines[index], dict(zip(self.columns, self._cells[index], strict=True)))
+
+    def column(self, name: str) -> tuple | None:
+        """The cells of column ``name`` as read (None when the table has no such column)."""
+        if self._by_column is None:
+            transposed = zip(*self._cells, strict=True) if self._cells else ((),) * len(self.columns)
+            self._by_column = dict(zip(self.columns, transposed, strict=True))
+        return self._by_column.get(name)
 
 
 @dataclass(frozen=True)
@@ -178,9 +212,7 @@ def iter_csv_records(handle, name: str) -> Iterator[tuple[int, list[str | None]]
 
 
 @contextmanager
-def streamed_csv_table(
-    path: str | Path, block_rows: int
-) -> Iterator[tuple[list[str], Iterator[list[TableRow]]]]:
+def streamed_csv_table(path: str | Path, block_rows: int) -> Iterator[tuple[list[str], Iterator[RowBlock]]]:
     """A CSV table read ``block_rows`` rows at a time, with the checks of :func:`read_cells` (decoding,
     physical lines, column counts, an empty or header-only file refused): ``(columns, blocks)``, the
     columns in lower case.  Memory is bounded by one block, whatever the file's size."""
@@ -199,21 +231,24 @@ def streamed_csv_table(
             raise decoding_error(path, exc) from None
 
 
-def _blocks(records, columns: list[str], name: str, block_rows: int) -> Iterator[list[TableRow]]:
-    block: list[TableRow] = []
+def _blocks(records, columns: list[str], name: str, block_rows: int) -> Iterator[RowBlock]:
+    lines: list[int] = []
+    cells: list[list[str | None]] = []
     seen = False
+    width = len(columns)
     for line, row in records:
-        if len(row) != len(columns):
-            raise InputError(f"expected {len(columns)} columns, found {len(row)}", file=name, line=line)
-        block.append(TableRow(line, dict(zip(columns, row, strict=True))))
+        if len(row) != width:
+            raise InputError(f"expected {width} columns, found {len(row)}", file=name, line=line)
+        lines.append(line)
+        cells.append(row)
         seen = True
-        if len(block) >= block_rows:
-            yield block
-            block = []
+        if len(lines) >= block_rows:
+            yield RowBlock(columns, lines, cells)
+            lines, cells = [], []
     if not seen:
         raise InputError("has a header but no data rows", file=name)
-    if block:
-        yield block
+    if lines:
+        yield RowBlock(columns, lines, cells)
 
 
 _NUL = (

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from polstd.errors import InputError
 from polstd.io.measurement_files import _columnar_rows, _row, _RowByRow, parse_rows
-from polstd.io.text_tables import TableRow
+from polstd.io.text_tables import RowBlock, TableRow
 from polstd.polarimetry.passbands import FilterLibrary
 
 #: Cells that are valid somewhere and invalid elsewhere (blank, not numbers, out of range, non-finite,
@@ -71,6 +71,19 @@ def _parsed(rows, library, scale):
 def test_columns_and_rows_agree(library, cells, scale):
     rows = [TableRow(line, values) for line, values in enumerate(cells, start=2)]
     assert _parsed(rows, library, scale) == _row_by_row(rows, library, scale)
+    # the streamed reader's blocks (cells as lists, rows made only when asked) read the same
+    columns = list(cells[0])
+    block = RowBlock(columns, [r.line for r in rows], [[c[k] for k in columns] for c in cells])
+    assert _parsed(block, library, scale) == _row_by_row(rows, library, scale)
+
+
+def test_a_block_gives_its_rows_and_columns():
+    block = RowBlock(["star", "p"], [5, 9], [["A", " 1 "], ["B", ""]])
+    assert len(block) == 2 and block[1] == TableRow(9, {"star": "B", "p": ""})
+    assert block[0:2] == [TableRow(5, {"star": "A", "p": " 1 "}), TableRow(9, {"star": "B", "p": ""})]
+    assert list(block) == block[:]
+    assert block.column("p") == (" 1 ", "") and block.column("pa") is None
+    assert RowBlock(["star"], [], []).column("star") == ()
 
 
 def test_a_valid_block_is_read_by_columns(library):
