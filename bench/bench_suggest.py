@@ -14,8 +14,9 @@ screening and the Monte Carlo over the confirmed triplets (target ≥ 0.8), besi
 earlier versions (``--common-date``: the baseline, run on the same pool when it has ≤ 2×10⁷ triplets) and its
 own correlation.  The confirmation's own noise bounds what any screening can reach against it (the 50 best
 of a catalog are often within a few hundredths of a pp), so both are also compared with an independent Monte
-Carlo of ``--reference-n`` realizations (200,000; 0: none) of the same triplets.  ``--workers N`` runs the screening and the confirmations on a local Dask cluster;
-``--per-pair K`` sets how many confirmed triplets may share a pair of polarized stars (0: no limit).
+Carlo of ``--reference-n`` realizations (200,000; 0: none) of the same triplets.  ``--workers N`` runs the
+screening and the confirmations on a local Dask cluster; ``--per-pair K`` sets how many confirmed triplets
+may share a pair of polarized stars (0: no limit).
 """
 
 from __future__ import annotations

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -361,28 +362,12 @@ def rank_plan_triplets(
     screening_seconds = time.perf_counter() - clock
     members = list(weak) + list(polarized)
     refined = monte_carlo_candidates(refine(pool, best), confirm, per_pair)
-    screened = monte_carlo_screen(
-        pool,
-        members,
-        len(weak),
-        refined,
-        seed=seed,
-        realizations=SCREEN_MC_REALIZATIONS,
-        executor=executor,
-        progress=progress,
+    screen = partial(
+        monte_carlo_screen, pool, members, len(weak), seed=seed, executor=executor, progress=progress
     )
+    screened = screen(refined, realizations=SCREEN_MC_REALIZATIONS)
     finalists = _at_most_per_pair(screened, SCREEN_FINE_FACTOR * per_pair)[: SCREEN_FINE_FACTOR * confirm]
-    screened = monte_carlo_screen(
-        pool,
-        members,
-        len(weak),
-        finalists,
-        seed=seed,
-        realizations=SCREEN_FINE_REALIZATIONS,
-        executor=executor,
-        progress=progress,
-    )
-    screened = _at_most_per_pair(screened, per_pair)[:confirm]
+    screened = _at_most_per_pair(screen(finalists, realizations=SCREEN_FINE_REALIZATIONS), per_pair)[:confirm]
     tasks = [
         ConfirmTask(inputs, pool.grid, pool.objective, realizations, seed)
         for inputs in _inputs_of(pool, members, len(weak), screened)

@@ -8,6 +8,7 @@ published one: :meth:`FitRepository.band_values`); its class and sample are the 
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -99,10 +100,7 @@ class CatalogSnapshot:
             return {star_id for star_id, name in self.identifiers if any(k in name for k in keys)}
         if not self.search_index:
             names = [name for _, name in self.identifiers]
-            starts, position = [], 0
-            for name in names:
-                starts.append(position)
-                position += len(name) + 1
+            starts = list(itertools.accumulate((len(name) + 1 for name in names[:-1]), initial=0))
             self.search_index.update(text=IDENTIFIER_SEPARATOR.join(names), starts=starts)
         text, starts = self.search_index["text"], self.search_index["starts"]
         found: set[int] = set()
