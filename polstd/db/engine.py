@@ -102,13 +102,24 @@ def make_engine(url: str | None = None) -> Engine:
                 f"for PostgreSQL: pip install 'polstd[postgres]'",
                 field="db_url",
             ) from None
+        if engine.dialect.name == "postgresql":
+            from polstd.db.locking import set_session_lock_timeout
+
+            event.listen(engine, "connect", set_session_lock_timeout)
     event.listen(engine, "handle_error", functools.partial(_user_failure, url=parsed))
     return engine
+
+
+#: ``connection.info`` key set while a read-only unit of work holds the connection: a write it tries is a
+#: programming error, refused by the database, not a read-only file to tell the user about.
+READ_ONLY_UNIT = "polstd_read_only_unit"
 
 
 def _user_failure(context, *, url):
     from polstd.db.conditions import database_failure
 
+    if context.connection is not None and context.connection.info.get(READ_ONLY_UNIT):
+        return None
     original = context.original_exception
     return database_failure(original, url) if original is not None else None
 

@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from sqlalchemy import Connection, Engine, text
 from sqlalchemy.exc import IntegrityError, OperationalError
 
-from polstd.db.engine import SQLITE_BEGIN, SQLITE_BUSY_TIMEOUT_MS
+from polstd.db.engine import READ_ONLY_UNIT, SQLITE_BEGIN, SQLITE_BUSY_TIMEOUT_MS
 from polstd.errors import ConflictError, DatabaseStateError, LockTimeoutError
 
 #: How long a writer waits for another (seconds) unless ``POLSTD_LOCK_TIMEOUT`` says otherwise.
@@ -85,23 +85,70 @@ def _begin_sqlite_writer(
         _busy_timeout(connection, SQLITE_BUSY_TIMEOUT_MS)
 
 
+#: ``connection.info`` key: the ``lock_timeout`` (ms) a PostgreSQL connection was opened with.
+PG_LOCK_TIMEOUT_MS = "polstd_lock_timeout_ms"
+
+
+def set_session_lock_timeout(dbapi_connection, connection_record) -> None:
+    """A new PostgreSQL connection's ``lock_timeout`` (:func:`lock_timeout_s`), set once for the session, so
+    that a transaction sets it again (``SET LOCAL``, one more round trip) only when it waits otherwise."""
+    milliseconds = int(lock_timeout_s() * 1000)
+    autocommit = dbapi_connection.autocommit
+    dbapi_connection.autocommit = True  # a session setting outside any transaction: no rollback undoes it
+    try:
+        dbapi_connection.execute(f"SET lock_timeout = '{milliseconds}ms'")
+    finally:
+        dbapi_connection.autocommit = autocommit
+    connection_record.info[PG_LOCK_TIMEOUT_MS] = milliseconds
+
+
+def _sqlite_query_only(connection: Connection, on: bool) -> None:
+    driver = connection.connection.driver_connection
+    assert driver is not None
+    driver.execute(f"PRAGMA query_only = {'ON' if on else 'OFF'}")
+    connection.info[READ_ONLY_UNIT] = on
+
+
+def end_read_only(connection: Connection) -> None:
+    """Give a read-only unit of work's connection back able to write (SQLite's ``query_only`` is the
+    connection's until turned off; PostgreSQL's read-only setting is reset by SQLAlchemy's pool)."""
+    if connection.dialect.name == "sqlite" and not connection.closed:
+        _sqlite_query_only(connection, False)
+    else:
+        connection.info[READ_ONLY_UNIT] = False
+
+
+def _begin_postgresql(connection: Connection, timeout_s: float, *, read_only: bool) -> None:
+    if read_only:
+        connection.execution_options(postgresql_readonly=True)  # reset when the connection is returned
+    connection.info[READ_ONLY_UNIT] = read_only
+    connection.begin()
+    milliseconds = int(timeout_s * 1000)
+    if connection.info.get(PG_LOCK_TIMEOUT_MS) != milliseconds:
+        connection.execute(text(f"SET LOCAL lock_timeout = '{milliseconds}ms'"))
+
+
 def begin_connection(
     engine: Engine,
     *,
     write: bool,
+    read_only: bool = False,
     timeout_s: float | None = None,
     on_wait: Callable[[str], None] | None = None,
 ) -> Connection:
-    """A connection in a transaction, begun as a writer (see the module docstring) when ``write``."""
+    """A connection in a transaction, begun as a writer (see the module docstring) when ``write``, as a
+    ``READ ONLY`` transaction on PostgreSQL when ``read_only``."""
     timeout_s = lock_timeout_s() if timeout_s is None else timeout_s
     connection = engine.connect()
     try:
         if connection.dialect.name == "sqlite" and write:
             _begin_sqlite_writer(connection, timeout_s, on_wait)
+        elif connection.dialect.name == "postgresql":
+            _begin_postgresql(connection, timeout_s, read_only=read_only)
         else:
+            if read_only:
+                _sqlite_query_only(connection, True)
             connection.begin()
-            if connection.dialect.name == "postgresql":
-                connection.execute(text(f"SET LOCAL lock_timeout = '{int(timeout_s * 1000)}ms'"))
     except BaseException:
         connection.close()
         raise

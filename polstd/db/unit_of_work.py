@@ -11,6 +11,12 @@ Leaving the block without :meth:`UnitOfWork.commit` rolls everything back, so a
 failure part-way leaves the database as it was.  A ``with uow:`` inside an
 open one joins the open transaction (its commit is the outer one's), so use
 cases can call each other.
+
+``UnitOfWork(engine, read_only=True)`` is for requests that only read (the service's pages): the database
+refuses a write in it (SQLite's ``query_only``; on PostgreSQL a ``READ ONLY`` transaction), and on
+PostgreSQL each block ends with ``COMMIT``
+(the same as a rollback for a transaction that cannot write), because a rollback makes the driver forget the
+statements it has prepared on the server, which a service asks for again on every page.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from typing import TYPE_CHECKING
 
 from sqlalchemy import Connection, Engine
 
-from polstd.db.locking import as_conflict, begin_connection, translated_conflicts
+from polstd.db.locking import as_conflict, begin_connection, end_read_only, translated_conflicts
 from polstd.db.repositories.common import DatabaseAccess
 
 if TYPE_CHECKING:
@@ -81,8 +87,10 @@ class UnitOfWork:
         *,
         lock_timeout_s: float | None = None,
         on_wait: Callable[[str], None] | None = None,
+        read_only: bool = False,
     ):
         self.engine = engine
+        self.read_only = read_only
         self._access: DatabaseAccess | None = None
         self._depth = 0
         self._committed = False
@@ -96,6 +104,8 @@ class UnitOfWork:
         begins (``BEGIN IMMEDIATE``), so that what it read cannot be changed under it by another writer, and
         it waits for a writer that holds the lock — saying so through ``on_wait`` — up to ``lock_timeout_s``;
         on PostgreSQL it waits for the rows it locks up to the same timeout."""
+        if self.read_only:
+            raise ValueError("a read_only unit of work cannot write")
         if self._depth == 0:
             self._write = True
         return self
@@ -110,7 +120,11 @@ class UnitOfWork:
             return self
         write, self._write = self._write, False
         connection = begin_connection(
-            self.engine, write=write, timeout_s=self.lock_timeout_s, on_wait=self.on_wait
+            self.engine,
+            write=write,
+            read_only=self.read_only,
+            timeout_s=self.lock_timeout_s,
+            on_wait=self.on_wait,
         )
         self._access = DatabaseAccess(connection, _orm_session)
         self._committed = False
@@ -150,6 +164,11 @@ class UnitOfWork:
                     if session is not None:
                         session.commit()
                     connection.commit()
+            elif exc_type is None and self.read_only and self.dialect == "postgresql":
+                if session is not None:
+                    session.close()
+                    session = None
+                connection.commit()  # nothing to undo: a commit keeps the driver's prepared statements
             elif session is not None:
                 session.rollback()
         finally:
@@ -157,6 +176,8 @@ class UnitOfWork:
                 session.close()
             if connection.in_transaction():
                 connection.rollback()
+            if self.read_only:
+                end_read_only(connection)
             connection.close()
         if exc is not None and (translated := as_conflict(exc)) is not None:
             # A write inside the block met a concurrent writer: rolled back above, said as a conflict.

@@ -21,9 +21,14 @@ SESSION_COOKIE = "polstd_session"
 CSRF_COOKIE = "polstd_csrf"
 
 
+#: The requests that only read: their units of work are read-only (:class:`polstd.db.UnitOfWork`).
+READING_METHODS = frozenset({"GET", "HEAD"})
+
+
 def uow(request: Request) -> UnitOfWork:
-    """A unit of work on the service's database (one per use, never shared between requests)."""
-    return UnitOfWork(request.app.state.engine)
+    """A unit of work on the service's database (one per use, never shared between requests); read-only for a
+    GET (a page or a listing never writes, and the database refuses it if one tried)."""
+    return UnitOfWork(request.app.state.engine, read_only=request.method in READING_METHODS)
 
 
 def current_user(request: Request):

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import bindparam, select, update
 
 from polstd.db.records import BandValue, FitRecord, PredictionRecord
 from polstd.db.repositories.common import Repository, bulk_insert, chunks, columns_of
@@ -50,10 +50,28 @@ _FITS = select(*(fits_table.c[name] for name in FIT_COLUMNS), sources.c.name.lab
 )
 
 
+#: A star's fits, newest first, each with its predictions by band: one row per prediction (one for a fit
+#: without any), so that a star page reads its fit history in one query.
+_HISTORY = (
+    _FITS.add_columns(*(band_predictions.c[name].label(f"prediction_{name}") for name in PREDICTION_COLUMNS))
+    .outerjoin(band_predictions, band_predictions.c.fit_id == fits_table.c.id)
+    .where(fits_table.c.star_id == bindparam("star_id"))
+    .order_by(fits_table.c.id.desc(), band_predictions.c.band)
+)
+
+
+def _fit_record(row, predictions) -> FitRecord:
+    return FitRecord(
+        **columns_of(row, FIT_COLUMNS), source_name=row.source_name, predictions=tuple(predictions)
+    )
+
+
 class FitRepository(Repository):
     """Fits and their predictions."""
 
     def _fits(self, *conditions, order=None) -> list[FitRecord]:
+        """Fits, then their predictions in chunks (two queries: many fits' predictions joined to them would
+        repeat each fit's provenance once per band)."""
         query = _FITS.where(*conditions)
         if order is not None:
             query = query.order_by(*order)
@@ -66,14 +84,7 @@ class FitRepository(Repository):
                 .order_by(band_predictions.c.band)
             ):
                 predictions[row.fit_id].append(PredictionRecord(**columns_of(row, PREDICTION_COLUMNS)))
-        return [
-            FitRecord(
-                **columns_of(row, FIT_COLUMNS),
-                source_name=row.source_name,
-                predictions=tuple(predictions[row.id]),
-            )
-            for row in found
-        ]
+        return [_fit_record(row, predictions[row.id]) for row in found]
 
     def current(self, star_ids) -> dict[int, FitRecord]:
         """The current fit of each star that has one, with its predictions."""
@@ -85,8 +96,17 @@ class FitRepository(Repository):
         return out
 
     def history(self, star_id: int) -> list[FitRecord]:
-        """Every fit of a star, newest first."""
-        return self._fits(fits_table.c.star_id == star_id, order=(fits_table.c.id.desc(),))
+        """Every fit of a star, newest first (one query)."""
+        rows: dict[int, Any] = {}
+        predictions: dict[int, list[PredictionRecord]] = {}
+        for row in self.core.execute(_HISTORY, {"star_id": star_id}):
+            if row.id not in rows:
+                rows[row.id], predictions[row.id] = row, []
+            if row.prediction_band is not None:
+                predictions[row.id].append(
+                    PredictionRecord(*(getattr(row, f"prediction_{name}") for name in PREDICTION_COLUMNS))
+                )
+        return [_fit_record(row, predictions[fit_id]) for fit_id, row in rows.items()]
 
     def by_id(self, fit_id: int) -> FitRecord | None:
         found = self._fits(fits_table.c.id == fit_id)

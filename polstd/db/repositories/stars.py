@@ -43,6 +43,19 @@ STAR_COLUMNS = (
 #: A star's columns (Core: a star page reads them without the ORM).
 _STARS = select(*(tables.stars.c[name] for name in STAR_COLUMNS))
 
+#: A star found by one of its identifiers, one row per identifier of the star (in their order).
+_STAR_BY_IDENTIFIER = (
+    _STARS.add_columns(tables.identifiers.c.name.label("identifier"))
+    .join(tables.identifiers, tables.identifiers.c.star_id == tables.stars.c.id)
+    .where(
+        tables.stars.c.id
+        == select(tables.identifiers.c.star_id)
+        .where(tables.identifiers.c.normalized == bindparam("normalized"))
+        .scalar_subquery()
+    )
+    .order_by(tables.identifiers.c.id)
+)
+
 
 class StarRepository(Repository):
     """Stars and their identifiers."""
@@ -55,12 +68,14 @@ class StarRepository(Repository):
         ).one_or_none()
 
     def find(self, name: str) -> StarRecord | None:
-        """The star one of whose identifiers normalizes like ``name``, with its identifiers (two queries: a
-        star page asks for one on every request)."""
-        identifiers = tables.identifiers
-        owner = select(identifiers.c.star_id).where(identifiers.c.normalized == normalize_identifier(name))
-        row = self.core.execute(_STARS.where(tables.stars.c.id == owner.scalar_subquery())).one_or_none()
-        return None if row is None else self._records([row])[0]
+        """The star one of whose identifiers normalizes like ``name``, with its identifiers (one query: a star
+        page asks for one on every request)."""
+        rows = self.core.execute(_STAR_BY_IDENTIFIER, {"normalized": normalize_identifier(name)}).all()
+        if not rows:
+            return None
+        return StarRecord(
+            **columns_of(rows[0], STAR_COLUMNS), identifiers=tuple(row.identifier for row in rows)
+        )
 
     def get(self, name: str) -> StarRecord:
         """Like :meth:`find`; NotFoundError when there is no such star."""
