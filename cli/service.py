@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from polstd.execution import DEFAULT_JOB_NICENESS, MAX_NICENESS
 from polstd_cli.support import PolstdGroup, catalog_uow, state, stdout_console
 
 user_app = typer.Typer(
@@ -41,6 +42,15 @@ def serve_command(
             "the process that starts them"
         ),
     ] = 1,
+    job_niceness: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            max=MAX_NICENESS,
+            help="niceness of the jobs' threads (0-19; not those of a --scheduler cluster): a long budget "
+            "slows down rather than the pages",
+        ),
+    ] = DEFAULT_JOB_NICENESS,
 ) -> None:
     """Serve the catalog: web pages, the HTTP API (/api/v1, schema at /api/openapi.json), accounts and jobs."""
     import logging
@@ -58,6 +68,7 @@ def serve_command(
         workers=0 if scheduler is not None else workers,
         scheduler=scheduler,
         run_jobs=jobs,
+        job_niceness=job_niceness,
     )
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s", stream=sys.stderr)
     typer.echo(f"polstd serving {settings.url.split('@')[-1]} on http://{host}:{port}/", err=True)
@@ -71,7 +82,9 @@ def _serve_one(settings, host: str, port: int) -> None:
     import uvicorn
 
     from polstd.web import create_app
+    from polstd.web.app import configure_server_process
 
+    configure_server_process()
     uvicorn.run(create_app(settings), host=host, port=port, access_log=False, log_level="warning")
 
 

@@ -154,3 +154,33 @@ def keep_freed_memory() -> None:
         libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
     except (OSError, AttributeError):
         pass  # not glibc (musl, ...): nothing to tune
+
+
+#: The highest niceness (the lowest priority) Linux gives a thread.
+MAX_NICENESS = 19
+#: The niceness of a server's job threads (its own, or its LocalCluster's workers): a budget slows down
+#: rather than the pages (:func:`lower_thread_priority`).
+DEFAULT_JOB_NICENESS = 10
+
+
+def lower_thread_priority(niceness: int) -> int:
+    """Run the calling thread at ``niceness`` (0-19) or lower priority, and return its niceness.
+
+    The service's jobs (budgets, ingests, suggestions) run at a lower priority than its pages, so that a long
+    budget on a worker slows down rather than the pages answering beside it on the same cores.  On Linux a
+    niceness is a thread's, so this changes only the thread that runs the job (never the pages' threads);
+    it is only raised (an ordinary user cannot lower it again).  Elsewhere: nothing is changed.
+    """
+    import os
+    import sys
+    import threading
+
+    if not 0 <= niceness <= MAX_NICENESS:
+        raise InputError(f"must be 0 to {MAX_NICENESS}, got {niceness}", field="job_niceness")
+    if not sys.platform.startswith("linux"):
+        return 0
+    thread = threading.get_native_id()
+    current = os.getpriority(os.PRIO_PROCESS, thread)
+    if niceness > current:
+        os.setpriority(os.PRIO_PROCESS, thread, niceness)
+    return max(niceness, current)

@@ -430,10 +430,15 @@ def execute_job(uow, job_id: int, executor=None, *, keep_alive_s: float = KEEP_A
         uow.commit()
 
 
-def execute_job_at(url: str, job_id: int) -> None:
+def execute_job_at(url: str, job_id: int, *, niceness: int = 0) -> None:
     """:func:`execute_job` on a Dask worker: its own engine on the catalog at ``url``, the budget's chunks in
-    that worker (the server's process stays free for its pages)."""
+    that worker (the server's process stays free for its pages), in a thread of ``niceness``
+    (:func:`polstd.execution.lower_thread_priority`; 0: as it is)."""
     from polstd.db import UnitOfWork, make_engine
+    from polstd.execution import lower_thread_priority
+
+    if niceness:
+        lower_thread_priority(niceness)
 
     engine = make_engine(url)
     try:

@@ -18,6 +18,9 @@ def create_app(settings: ServiceSettings):
 def app_from_environment():
     """The ASGI application of the settings in the environment: the factory each server process of
     ``polstd serve --processes N`` builds its application with (:meth:`ServiceSettings.from_environment`)."""
+    from polstd.web.app import configure_server_process
+
+    configure_server_process()
     return create_app(ServiceSettings.from_environment())
 
 

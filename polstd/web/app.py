@@ -157,6 +157,21 @@ def _csrf_cookie(scope, token: str) -> tuple[bytes, bytes]:
     return next((k, v) for k, v in carrier.raw_headers if k == b"set-cookie")
 
 
+#: How often (seconds) Python hands its interpreter lock from a running thread to a waiting one, in a server
+#: process.  A page waits on the database several times and needs the lock back after each wait; at
+#: Python's default (5 ms) it queued behind the threads rendering other pages, and the star pages' p95 under
+#: load was 20 % longer (bench/bench_service.py).
+SERVER_SWITCH_INTERVAL_S = 0.0005
+
+
+def configure_server_process() -> None:
+    """Tune the process that answers requests (``polstd serve``'s, or each of its ``--processes``): called by
+    the servers' entry points, never by :func:`create_app`, which leaves its caller's process as it is."""
+    import sys
+
+    sys.setswitchinterval(SERVER_SWITCH_INTERVAL_S)
+
+
 def build_app(settings) -> FastAPI:
     from polstd import __version__
     from polstd.services.database import open_catalog, shipped_revision

@@ -8,6 +8,7 @@ import os
 from dataclasses import dataclass
 
 from polstd.errors import InputError
+from polstd.execution import DEFAULT_JOB_NICENESS, MAX_NICENESS
 from polstd.services.jobs import STALE_AFTER_S
 
 #: How ``polstd serve --processes N`` hands its settings to the server processes uvicorn starts.
@@ -21,7 +22,9 @@ class ServiceSettings:
     ``workers``: the Dask LocalCluster started with the server for the jobs (0: jobs run in the server's
     own job thread); ``scheduler``: an existing Dask cluster instead.  ``run_jobs=False`` serves without
     running jobs (another server on the same database runs them, or ``jobs_in_supervisor``: the process
-    that started this one, under ``polstd serve --processes N``).
+    that started this one, under ``polstd serve --processes N``).  ``job_niceness``: the priority the jobs run
+    at, below the pages' (on its own workers and job thread; the workers of an existing ``scheduler`` are
+    not the server's to change).
     """
 
     url: str
@@ -35,12 +38,15 @@ class ServiceSettings:
     login_attempts: int = 5
     login_window_s: float = 300.0
     jobs_in_supervisor: bool = False
+    job_niceness: int = DEFAULT_JOB_NICENESS
 
     def __post_init__(self):
         if self.workers < 0:
             raise InputError(f"must be 0 or more, got {self.workers}", field="workers")
         if self.scheduler is not None and self.workers not in (0, 1):
             raise InputError("give a number of workers or a scheduler address, not both", field="workers")
+        if not 0 <= self.job_niceness <= MAX_NICENESS:
+            raise InputError(f"must be 0 to {MAX_NICENESS}, got {self.job_niceness}", field="job_niceness")
         if not self.max_upload_mb > 0:
             raise InputError(f"must be positive, got {self.max_upload_mb}", field="max_upload_mb")
 

@@ -9,6 +9,7 @@ import uuid
 
 from polstd.db import UnitOfWork
 from polstd.errors import PolstdError
+from polstd.execution import lower_thread_priority
 from polstd.services.jobs import claim_next_job, execute_job, execute_job_at, fail_stale_jobs
 
 log = logging.getLogger("polstd.web.jobs")
@@ -65,7 +66,9 @@ class JobWorker:
         if client is None:
             execute_job(UnitOfWork(self.engine), job_id, self.executor)
         else:
-            client.submit(execute_job_at, self.settings.url, job_id, pure=False).result()
+            # the LocalCluster's workers are the server's: their jobs run below the pages, as in this thread
+            niceness = 0 if self.settings.scheduler is not None else self.settings.job_niceness
+            client.submit(execute_job_at, self.settings.url, job_id, niceness=niceness, pure=False).result()
         return job_id
 
     def _sweep(self) -> None:
@@ -76,6 +79,8 @@ class JobWorker:
             log.warning("job thread: %s", exc)
 
     def _run(self) -> None:
+        # this thread runs the jobs when there is no cluster
+        lower_thread_priority(self.settings.job_niceness)
         try:
             self.executor = self._open_executor()
         except Exception as exc:  # the server still answers; /healthz says why jobs cannot run

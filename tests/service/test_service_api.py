@@ -4,6 +4,9 @@ the same objects as the CLI's --json, accounts and roles, CSRF, limits, jobs."""
 from __future__ import annotations
 
 import json
+import os
+import sys
+import threading
 import time
 
 import pytest
@@ -12,7 +15,9 @@ from helpers import cli_on, set_create_args
 from honir_generator import glass_c_night
 
 from polstd.db import UnitOfWork, make_engine
+from polstd.errors import InputError
 from polstd.services.accounts import add_user, create_token
+from polstd.services.jobs import execute_job_at, get_job, submit_budget
 from polstd.web import ServiceSettings, create_app
 
 
@@ -113,6 +118,49 @@ def test_catalog_search_filters_sorting_and_sql_metacharacters(http_service):
     assert client.get("/api/v1/stars", params={"limit": 500}).json()["total"] == everything["total"]
     bad = client.get("/api/v1/stars", params={"sort": "color"})
     assert bad.status_code == 422 and bad.json()["field"] == "sort"
+
+
+def test_only_a_server_process_hands_the_interpreter_lock_round_faster(ready_sqlite_url):
+    from polstd.web.app import SERVER_SWITCH_INTERVAL_S, configure_server_process
+
+    before = sys.getswitchinterval()
+    try:
+        create_app(ServiceSettings(url=ready_sqlite_url, run_jobs=False))
+        assert sys.getswitchinterval() == before  # a library user's process is left as it is
+        configure_server_process()  # what polstd serve (and each of its --processes) calls
+        assert sys.getswitchinterval() == pytest.approx(SERVER_SWITCH_INTERVAL_S)
+    finally:
+        sys.setswitchinterval(before)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a thread's niceness: Linux")
+def test_the_job_thread_runs_below_the_pages(http_service):
+    client, _, _ = http_service
+    assert client.get("/healthz").json()["jobs"]["running"]
+    job_thread = client.app.state.worker.thread.native_id
+    default = ServiceSettings(url="sqlite:///unused").job_niceness
+    assert os.getpriority(os.PRIO_PROCESS, job_thread) == max(default, os.getpriority(os.PRIO_PROCESS, 0))
+    with pytest.raises(InputError) as error:
+        ServiceSettings(url="sqlite:///unused", job_niceness=20)
+    assert error.value.field == "job_niceness"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a thread's niceness: Linux")
+def test_a_job_on_a_worker_runs_at_the_niceness_it_is_given(ready_sqlite_url):
+    engine = make_engine(ready_sqlite_url)
+    job_id = submit_budget(UnitOfWork(engine), {"set": "fpm", "band": 1, "realizations": 500}, None)
+    seen: dict = {}
+
+    def worker_thread():
+        execute_job_at(ready_sqlite_url, job_id, niceness=7)
+        seen["niceness"] = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    thread = threading.Thread(target=worker_thread)
+    thread.start()
+    thread.join()
+    assert seen["niceness"] == max(7, os.getpriority(os.PRIO_PROCESS, 0))
+    assert get_job(UnitOfWork(engine), job_id)["state"] == "done"
+    engine.dispose()
 
 
 def test_a_budget_job_gives_polstd_budget_json(service):
