@@ -93,6 +93,7 @@ def make_engine(url: str | None = None) -> Engine:
         engine = create_engine(target.connect_url())
         event.listen(engine, "connect", functools.partial(_configure_sqlite, writable=target.access == "rw"))
         event.listen(engine, "begin", _begin_sqlite)
+        event.listen(engine, "checkin", functools.partial(_end_read_only_unit, sqlite=True))
     else:
         try:
             engine = create_engine(parsed, pool_pre_ping=True)
@@ -106,6 +107,7 @@ def make_engine(url: str | None = None) -> Engine:
             from polstd.db.locking import set_session_lock_timeout
 
             event.listen(engine, "connect", set_session_lock_timeout)
+        event.listen(engine, "checkin", functools.partial(_end_read_only_unit, sqlite=False))
     event.listen(engine, "handle_error", functools.partial(_user_failure, url=parsed))
     return engine
 
@@ -113,6 +115,14 @@ def make_engine(url: str | None = None) -> Engine:
 #: ``connection.info`` key set while a read-only unit of work holds the connection: a write it tries is a
 #: programming error, refused by the database, not a read-only file to tell the user about.
 READ_ONLY_UNIT = "polstd_read_only_unit"
+
+
+def _end_read_only_unit(dbapi_connection, connection_record, *, sqlite: bool) -> None:
+    """A connection back in the pool after a read-only unit of work can write again, however the unit ended
+    (SQLite's ``query_only`` is the connection's until turned off; SQLAlchemy resets PostgreSQL's
+    read-only setting itself)."""
+    if connection_record.info.pop(READ_ONLY_UNIT, False) and sqlite and dbapi_connection is not None:
+        dbapi_connection.execute("PRAGMA query_only = OFF")
 
 
 def _user_failure(context, *, url):

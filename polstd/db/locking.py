@@ -102,26 +102,18 @@ def set_session_lock_timeout(dbapi_connection, connection_record) -> None:
     connection_record.info[PG_LOCK_TIMEOUT_MS] = milliseconds
 
 
-def _sqlite_query_only(connection: Connection, on: bool) -> None:
+def _sqlite_query_only(connection: Connection) -> None:
+    # until the pool takes the connection back (polstd.db.engine turns it off there)
+    connection.info[READ_ONLY_UNIT] = True
     driver = connection.connection.driver_connection
     assert driver is not None
-    driver.execute(f"PRAGMA query_only = {'ON' if on else 'OFF'}")
-    connection.info[READ_ONLY_UNIT] = on
-
-
-def end_read_only(connection: Connection) -> None:
-    """Give a read-only unit of work's connection back able to write (SQLite's ``query_only`` is the
-    connection's until turned off; PostgreSQL's read-only setting is reset by SQLAlchemy's pool)."""
-    if connection.dialect.name == "sqlite" and not connection.closed:
-        _sqlite_query_only(connection, False)
-    else:
-        connection.info[READ_ONLY_UNIT] = False
+    driver.execute("PRAGMA query_only = ON")
 
 
 def _begin_postgresql(connection: Connection, timeout_s: float, *, read_only: bool) -> None:
     if read_only:
         connection.execution_options(postgresql_readonly=True)  # reset when the connection is returned
-    connection.info[READ_ONLY_UNIT] = read_only
+        connection.info[READ_ONLY_UNIT] = True
     connection.begin()
     milliseconds = int(timeout_s * 1000)
     if connection.info.get(PG_LOCK_TIMEOUT_MS) != milliseconds:
@@ -147,7 +139,7 @@ def begin_connection(
             _begin_postgresql(connection, timeout_s, read_only=read_only)
         else:
             if read_only:
-                _sqlite_query_only(connection, True)
+                _sqlite_query_only(connection)
             connection.begin()
     except BaseException:
         connection.close()

@@ -13,10 +13,10 @@ open one joins the open transaction (its commit is the outer one's), so use
 cases can call each other.
 
 ``UnitOfWork(engine, read_only=True)`` is for requests that only read (the service's pages): the database
-refuses a write in it (SQLite's ``query_only``; on PostgreSQL a ``READ ONLY`` transaction), and on
-PostgreSQL each block ends with ``COMMIT``
-(the same as a rollback for a transaction that cannot write), because a rollback makes the driver forget the
-statements it has prepared on the server, which a service asks for again on every page.
+refuses a write in it (SQLite's ``query_only``; on PostgreSQL a ``READ ONLY`` transaction), and each block
+ends with ``COMMIT`` (the same as a rollback for a transaction that cannot write), because on PostgreSQL a
+rollback makes the driver forget the statements it has prepared on the server, which a service asks for
+again on every page.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 from sqlalchemy import Connection, Engine
 
-from polstd.db.locking import as_conflict, begin_connection, end_read_only, translated_conflicts
+from polstd.db.locking import as_conflict, begin_connection, translated_conflicts
 from polstd.db.repositories.common import DatabaseAccess
 
 if TYPE_CHECKING:
@@ -164,7 +164,7 @@ class UnitOfWork:
                     if session is not None:
                         session.commit()
                     connection.commit()
-            elif exc_type is None and self.read_only and self.dialect == "postgresql":
+            elif exc_type is None and self.read_only:
                 if session is not None:
                     session.close()
                     session = None
@@ -176,8 +176,6 @@ class UnitOfWork:
                 session.close()
             if connection.in_transaction():
                 connection.rollback()
-            if self.read_only:
-                end_read_only(connection)
             connection.close()
         if exc is not None and (translated := as_conflict(exc)) is not None:
             # A write inside the block met a concurrent writer: rolled back above, said as a conflict.
