@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from polstd.execution import DEFAULT_JOB_NICENESS, MAX_NICENESS
+from polstd.execution import DEFAULT_JOB_NICENESS, DEFAULT_REQUEST_THREADS, MAX_NICENESS
 from polstd_cli.support import PolstdGroup, catalog_uow, state, stdout_console
 
 user_app = typer.Typer(
@@ -51,6 +51,14 @@ def serve_command(
             "slows down rather than the pages",
         ),
     ] = DEFAULT_JOB_NICENESS,
+    request_threads: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            help="requests each server process works on at once (its database pool keeps as many "
+            "connections open)",
+        ),
+    ] = DEFAULT_REQUEST_THREADS,
 ) -> None:
     """Serve the catalog: web pages, the HTTP API (/api/v1, schema at /api/openapi.json), accounts and jobs."""
     import logging
@@ -69,6 +77,7 @@ def serve_command(
         scheduler=scheduler,
         run_jobs=jobs,
         job_niceness=job_niceness,
+        request_threads=request_threads,
     )
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s", stream=sys.stderr)
     typer.echo(f"polstd serving {settings.url.split('@')[-1]} on http://{host}:{port}/", err=True)

@@ -161,6 +161,10 @@ MAX_NICENESS = 19
 #: The niceness of a server's job threads (its own, or its LocalCluster's workers): a budget slows down
 #: rather than the pages (:func:`lower_thread_priority`).
 DEFAULT_JOB_NICENESS = 10
+#: Requests a ``polstd serve`` process works on at once (anyio's default is 40 threads, far beyond
+#: SQLAlchemy's default pool of 5 connections: the pool's overflow opened and closed a connection per unit of
+#: work under load).
+DEFAULT_REQUEST_THREADS = 16
 
 
 def lower_thread_priority(niceness: int) -> int:

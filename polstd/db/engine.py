@@ -71,12 +71,15 @@ def _begin_sqlite(connection) -> None:
     connection.exec_driver_sql(connection.info.pop(SQLITE_BEGIN, "BEGIN"))
 
 
-def make_engine(url: str | None = None) -> Engine:
+def make_engine(url: str | None = None, *, pool_size: int | None = None) -> Engine:
     """An engine for ``url`` (see :func:`resolve_database_url`).
 
     A SQLite file is checked first (:func:`polstd.db.conditions.sqlite_target`: ``~`` expanded, in-memory
     and foreign files refused, read-only files opened read-only); every driver failure a user can fix (a
-    full disk, an unreachable server...) is raised as one line naming the database.
+    full disk, an unreachable server...) is raised as one line naming the database.  ``pool_size``: the
+    connections kept open (SQLAlchemy's default, 5, when None), for a caller with that many threads using
+    the engine at once: a connection beyond it is opened for one unit of work and closed after it, which on
+    PostgreSQL starts a server process and loses its prepared statements each time.
     """
     from polstd.db.conditions import sqlite_target
 
@@ -90,13 +93,13 @@ def make_engine(url: str | None = None) -> Engine:
         ) from None
     if parsed.get_backend_name() == "sqlite":
         target = sqlite_target(parsed)
-        engine = create_engine(target.connect_url())
+        engine = create_engine(target.connect_url(), **_pool_options(pool_size))
         event.listen(engine, "connect", functools.partial(_configure_sqlite, writable=target.access == "rw"))
         event.listen(engine, "begin", _begin_sqlite)
         event.listen(engine, "checkin", functools.partial(_end_read_only_unit, sqlite=True))
     else:
         try:
-            engine = create_engine(parsed, pool_pre_ping=True)
+            engine = create_engine(parsed, pool_pre_ping=True, **_pool_options(pool_size))
         except ModuleNotFoundError as exc:
             raise InputError(
                 f"the database driver for {parsed.drivername!r} is not installed ({exc.name}); "
@@ -110,6 +113,14 @@ def make_engine(url: str | None = None) -> Engine:
         event.listen(engine, "checkin", functools.partial(_end_read_only_unit, sqlite=False))
     event.listen(engine, "handle_error", functools.partial(_user_failure, url=parsed))
     return engine
+
+
+def _pool_options(pool_size: int | None) -> dict[str, int]:
+    if pool_size is None:
+        return {}
+    if pool_size < 1:
+        raise ValueError(f"pool_size must be 1 or more, got {pool_size}")
+    return {"pool_size": pool_size}
 
 
 #: ``connection.info`` key set while a read-only unit of work holds the connection: a write it tries is a

@@ -242,7 +242,7 @@ class KuruczGrid:
         """The model spectrum at ``teff`` (linear interpolation between the neighbouring models)."""
         parts = self.bracket(teff)
         wavelength = self.model(parts[0][0])[0]
-        flux = sum(w * np.interp(wavelength, *self.model(t)) for t, w in parts)
+        flux = np.sum([w * np.interp(wavelength, *self.model(t)) for t, w in parts], axis=0)
         label = (
             "Kurucz "
             + (

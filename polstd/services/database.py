@@ -5,12 +5,13 @@ from __future__ import annotations
 from polstd.db import UnitOfWork, ensure_ready, make_engine
 
 
-def open_catalog(url: str | None = None):
-    """An engine on a ready database: a new one is migrated to head (with the built-in data).
+def open_catalog(url: str | None = None, *, pool_size: int | None = None):
+    """An engine on a ready database: a new one is migrated to head (with the built-in data); ``pool_size``:
+    see :func:`polstd.db.make_engine`.
 
     Returns the engine and whether the database was created now.
     """
-    engine = make_engine(url)
+    engine = make_engine(url, pool_size=pool_size)
     created = ensure_ready(engine)
     return engine, created
 

@@ -172,18 +172,28 @@ def configure_server_process() -> None:
     sys.setswitchinterval(SERVER_SWITCH_INTERVAL_S)
 
 
+def _limit_request_threads(threads: int) -> None:
+    """The threads this server's event loop runs its (synchronous) request handlers in: as many as the
+    database pool keeps connections for."""
+    import anyio.to_thread
+
+    anyio.to_thread.current_default_thread_limiter().total_tokens = threads
+
+
 def build_app(settings) -> FastAPI:
     from polstd import __version__
     from polstd.services.database import open_catalog, shipped_revision
+    from polstd.web.settings import SERVICE_CONNECTIONS
     from polstd.web.worker import JobWorker
 
-    engine, _ = open_catalog(settings.url)
+    engine, _ = open_catalog(settings.url, pool_size=settings.request_threads + SERVICE_CONNECTIONS)
     shipped = (
         shipped_revision()
     )  # the migrations this server was installed with: read once, not per health check
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        _limit_request_threads(settings.request_threads)
         worker = JobWorker(engine, settings) if settings.run_jobs else None
         app.state.worker = worker
         if worker is not None:

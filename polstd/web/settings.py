@@ -8,8 +8,12 @@ import os
 from dataclasses import dataclass
 
 from polstd.errors import InputError
-from polstd.execution import DEFAULT_JOB_NICENESS, MAX_NICENESS
+from polstd.execution import DEFAULT_JOB_NICENESS, DEFAULT_REQUEST_THREADS, MAX_NICENESS
 from polstd.services.jobs import STALE_AFTER_S
+
+#: Connections a server process's pool keeps beside its request threads': the job thread's and a health
+#: check's.
+SERVICE_CONNECTIONS = 2
 
 #: How ``polstd serve --processes N`` hands its settings to the server processes uvicorn starts.
 SETTINGS_ENV = "POLSTD_SERVE_SETTINGS"
@@ -24,7 +28,9 @@ class ServiceSettings:
     running jobs (another server on the same database runs them, or ``jobs_in_supervisor``: the process
     that started this one, under ``polstd serve --processes N``).  ``job_niceness``: the priority the jobs run
     at, below the pages' (on its own workers and job thread; the workers of an existing ``scheduler`` are
-    not the server's to change).
+    not the server's to change).  ``request_threads``: the requests a server process works on at once (the
+    others wait for a thread); its database pool keeps that many connections open, and
+    :data:`SERVICE_CONNECTIONS` more.
     """
 
     url: str
@@ -39,6 +45,7 @@ class ServiceSettings:
     login_window_s: float = 300.0
     jobs_in_supervisor: bool = False
     job_niceness: int = DEFAULT_JOB_NICENESS
+    request_threads: int = DEFAULT_REQUEST_THREADS
 
     def __post_init__(self):
         if self.workers < 0:
@@ -47,6 +54,8 @@ class ServiceSettings:
             raise InputError("give a number of workers or a scheduler address, not both", field="workers")
         if not 0 <= self.job_niceness <= MAX_NICENESS:
             raise InputError(f"must be 0 to {MAX_NICENESS}, got {self.job_niceness}", field="job_niceness")
+        if self.request_threads < 1:
+            raise InputError(f"must be 1 or more, got {self.request_threads}", field="request_threads")
         if not self.max_upload_mb > 0:
             raise InputError(f"must be positive, got {self.max_upload_mb}", field="max_upload_mb")
 

@@ -133,6 +133,35 @@ def test_only_a_server_process_hands_the_interpreter_lock_round_faster(ready_sql
         sys.setswitchinterval(before)
 
 
+def test_concurrent_pages_reuse_the_pools_connections(ready_url):
+    """A server process works on ``request_threads`` requests at once and its pool keeps a connection open
+    for each: under a burst of concurrent pages no connection is opened per page (on PostgreSQL that started
+    a server process and lost the prepared statements, for a quarter of the pages under load)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import anyio.to_thread
+    from sqlalchemy import event
+
+    from polstd.web.settings import SERVICE_CONNECTIONS
+
+    settings = ServiceSettings(url=ready_url, workers=0, request_threads=4)
+    app = create_app(settings)
+    engine = app.state.engine
+    assert engine.pool.size() == 4 + SERVICE_CONNECTIONS
+    opened = []
+    event.listen(engine, "connect", lambda *_: opened.append(threading.get_ident()))
+    with TestClient(app, base_url="http://127.0.0.1") as client:
+        limit = client.portal.call(lambda: anyio.to_thread.current_default_thread_limiter().total_tokens)
+        assert limit == 4
+        with ThreadPoolExecutor(12) as pool:
+            statuses = list(pool.map(lambda k: client.get("/stars/Glass%20C").status_code, range(60)))
+    assert statuses == [200] * 60
+    assert len(opened) <= 4 + SERVICE_CONNECTIONS
+    with pytest.raises(InputError) as error:
+        ServiceSettings(url="sqlite:///unused", request_threads=0)
+    assert error.value.field == "request_threads"
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a thread's niceness: Linux")
 def test_the_job_thread_runs_below_the_pages(http_service):
     client, _, _ = http_service
