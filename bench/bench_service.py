@@ -100,9 +100,14 @@ def page_paths(stars: int, rng: random.Random) -> tuple[str, str]:
     return kind, f"/?cls={rng.choice(['polarized', 'weak'])}&page={rng.randint(1, 5)}"
 
 
-def client_loop(port: int, stars: int, until: float, seed: int, out: list, errors: list) -> None:
+def client_loop(
+    port: int, stars: int, until: float, seed: int, out: list, errors: list, served_by: list | None = None
+) -> None:
     rng = random.Random(seed)
     connection = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+    if served_by is not None:  # which server process this client's connection went to (not timed)
+        connection.request("GET", "/healthz")
+        served_by.append(json.loads(connection.getresponse().read())["process"])
     while time.monotonic() < until:
         kind, path = page_paths(stars, rng)
         start = time.perf_counter()
@@ -196,9 +201,12 @@ def main() -> None:
             jobs = background_work(port, token, folder)
             samples: list = []
             errors: list = []
+            served_by: list = []
             until = time.monotonic() + args.seconds
             threads = [
-                threading.Thread(target=client_loop, args=(port, args.stars, until, k, samples, errors))
+                threading.Thread(
+                    target=client_loop, args=(port, args.stars, until, k, samples, errors, served_by)
+                )
                 for k in range(args.clients)
             ]
             for t in threads:
@@ -213,6 +221,8 @@ def main() -> None:
         f"{args.clients} clients for {args.seconds:.0f} s, {args.processes} server process(es); "
         f"jobs meanwhile: {states}"
     )
+    split = sorted((served_by.count(pid) for pid in set(served_by)), reverse=True)
+    print(f"clients per server process (the kernel spreads the connections): {split}")
     print(f"errors: {len(errors)}" + (f" (first: {errors[:3]})" if errors else ""))
     print(
         f"{'page':10s} {'requests':>9s} {'median ms':>10s} {'p95 ms':>8s} {'max ms':>8s}  {'baseline p95 ms (1 client, idle)':>32s}  target"

@@ -79,6 +79,9 @@ def serve_command(
         job_niceness=job_niceness,
         request_threads=request_threads,
     )
+    from polstd.web.processes import check_port_free
+
+    check_port_free(host, port)  # before saying it serves (and before the job thread starts)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s", stream=sys.stderr)
     typer.echo(f"polstd serving {settings.url.split('@')[-1]} on http://{host}:{port}/", err=True)
     if processes == 1:
@@ -98,15 +101,14 @@ def _serve_one(settings, host: str, port: int) -> None:
 
 
 def _serve_many(settings, host: str, port: int, processes: int) -> None:
-    """uvicorn's ``processes`` server processes on one socket, each building its application from the
-    settings in its environment; this process supervises them and runs the jobs (one job thread for the
-    whole service, as with one process)."""
+    """``processes`` server processes on one port (:mod:`polstd.web.processes`: a listening socket each),
+    each building its application from the settings in its environment; this process supervises them and
+    runs the jobs (one job thread for the whole service, as with one process)."""
     import dataclasses
     import os
 
-    import uvicorn
-
     from polstd.services.database import open_catalog
+    from polstd.web.processes import serve_processes
     from polstd.web.worker import JobWorker
 
     served = dataclasses.replace(settings, run_jobs=False, jobs_in_supervisor=settings.run_jobs)
@@ -117,15 +119,7 @@ def _serve_many(settings, host: str, port: int, processes: int) -> None:
         worker = JobWorker(engine, settings)
         worker.start()
     try:
-        uvicorn.run(
-            "polstd.web:app_from_environment",
-            factory=True,
-            host=host,
-            port=port,
-            workers=processes,
-            access_log=False,
-            log_level="warning",
-        )
+        serve_processes(host, port, processes)
     finally:
         if worker is not None:
             worker.stop()

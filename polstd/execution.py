@@ -188,3 +188,37 @@ def lower_thread_priority(niceness: int) -> int:
     if niceness > current:
         os.setpriority(os.PRIO_PROCESS, thread, niceness)
     return max(niceness, current)
+
+
+#: How often a child process checks that the process that started it is still alive (seconds).
+PARENT_CHECK_S = 0.5
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """In a child process (a fit worker, a server process): stop when the parent dies (kill -9 included),
+    instead of working for nobody.
+
+    On Linux the kernel sends SIGKILL at once (``PR_SET_PDEATHSIG``); everywhere, a thread checks the
+    parent's pid every :data:`PARENT_CHECK_S`."""
+    import os
+    import sys
+    import threading
+    import time
+
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        try:
+            ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_S)
+        os._exit(1)
+
+    if os.getppid() != parent_pid:  # the parent died before the child started
+        os._exit(1)
+    threading.Thread(target=watch, name="polstd-parent-watch", daemon=True).start()

@@ -13,7 +13,6 @@ import math
 import multiprocessing
 import os
 import sys
-import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from polstd.errors import InputError
+from polstd.execution import die_with_parent
 from polstd.polarimetry.band_designs import DesignFactory
 from polstd.polarimetry.batched_predictions import predict_many
 from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement, FitSettings
@@ -348,36 +348,6 @@ def star_fit(star: FitInput, result, teff, spectrum: str, predictions, *, code_v
     return StarFit(star.star_id, row, _with_excess(prediction_rows, excess))
 
 
-#: How often a fit worker checks that the process that started it is still alive (seconds).
-PARENT_CHECK_S = 0.5
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    """Worker initializer: stop when the parent dies (kill -9 included), instead of fitting for nobody.
-
-    On Linux the kernel sends SIGKILL at once (``PR_SET_PDEATHSIG``); everywhere, a thread checks the
-    parent's pid every :data:`PARENT_CHECK_S`."""
-    import threading
-
-    if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
-
-        try:
-            ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # 1 = PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-
-    def watch() -> None:
-        while os.getppid() == parent_pid:
-            time.sleep(PARENT_CHECK_S)
-        os._exit(1)
-
-    if os.getppid() != parent_pid:  # the parent died before the worker started
-        os._exit(1)
-    threading.Thread(target=watch, name="polstd-parent-watch", daemon=True).start()
-
-
 def _fit_chunk(task: tuple) -> list[StarFit]:
     """Worker: fit a chunk of stars with a design factory of its own."""
     stars, k_mode, spectra_dir, code_version = task
@@ -507,7 +477,7 @@ def _fit_on_workers(stars, k_mode, settings, code_version, *, workers, progress)
     with ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
-        initializer=_die_with_parent,
+        initializer=die_with_parent,
         initargs=(os.getpid(),),
     ) as pool:
         tasks = [

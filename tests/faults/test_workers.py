@@ -16,12 +16,12 @@ pytestmark = pytest.mark.slow
 PARENT = textwrap.dedent("""\
     import multiprocessing, os, sys, time
     from concurrent.futures import ProcessPoolExecutor
-    from polstd.polarimetry.star_fits import _die_with_parent
+    from polstd.execution import die_with_parent
 
     if __name__ == "__main__":
         pool = ProcessPoolExecutor(
             max_workers=2, mp_context=multiprocessing.get_context("spawn"),
-            initializer=_die_with_parent, initargs=(os.getpid(),),
+            initializer=die_with_parent, initargs=(os.getpid(),),
         )
         futures = [pool.submit(time.sleep, 120) for _ in range(2)]
         time.sleep(3)

@@ -1,12 +1,15 @@
 """``polstd serve --processes 2``: two real uvicorn server processes on one port, each building its
-application from the settings its supervisor gave it, and one job thread, in the supervisor, for the service
-(its jobs in-thread here: ``--workers 0``)."""
+application from the settings its supervisor gave it and listening on a socket of its own, and one job
+thread, in the supervisor, for the service (its jobs in-thread here: ``--workers 0``)."""
 
 from __future__ import annotations
 
+import http.client
 import json
 import os
+import signal
 import socket
+import statistics
 import subprocess
 import sys
 import time
@@ -33,6 +36,92 @@ def _get(url: str, headers: dict | None = None) -> dict:
 def _children(pid: int) -> set[int]:
     with open(f"/proc/{pid}/task/{pid}/children") as handle:
         return {int(p) for p in handle.read().split()}
+
+
+def _start(url: str, port: int, log_path, *extra: str) -> subprocess.Popen:
+    command = [sys.executable, "-m", "polstd_cli.main", "serve", "--port", str(port), "--workers", "0"]
+    return subprocess.Popen(
+        [*command, "--processes", "2", *extra],
+        env={**os.environ, "POLSTD_DB": url},
+        stdout=log_path.open("w"),
+        stderr=subprocess.STDOUT,
+    )
+
+
+def _wait_until_serving(process: subprocess.Popen, port: int, log_path, timeout_s: float = 90) -> None:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        assert time.monotonic() < deadline and process.poll() is None, log_path.read_text()
+        try:
+            _get(f"http://127.0.0.1:{port}/healthz")
+            return
+        except OSError:
+            time.sleep(0.2)
+
+
+def _process_of(connection: http.client.HTTPConnection) -> int:
+    connection.request("GET", "/healthz")
+    return json.loads(connection.getresponse().read())["process"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SO_REUSEPORT spreads connections on Linux")
+def test_connections_made_together_are_spread_over_the_processes(ready_sqlite_url, tmp_path):
+    """uvicorn's processes shared one socket and the first awake took every waiting connection: 20 clients
+    that connected together were all answered by one process in 5 tries of 6.  With a socket per process
+    the kernel spreads them (40 connections: each process gets 8 or more but for a chance of 4×10⁻⁵)."""
+    port, log_path = _free_port(), tmp_path / "serve.log"
+    process = _start(ready_sqlite_url, port, log_path)
+    try:
+        _wait_until_serving(process, port, log_path)
+        connections = [http.client.HTTPConnection("127.0.0.1", port, timeout=30) for _ in range(40)]
+        for connection in connections:
+            connection.connect()
+        processes = [_process_of(c) for c in connections]
+        counts = sorted(processes.count(pid) for pid in set(processes))
+        assert len(counts) == 2 and counts[0] >= 8, counts
+        # Nagle's algorithm is off on every connection: a response does not wait for the client's delayed
+        # acknowledgement (40 ms a request when the listening sockets were made without IPPROTO_TCP).
+        elapsed = []
+        for _ in range(15):
+            start = time.perf_counter()
+            connections[0].request("GET", "/static/polstd.css")
+            connections[0].getresponse().read()
+            elapsed.append(time.perf_counter() - start)
+        assert statistics.median(elapsed) < 0.025, elapsed
+        for connection in connections:
+            connection.close()
+    finally:
+        process.terminate()
+        process.wait(60)
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="reads the process tree from /proc")
+def test_server_processes_stop_when_the_supervisor_is_killed(ready_sqlite_url, tmp_path):
+    port, log_path = _free_port(), tmp_path / "serve.log"
+    process = _start(ready_sqlite_url, port, log_path)
+    try:
+        _wait_until_serving(process, port, log_path)
+        servers = _children(process.pid)
+        assert len(servers) >= 2
+    finally:
+        process.send_signal(signal.SIGKILL)
+        process.wait(60)
+    deadline = time.monotonic() + 20
+    while any(_alive(pid) for pid in servers):
+        assert time.monotonic() < deadline, [pid for pid in servers if _alive(pid)]
+        time.sleep(0.1)
+
+
+def test_a_port_in_use_is_one_line_naming_the_flag(ready_sqlite_url, tmp_path, cli):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        many = cli("serve", "--port", str(port), "--processes", "2", "--workers", "0")
+        one = cli("serve", "--port", str(port), "--workers", "0")
+    for result in (many, one):
+        assert result.exit_code == 1 and len(result.stderr.splitlines()) == 1, result.stderr
+        assert "--port" in result.stderr and "in use" in result.stderr
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="reads the process tree from /proc")
