@@ -68,7 +68,8 @@ class SourceRecord:
 
 @dataclass(frozen=True)
 class MeasurementRecord:
-    """A stored measurement (percent, degrees) with the names of its star and source."""
+    """A stored measurement (percent, degrees) with the names of its star and source (and the source's
+    night, when it is an ingested HONIR night)."""
 
     id: int
     star_id: int
@@ -91,6 +92,7 @@ class MeasurementRecord:
     flags: str
     star_name: str | None = None
     source_name: str | None = None
+    night_date: dt.date | None = None
 
 
 @dataclass(frozen=True)

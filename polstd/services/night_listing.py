@@ -7,8 +7,6 @@ fits, the matcher, astropy): 'polstd nights' took 1.7 s, most of it importing th
 
 from __future__ import annotations
 
-from collections.abc import Collection
-
 from polstd.errors import NotFoundError
 from polstd.times import iso_utc
 
@@ -35,13 +33,11 @@ def list_constants(uow) -> list[dict]:
 # ---- nights ----------------------------------------------------------------------------------------------
 
 
-def list_nights(uow, *, sources: Collection[str] | None = None) -> list[dict]:
-    """Ingested nights, newest first (only those of the ``sources``, by name, when given: a star's)."""
+def list_nights(uow) -> list[dict]:
+    """Ingested nights, newest first (a star's are named by its measurements: ``polstd star --json``)."""
     out: list[dict] = []
-    if sources is not None and not sources:
-        return out
     with uow:
-        for source in uow.sources.nights(sources):
+        for source in uow.sources.nights():
             stars, sets = uow.measurements.counts_of_source(source.id)
             out.append(
                 {

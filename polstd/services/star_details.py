@@ -24,6 +24,7 @@ def _measurement_entry(m) -> dict[str, Any]:
     ).stokes()
     return {
         "source": m.source_name,
+        "night": m.night_date.isoformat() if m.night_date is not None else None,
         "filter": m.filter_name,
         "wavelength_nm": m.wavelength_nm,
         "q": q,

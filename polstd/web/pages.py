@@ -129,15 +129,14 @@ def star_page(request: Request, name: str):
     with page_uow:  # one transaction (one connection) for the whole page
         details = star_details(page_uow, name, factory=design_factory(request))
         member_of = sets_containing(page_uow, details["star"])
-        nights = _observed_nights(page_uow, details)
+    nights = observed_nights(details)
     return render(request, "star.html", {"star": details, "member_of": member_of, "nights": nights})
 
 
-def _observed_nights(page_uow, details: dict[str, Any]) -> list[dict[str, Any]]:
-    """The ingested HONIR nights that measured the star (``details``: its ``polstd star --json``)."""
-    from polstd.services.night_listing import list_nights
-
-    return list_nights(page_uow, sources={m["source"] for m in details["measurements"]})
+def observed_nights(details: dict[str, Any]) -> list[str]:
+    """The dates of the ingested HONIR nights that measured the star, newest first (``details``: its
+    ``polstd star --json``, whose measurements name their nights)."""
+    return sorted({m["night"] for m in details["measurements"] if m["night"] is not None}, reverse=True)
 
 
 @router.get("/stars/{name}/figure.svg", dependencies=[Depends(reader)])
@@ -157,7 +156,7 @@ def star_visibility(request: Request, name: str, observatory: str = "roman"):
     page_uow = uow(request)
     with page_uow:
         details = star_details(page_uow, name, factory=design_factory(request))
-        observed = [n["night"] for n in _observed_nights(page_uow, details)] if observatory == "honir" else []
+        observed = observed_nights(details) if observatory == "honir" else []
     with Catalog.sharing(request.app.state.engine) as catalog:
         result = catalog.visibility([details["star"]], observatory)
         return _svg(result.plot(observed_nights=observed))

@@ -447,7 +447,12 @@ def test_a_honir_night_uploaded_as_a_job_is_polstd_ingest_honir(
     nights = client.get("/api/v1/nights").json()
     assert [n["night"] for n in nights] == [result["night"]] and nights[0]["files"] == [path.name]
     assert client.get(f"/api/v1/nights/{result['night']}").json()["source"] == result["source"]
-    # the star page: the night is listed, and drawn as the strip of the HONIR figure
+    # the star's measurements name their night (the others none), and its page lists the night and draws
+    # it as the strip of the HONIR figure
+    measured = client.get("/api/v1/stars/Glass%20C").json()["measurements"]
+    by_source = {(m["source"], m["night"]) for m in measured}
+    assert (result["source"], result["night"]) in by_source
+    assert all(night is None for source, night in by_source if source != result["source"])
     assert f'href="/nights/{result["night"]}"' in client.get("/stars/Glass%20C").text
     strip = client.get("/stars/Glass%20C/visibility.svg", params={"observatory": "honir"}).text
     assert "observed (HONIR nights)" in strip

@@ -48,15 +48,18 @@ def _start(url: str, port: int, log_path, *extra: str) -> subprocess.Popen:
     )
 
 
-def _wait_until_serving(process: subprocess.Popen, port: int, log_path, timeout_s: float = 90) -> None:
+def _wait_until_serving(process: subprocess.Popen, port: int, log_path, timeout_s: float = 90) -> set[int]:
+    """The two server processes, once each has answered (each request on a new connection: the kernel
+    hands them to either process that listens already)."""
+    answered: set[int] = set()
     deadline = time.monotonic() + timeout_s
-    while True:
+    while len(answered) < 2:
         assert time.monotonic() < deadline and process.poll() is None, log_path.read_text()
         try:
-            _get(f"http://127.0.0.1:{port}/healthz")
-            return
+            answered.add(_get(f"http://127.0.0.1:{port}/healthz")["process"])
         except OSError:
             time.sleep(0.2)
+    return answered
 
 
 def _process_of(connection: http.client.HTTPConnection) -> int:

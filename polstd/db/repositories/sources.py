@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Collection
 from typing import Any
 
-from sqlalchemy import delete, insert, select, update
+from sqlalchemy import case, delete, insert, select, update
 from sqlalchemy.orm import selectinload
 
 from polstd.catalog.identifiers import normalize_identifier
@@ -80,17 +79,24 @@ def source_record(source: Source) -> SourceRecord:
 
 
 def measurement_record(m, with_names: bool) -> MeasurementRecord:
-    """The record of a row of :data:`_MEASUREMENTS` (its star's and source's names when ``with_names``)."""
-    names: dict[str, Any] = {"star_name": m.star_name, "source_name": m.source_name} if with_names else {}
+    """The record of a row of :data:`_MEASUREMENTS` (its star's and source's names, and the source's night,
+    when ``with_names``)."""
+    names: dict[str, Any] = (
+        {"star_name": m.star_name, "source_name": m.source_name, "night_date": m.night_date}
+        if with_names
+        else {}
+    )
     return MeasurementRecord(**columns_of(m, MEASUREMENT_COLUMNS), **names)
 
 
-#: Measurements with the names of their stars and sources (Core: a star page reads them without the ORM).
+#: Measurements with the names of their stars and sources, and the night of a source that is a HONIR night
+#: (Core: a star page reads them without the ORM, and its nights with them).
 _MEASUREMENTS = (
     select(
         *(tables.measurements.c[name] for name in MEASUREMENT_COLUMNS),
         tables.stars.c.name.label("star_name"),
         tables.sources.c.name.label("source_name"),
+        case((tables.sources.c.kind == "night", tables.sources.c.night_date)).label("night_date"),
     )
     .join(tables.stars, tables.stars.c.id == tables.measurements.c.star_id)
     .join(tables.sources, tables.sources.c.id == tables.measurements.c.source_id)
@@ -146,13 +152,10 @@ class SourceRepository(Repository):
         self.session.execute(delete(SourceFile).where(SourceFile.source_id == source_id))
         return star_ids
 
-    def nights(self, names: Collection[str] | None = None) -> list[SourceRecord]:
-        """Ingested observing nights, newest first, with their files (only the sources called ``names``
-        when given)."""
-        table, files = tables.sources, tables.source_files  # Core: a star page asks, mostly for none
+    def nights(self) -> list[SourceRecord]:
+        """Ingested observing nights, newest first, with their files."""
+        table, files = tables.sources, tables.source_files
         query = select(*(table.c[c] for c in SOURCE_COLUMNS)).where(table.c.kind == "night")
-        if names is not None:
-            query = query.where(table.c.name.in_(sorted(names)))
         rows = self.core.execute(query.order_by(table.c.night_date.desc(), table.c.id.desc())).all()
         by_source: dict[int, list[SourceFileRecord]] = {row.id: [] for row in rows}
         for chunk in chunks(list(by_source)):
