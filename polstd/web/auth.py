@@ -11,6 +11,7 @@ from collections import deque
 from typing import Any
 
 from fastapi import Request
+from starlette.concurrency import run_in_threadpool
 
 from polstd.db import UnitOfWork
 from polstd.errors import PermissionDeniedError
@@ -53,9 +54,13 @@ def current_user(request: Request):
     return user
 
 
-def reader(request: Request) -> None:
-    """Dependency of every read: open, unless the service is ``--private``."""
-    if request.app.state.settings.private and current_user(request) is None:
+async def reader(request: Request) -> None:
+    """Dependency of every read: open, unless the service is ``--private``.  A coroutine: FastAPI runs a
+    plain function dependency in a worker thread, and every public page paid a thread's round trip to learn
+    that it needs no account; the account of a private service is looked up in one (it reads the database)."""
+    if not request.app.state.settings.private:
+        return
+    if await run_in_threadpool(current_user, request) is None:
         raise PermissionDeniedError("this service is private: sign in or send a token", needs_account=True)
 
 
