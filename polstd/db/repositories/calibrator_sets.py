@@ -5,7 +5,7 @@ from __future__ import annotations
 import builtins
 from collections.abc import Sequence
 
-from sqlalchemy import delete, insert, select, update
+from sqlalchemy import bindparam, delete, insert, select, update
 
 from polstd.db.records import CalibratorSetRecord, MemberRecord
 from polstd.db.repositories.common import Repository, columns_of, insert_one
@@ -37,6 +37,18 @@ _MEMBERS = (
     )
     .outerjoin(stars, stars.c.id == calibrator_set_members.c.star_id)
     .order_by(calibrator_set_members.c.set_id, calibrator_set_members.c.position)
+)
+
+
+#: The sets that have a star (by its canonical name) as a member: built once (a star page asks on every request;
+#: building the statement and its cache key cost more than running it).
+_SETS_WITH_MEMBER = (
+    select(calibrator_sets.c.name)
+    .join(calibrator_set_members, calibrator_set_members.c.set_id == calibrator_sets.c.id)
+    .join(stars, stars.c.id == calibrator_set_members.c.star_id)
+    .where(stars.c.name == bindparam("star_name"))
+    .group_by(calibrator_sets.c.id, calibrator_sets.c.name, calibrator_sets.c.builtin)
+    .order_by(calibrator_sets.c.builtin.desc(), calibrator_sets.c.name)
 )
 
 
@@ -73,15 +85,7 @@ class CalibratorSetRepository(Repository):
     def names_with_member(self, star_name: str) -> Sequence[str]:
         """The names of the sets that have the star called ``star_name`` (its canonical name) as a member,
         built-in first, then by name: one statement, whatever the number of sets."""
-        query = (
-            select(calibrator_sets.c.name)
-            .join(calibrator_set_members, calibrator_set_members.c.set_id == calibrator_sets.c.id)
-            .join(stars, stars.c.id == calibrator_set_members.c.star_id)
-            .where(stars.c.name == star_name)
-            .group_by(calibrator_sets.c.id, calibrator_sets.c.name, calibrator_sets.c.builtin)
-            .order_by(calibrator_sets.c.builtin.desc(), calibrator_sets.c.name)
-        )
-        return list(self.core.scalars(query))
+        return list(self.core.scalars(_SETS_WITH_MEMBER, {"star_name": star_name}))
 
     def get(self, name: str) -> CalibratorSetRecord:
         """The set called ``name`` (case-insensitive); NotFoundError naming the known sets."""

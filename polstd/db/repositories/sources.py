@@ -5,7 +5,7 @@ from __future__ import annotations
 import datetime as dt
 from typing import Any
 
-from sqlalchemy import case, delete, insert, select, update
+from sqlalchemy import bindparam, case, delete, insert, select, update
 from sqlalchemy.orm import selectinload
 
 from polstd.catalog.identifiers import normalize_identifier
@@ -102,6 +102,15 @@ _MEASUREMENTS = (
     .join(tables.sources, tables.sources.c.id == tables.measurements.c.source_id)
 )
 
+#: The measurements of some stars, in id order (of some kinds only): built once, with expanding parameters (a
+#: star page asks on every request).
+_MEASUREMENTS_OF_STARS = _MEASUREMENTS.where(
+    tables.measurements.c.star_id.in_(bindparam("star_ids", expanding=True))
+).order_by(tables.measurements.c.id)
+_MEASUREMENTS_OF_STARS_OF_KINDS = _MEASUREMENTS_OF_STARS.where(
+    tables.measurements.c.kind.in_(bindparam("kinds", expanding=True))
+)
+
 
 class SourceRepository(Repository):
     """Sources and the files they were ingested from."""
@@ -183,12 +192,13 @@ class MeasurementRepository(Repository):
     ) -> dict[int, list[MeasurementRecord]]:
         """Measurements of the stars grouped by star (only of ``kinds`` when given), in id order."""
         grouped: dict[int, list[MeasurementRecord]] = {int(i): [] for i in star_ids}
-        table = tables.measurements
+        query, only = (
+            (_MEASUREMENTS_OF_STARS, {})
+            if kinds is None
+            else (_MEASUREMENTS_OF_STARS_OF_KINDS, {"kinds": list(kinds)})
+        )
         for chunk in chunks(list(grouped)):
-            query = _MEASUREMENTS.where(table.c.star_id.in_(chunk)).order_by(table.c.id)
-            if kinds is not None:
-                query = query.where(table.c.kind.in_(kinds))
-            for m in self.core.execute(query):
+            for m in self.core.execute(query, {"star_ids": chunk, **only}):
                 grouped[m.star_id].append(measurement_record(m, with_names))
         return grouped
 
