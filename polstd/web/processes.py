@@ -47,29 +47,30 @@ def socket_per_process() -> bool:
 def check_port_free(host: str, port: int) -> None:
     """InputError (``port``) when something listens on ``host:port`` already, another ``polstd serve``
     included: its processes' sockets would share the port with this server's."""
-    with _tcp_socket(host) as probe:
-        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a closed server's TIME_WAIT is no owner
-        try:
-            probe.bind((host, port))
-        except OSError as exc:
-            reason = "is in use" if exc.errno == errno.EADDRINUSE else f"cannot be bound: {exc.strerror}"
-            raise InputError(f"{host}:{port} {reason}", field="port") from None
+    try:
+        bound_socket(host, port, shared=False).close()
+    except OSError as exc:
+        reason = "is in use" if exc.errno == errno.EADDRINUSE else f"cannot be bound: {exc.strerror}"
+        raise InputError(f"{host}:{port} {reason}", field="port") from None
 
 
-def _tcp_socket(host: str) -> socket.socket:
-    """A TCP socket for ``host``.  Its protocol is named: asyncio turns Nagle's algorithm off
-    (``TCP_NODELAY``) only on the connections of a socket made with ``IPPROTO_TCP``, and with it on, every
-    response waited 40 ms for the client's delayed acknowledgement."""
+def bound_socket(host: str, port: int, *, shared: bool) -> socket.socket:
+    """A TCP socket bound to ``host:port`` (``SO_REUSEADDR``: a closed server's connections in TIME_WAIT do
+    not hold the port); ``shared``: other processes of this user can bind the port too (``SO_REUSEPORT``).
+
+    Its protocol is named: asyncio turns Nagle's algorithm off (``TCP_NODELAY``) only on the connections of a
+    socket made with ``IPPROTO_TCP``, and with it on, every response waited 40 ms for the client's delayed
+    acknowledgement."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    return socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
-
-
-def listening_socket(host: str, port: int) -> socket.socket:
-    """A socket bound to ``host:port`` that other processes of this user can bind too (``SO_REUSEPORT``)."""
-    sock = _tcp_socket(host)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
-    sock.bind((host, port))
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        if shared:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+        sock.bind((host, port))
+    except OSError:
+        sock.close()
+        raise
     return sock
 
 
@@ -80,7 +81,7 @@ def _server_process(host: str, port: int, parent_pid: int, shared: socket.socket
     from polstd.execution import die_with_parent
 
     die_with_parent(parent_pid)
-    sock = shared if shared is not None else listening_socket(host, port)
+    sock = shared if shared is not None else bound_socket(host, port, shared=True)
     config = uvicorn.Config(
         "polstd.web:app_from_environment",
         factory=True,
@@ -97,7 +98,7 @@ class ServerProcesses:
         self.host, self.port, self.count = host, port, processes
         self.stopping = threading.Event()
         self._context = multiprocessing.get_context("spawn")  # a forked child would share connections
-        self._shared = None if socket_per_process() else _shared_socket(host, port)
+        self._shared = None if socket_per_process() else _inherited_socket(host, port)
         self._running: list[tuple[multiprocessing.process.BaseProcess, float]] = []
 
     def _start_one(self):
@@ -136,9 +137,6 @@ class ServerProcesses:
             )
             self._running[k] = self._start_one()
 
-    def pids(self) -> list[int]:
-        return [p.pid for p, _ in self._running if p.pid is not None]
-
     def stop(self) -> None:
         """SIGTERM to every process (uvicorn finishes the requests it has), SIGKILL after
         :data:`STOP_TIMEOUT_S`."""
@@ -156,10 +154,9 @@ class ServerProcesses:
             self._shared.close()
 
 
-def _shared_socket(host: str, port: int) -> socket.socket:
-    sock = _tcp_socket(host)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind((host, port))
+def _inherited_socket(host: str, port: int) -> socket.socket:
+    """The one socket every server process listens on where each cannot have its own."""
+    sock = bound_socket(host, port, shared=False)
     sock.set_inheritable(True)
     return sock
 
