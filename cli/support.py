@@ -53,6 +53,7 @@ PARAMETER_FLAGS = {
     "scheduler": "--scheduler",
     "processes": "--processes",
     "port": "--port",
+    "host": "--host",
     "request_threads": "--request-threads",
     "job_niceness": "--job-niceness",
     "plan": "--plan",

@@ -34,6 +34,8 @@ log = logging.getLogger("polstd.web")
 STARTUP_S = 10.0
 #: How long the supervisor waits for a server process to finish its requests and stop (seconds).
 STOP_TIMEOUT_S = 30.0
+#: The largest TCP port.
+MAX_PORT = 65535
 #: What the supervisor stops on.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -46,12 +48,17 @@ def socket_per_process() -> bool:
 
 def check_port_free(host: str, port: int) -> None:
     """InputError (``port``) when something listens on ``host:port`` already, another ``polstd serve``
-    included: its processes' sockets would share the port with this server's."""
+    included (its processes' sockets would share the port with this server's), or when the port is out of
+    range; InputError (``host``) when ``host`` is no address of this machine."""
+    if not 0 <= port <= MAX_PORT:
+        raise InputError(f"must be 0 to {MAX_PORT}, got {port}", field="port")
     try:
         bound_socket(host, port, shared=False).close()
     except OSError as exc:
-        reason = "is in use" if exc.errno == errno.EADDRINUSE else f"cannot be bound: {exc.strerror}"
-        raise InputError(f"{host}:{port} {reason}", field="port") from None
+        if exc.errno == errno.EADDRINUSE:
+            raise InputError(f"{host}:{port} is in use", field="port") from None
+        # not an address of this machine, or a name that does not resolve: the host is what is wrong
+        raise InputError(f"{host}:{port} cannot be bound: {exc.strerror}", field="host") from None
 
 
 def bound_socket(host: str, port: int, *, shared: bool) -> socket.socket:

@@ -125,6 +125,14 @@ def test_a_port_in_use_is_one_line_naming_the_flag(ready_sqlite_url, tmp_path, c
     for result in (many, one):
         assert result.exit_code == 1 and len(result.stderr.splitlines()) == 1, result.stderr
         assert "--port" in result.stderr and "in use" in result.stderr
+    for bad in ("99999", "-1"):
+        result = cli("serve", "--port", bad, "--processes", "2", "--workers", "0")
+        assert result.exit_code == 1 and result.stderr.splitlines() == [
+            f"error: --port: must be 0 to 65535, got {bad}"
+        ], result.stderr
+    result = cli("serve", "--host", "192.0.2.1", "--workers", "0")  # TEST-NET-1: no address of this machine
+    assert result.exit_code == 1 and len(result.stderr.splitlines()) == 1, result.stderr
+    assert "--host" in result.stderr and "cannot be bound" in result.stderr
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="reads the process tree from /proc")
