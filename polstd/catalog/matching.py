@@ -52,6 +52,29 @@ class MatchRecord:
     ra: float | None = None
     dec: float | None = None
 
+    @classmethod
+    def with_keys(
+        cls,
+        names: tuple[str, ...],
+        keys_of: IdentifierKeys,
+        gaia_source_id: int | None = None,
+        ra: float | None = None,
+        dec: float | None = None,
+    ) -> MatchRecord:
+        """A record whose names are normalized through ``keys_of`` (a file's rows name the same stars again
+        and again: each name is normalized once)."""
+        # The fields and the cached :attr:`keys` set at once (one per row of a file: the frozen dataclass's
+        # constructor, a ``object.__setattr__`` per field, was a third of the cost of matching it).
+        record = object.__new__(cls)
+        record.__dict__.update(
+            names=names,
+            gaia_source_id=gaia_source_id,
+            ra=ra,
+            dec=dec,
+            keys=tuple(map(keys_of.__getitem__, names)),
+        )
+        return record
+
     @cached_attribute
     def keys(self) -> tuple[str, ...]:
         """Each name normalized, in the order of :attr:`names` (computed once: matching, grouping and storing
@@ -62,6 +85,20 @@ class MatchRecord:
     def normalized(self) -> frozenset[str]:
         """The names normalized, as a set."""
         return frozenset(self.keys)
+
+
+class IdentifierKeys(dict[str, str]):
+    """Name as written → :func:`~polstd.catalog.identifiers.normalize_identifier`, each name computed once
+    (an ingest's records name the same stars in every block).  Bounded: emptied when it holds
+    :attr:`max_names` names, so a file of any size keeps at most that many."""
+
+    max_names = 1_000_000
+
+    def __missing__(self, name: str) -> str:
+        if len(self) >= self.max_names:
+            self.clear()
+        key = self[name] = normalize_identifier(name)
+        return key
 
 
 class MatchRecordCache(Generic[T]):
@@ -145,6 +182,9 @@ class StarMatcher:
         """Steps 1 and 2: the Gaia id, then an identifier."""
         if record.gaia_source_id is not None and record.gaia_source_id in self.gaia:
             return self.gaia[record.gaia_source_id]
+        keys = record.keys
+        if len(keys) == 1:  # most records: one name (no set to build and sort)
+            return self.identifiers.get(keys[0])
         for normalized in sorted(record.normalized):
             if normalized in self.identifiers:
                 return self.identifiers[normalized]

@@ -7,6 +7,7 @@ import hashlib
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from itertools import chain, islice
 from pathlib import Path
 from typing import Literal, NamedTuple, overload
 
@@ -143,9 +144,9 @@ class _PhysicalLines:
     """The file's lines without comment and blank lines between records, remembering where each one was:
     ``start_of(k)`` is the physical line of the k-th line given to the CSV reader."""
 
-    def __init__(self, handle, name: str):
+    def __init__(self, handle, name: str, first_line: int = 1):
         self.name = name
-        self._lines = enumerate(handle, start=1)
+        self._lines = enumerate(handle, start=first_line)
         self._given = 0
         self._physical: dict[int, int] = {}
         self._inside_quotes = False
@@ -185,12 +186,48 @@ def _csv_rows(handle, name: str) -> tuple[list[str], list[tuple[int, list[str | 
     return (columns[1] if columns else []), list(records)  # type: ignore[return-value]
 
 
+#: Lines read at a time by :func:`iter_csv_records` (a chunk with nothing for the line tracking to do is
+#: parsed at C speed: a record per line).
+PLAIN_CHUNK_LINES = 10_000
+
+
 def iter_csv_records(handle, name: str) -> Iterator[tuple[int, list[str | None]]]:
     """Every CSV record of an open text file with the physical line it starts on, the header first
-    (comment and blank lines between records skipped); one record in memory at a time."""
-    lines = _PhysicalLines(handle, name)
+    (comment and blank lines between records skipped); memory bounded by :data:`PLAIN_CHUNK_LINES`.
+
+    Chunks of plain lines (no quote, ``#`` or NUL, no blank line: one record per line) are parsed whole;
+    from the first chunk that is not plain, the lines are followed one by one (quoted line breaks, the
+    lines skipped), which gives every record the same line and the same cells."""
+    done = 0  # physical lines given so far
+    while chunk := list(islice(handle, PLAIN_CHUNK_LINES)):
+        rows = _plain_records(chunk)
+        if rows is None:
+            yield from _records_line_by_line(chain(chunk, handle), name, done + 1, header=done == 0)
+            return
+        yield from zip(range(done + 1, done + 1 + len(rows)), rows, strict=True)
+        done += len(chunk)
+
+
+def _plain_records(chunk: list[str]) -> list[list[str | None]] | None:
+    """The records of a chunk of plain lines, one per line; None when the chunk is not plain."""
+    text = "".join(chunk)
+    if '"' in text or "#" in text or "\x00" in text or any(not line.strip() for line in chunk):
+        return None
+    try:
+        rows = list(csv.reader(chunk, skipinitialspace=True))
+    except csv.Error:  # reported, with its line, by the line-by-line reader
+        return None
+    return rows if len(rows) == len(chunk) else None  # type: ignore[return-value]
+
+
+def _records_line_by_line(
+    handle, name: str, first_line: int, *, header: bool
+) -> Iterator[tuple[int, list[str | None]]]:
+    """The records of :func:`iter_csv_records` from ``handle``'s lines, the first of them physical line
+    ``first_line`` (``header``: whether the first record is the header, given even when empty)."""
+    lines = _PhysicalLines(handle, name, first_line)
     reader = csv.reader(lines, skipinitialspace=True)
-    consumed, last_line, given = 0, None, 0
+    consumed, last_line, given = 0, None, 0 if header else 1
     while True:
         start = consumed + 1
         try:

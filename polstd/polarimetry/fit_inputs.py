@@ -68,6 +68,24 @@ class FitMeasurement(NamedTuple):
             row.get("constants_version"),
         )
 
+    @classmethod
+    def from_columns(cls, columns: dict[str, list], source: str | None) -> list[FitMeasurement]:
+        """Measurements about to be stored, given column by column (column → values, as
+        :meth:`from_row` reads one row's)."""
+        count = len(columns["filter_name"])
+        missing = [None] * count
+        return list(
+            map(
+                cls,
+                *(columns.get(name, missing) for name in _STORED_COLUMNS),
+                missing,
+                columns.get("epoch", missing),
+                columns.get("original_reference", missing),
+                [source] * count,
+                columns.get("constants_version", missing),
+            )
+        )
+
     def stokes(self) -> tuple[float, float, float]:
         """(q, u, σ) in percent; σq = σu = σp (the mean of σq and σu when both are given)."""
         if self.q is not None and self.u is not None:
@@ -78,6 +96,10 @@ class FitMeasurement(NamedTuple):
             return self.q, self.u, float(sum(errors) / len(errors)) if errors else float("nan")
         q, u = qu_of(_number(self.p), _number(self.pa))
         return q, u, self.p_err if self.p_err is not None else float("nan")
+
+
+#: The stored columns of FitMeasurement's fields before ``id``, in order.
+_STORED_COLUMNS = ("filter_name", "wavelength_nm", "q", "u", "q_err", "u_err", "p", "p_err", "pa")
 
 
 def _number(value: float | None) -> float:

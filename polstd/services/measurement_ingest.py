@@ -20,7 +20,7 @@ from typing import Any
 # collector runs. (Not in star_assignment: the night listings import it, and would pay 0.6 s for it.)
 import astropy.coordinates  # noqa: F401
 
-from polstd.catalog.matching import MatchRecord, MatchRecordCache
+from polstd.catalog.matching import IdentifierKeys, MatchRecord, MatchRecordCache
 from polstd.errors import InputError
 from polstd.garbage_collection import cyclic_gc_paused
 from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_measurement_rows
@@ -89,25 +89,34 @@ def _counts(refits: list[RefitSummary]) -> dict[str, int]:
     return counts
 
 
-def measurement_values(row: MeasurementRow, star_id: int, source_id: int, reference: str | None) -> dict:
-    q, u = qu_of(row.p, row.pa)  # one row's floats: numpy's per-call cost was a tenth of the ingest
+def measurement_columns(
+    rows: list[MeasurementRow], star_ids: list[int], source_id: int, reference: str | None
+) -> dict[str, list]:
+    """The stored columns of the rows (column → one value per row: inserted without a dict per row).  q and u
+    with :func:`~polstd.polarimetry.stokes.qu_of`, one row's floats at a time (numpy's arrays are not
+    always the same to the last bit)."""
+    count = len(rows)
+    transposed = [list(c) for c in zip(*rows, strict=True)] or [[] for _ in MeasurementRow._fields]
+    fields = dict(zip(MeasurementRow._fields, transposed, strict=True))
+    q, u = [list(c) for c in zip(*map(qu_of, fields["p"], fields["pa"]), strict=True)] or [[], []]
+    references = fields["reference"] if reference is None else [r or reference for r in fields["reference"]]
     return {
-        "star_id": star_id,
-        "source_id": source_id,
-        "filter_name": row.filter_name,
-        "wavelength_nm": row.wavelength_nm,
+        "star_id": star_ids,
+        "source_id": [source_id] * count,
+        "filter_name": fields["filter_name"],
+        "wavelength_nm": fields["wavelength_nm"],
         "q": q,
         "u": u,
-        "q_err": row.p_err,
-        "u_err": row.p_err,
-        "p": row.p,
-        "p_err": row.p_err,
-        "pa": row.pa,
-        "pa_err": row.pa_err,
-        "epoch": row.epoch,
-        "kind": "single",
-        "original_reference": row.reference or reference,
-        "flags": "",
+        "q_err": fields["p_err"],
+        "u_err": fields["p_err"],
+        "p": fields["p"],
+        "p_err": fields["p_err"],
+        "pa": fields["pa"],
+        "pa_err": fields["pa_err"],
+        "epoch": fields["epoch"],
+        "kind": ["single"] * count,
+        "original_reference": references,
+        "flags": [""] * count,
     }
 
 
@@ -135,12 +144,8 @@ def _store_rows(
         )
     report.new_stars = assignment.created
     star_ids = assignment.assigned()
-    values = [
-        measurement_values(row, star_id, source_id, reference)
-        for row, star_id in zip(rows, star_ids, strict=True)
-    ]
-    uow.measurements.insert(values)
-    report.measurements = len(values)
+    uow.measurements.insert_columns(measurement_columns(rows, star_ids, source_id, reference), len(rows))
+    report.measurements = len(rows)
     return set(star_ids)
 
 
@@ -206,7 +211,7 @@ def _ingest_whole_file(uow, path, source_name, reference, settings, *, p_unit, p
         rows=len(rows),
         ignored_columns=sorted(set(table.columns) - KNOWN_COLUMNS),
     )
-    matches = MatchRecordCache(_match_record)
+    matches = _match_records(IdentifierKeys())
     with uow:  # the fits, computed before the write transaction (other writers do not wait for them)
         ahead = _fits_ahead(
             uow,
@@ -246,19 +251,23 @@ def _fits_ahead(
     if uow.sources.by_file_sha(sha256) is not None:
         return None
     plan = plan_assignment(uow, matches.of(rows), attributes=_attributes(rows))
+    targets = [target for target in plan.targets() if target is not None]
+    if len(targets) != len(rows):
+        return None  # the write fails on a row that has no star
     added: dict[int, list[FitMeasurement]] = {}
-    for row, target in zip(rows, plan.targets(), strict=True):
-        if target is None:
-            return None  # the write fails on this row
-        values = measurement_values(row, target, 0, reference)
-        added.setdefault(target, []).append(FitMeasurement.from_row(values, name))
+    columns = measurement_columns(rows, targets, 0, reference)
+    for target, measurement in zip(targets, FitMeasurement.from_columns(columns, name), strict=True):
+        added.setdefault(target, []).append(measurement)
     return ReadAhead(
         plan, precompute_planned_fits(uow, plan, added, settings=settings, factory=factory, progress=progress)
     )
 
 
-def _match_record(row: MeasurementRow) -> MatchRecord:
-    return MatchRecord((row.star,), row.gaia_source_id, row.ra, row.dec)
+def _match_records(keys_of: IdentifierKeys) -> MatchRecordCache[MeasurementRow]:
+    """The rows' match records, their names normalized through ``keys_of`` (one for the whole file)."""
+    return MatchRecordCache(
+        lambda row: MatchRecord.with_keys((row.star,), keys_of, row.gaia_source_id, row.ra, row.dec)
+    )
 
 
 def _attributes(rows: list[MeasurementRow]) -> list[dict]:
@@ -379,7 +388,7 @@ def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_
             return report
         scale, known = p_scale(None, p_unit, "percent")
         units = StreamedUnitCheck(scale, known)
-        matcher = new_matcher(uow)
+        matcher, keys_of = new_matcher(uow), IdentifierKeys()
         touched: set[int] = set()
         with streamed_csv_table(path, STREAM_BLOCK_ROWS) as (columns, blocks):
             check_measurement_columns(columns, str(path))
@@ -395,7 +404,7 @@ def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_
                         reference=reference,
                         path=str(path),
                         report=block_report,
-                        matches=MatchRecordCache(_match_record),  # one plan per block: nothing to share
+                        matches=_match_records(keys_of),  # one plan per block: no records to share
                         matcher=matcher,
                     )
                 report.rows += len(rows)

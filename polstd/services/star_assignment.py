@@ -123,11 +123,13 @@ def _photometry_updates(
     """Missing star attributes brought by matched records (a Gaia id only when no other star holds it)."""
     updates = []
     for i in matched:
-        values = {k: attributes[i].get(k) for k in STAR_ATTRIBUTES}
+        # the values a record brings (None fills nothing: a record with none adds no update)
+        values = {k: v for k in STAR_ATTRIBUTES if (v := attributes[i].get(k)) is not None}
         gaia = records[i].gaia_source_id
         if gaia is not None and gaia_owner.setdefault(gaia, star_of[i]) == star_of[i]:
             values["gaia_source_id"] = gaia
-        updates.append((star_of[i], values))
+        if values:
+            updates.append((star_of[i], values))
     return updates
 
 

@@ -171,3 +171,46 @@ def test_the_quick_head_check_agrees_with_alembic(tmp_path):
     engine = make_engine(f"sqlite:///{tmp_path / 'h.sqlite'}")
     assert shipped_head() == ScriptDirectory.from_config(alembic_config(engine)).get_current_head()
     engine.dispose()
+
+
+def test_plain_rows_are_the_rows_core_reads(ready_engine):
+    """The driver-cursor read of the refits gives what Core gives: aware UTC times (one instant however it
+    was written), JSON decoded, an IN list expanded, NULLs kept, on both backends."""
+    import datetime as dt
+
+    from polstd.db import tables
+    from polstd.db.repositories.common import plain_rows
+
+    jst = dt.timezone(dt.timedelta(hours=9))
+    with UnitOfWork(ready_engine) as uow, uow.writes():
+        source = uow.sources.create(kind="user", name="plain rows", reference=None, meta={"night": [1, 2]})
+        star = uow.stars.get("HD 175634").id
+        rows = [
+            {
+                "star_id": star,
+                "source_id": source,
+                "filter_name": "V",
+                "q": 1.0,
+                "u": -0.5,
+                "p_err": 0.1,
+                "epoch": epoch,
+                "kind": "single",
+                "flags": "",
+            }
+            for epoch in (dt.datetime(2026, 1, 2, 9, 0, tzinfo=jst), dt.datetime(2026, 1, 2), None)
+        ]
+        uow.measurements.insert(rows)
+        table = tables.measurements
+        statement = (
+            select(table.c.id, table.c.epoch, table.c.q, table.c.wavelength_nm, tables.sources.c.meta)
+            .join(tables.sources, tables.sources.c.id == table.c.source_id)
+            .where(table.c.star_id.in_([star, -1]), table.c.kind.in_(["single", "combined"]))
+            .order_by(table.c.id)
+        )
+        core = [tuple(row) for row in uow.measurements.core.execute(statement)]
+        plain = plain_rows(uow.measurements.core, statement)
+    assert plain == core
+    epochs = [row[1] for row in plain[-3:]]  # the rows inserted here (ids in order)
+    assert epochs[0] == epochs[1] == dt.datetime(2026, 1, 2, tzinfo=dt.UTC) and epochs[2] is None
+    assert epochs[0].tzinfo is not None
+    assert plain[-1][4] == {"night": [1, 2]}

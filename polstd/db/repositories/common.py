@@ -92,27 +92,35 @@ def bulk_insert(executor, table, rows: list[dict[str, Any]]) -> None:
     Every row gets the same keys, and a missing or None value the column's default (evaluated once for the
     batch), so that the batch is one statement: the ORM's bulk insert grouped rows by which values were None
     (leaving those columns out for their defaults) and ran a varied batch as thousands of statements, and
-    its per-row bookkeeping cost more than the insert itself.  The statement is compiled once and each
-    column's bind processor (the same one SQLAlchemy would apply: UTC times, JSON) is applied column by
-    column: Core's executemany builds every row's parameters through the compiler, which cost several
-    times the driver's own insert."""
+    its per-row bookkeeping cost more than the insert itself."""
     if not rows:
         return
     keys: dict[str, None] = {}
     for row in rows:
         keys.update(dict.fromkeys(row))
-    columns = table.columns
+    insert_columns(executor, table, _raw_columns(rows, list(keys)), len(rows))
+
+
+def insert_columns(executor, table, columns: dict[str, list[Any]], count: int) -> None:
+    """Insert ``count`` rows given column by column (column key → its ``count`` values; a column left out, or
+    a None value, gets the column's default) as one executemany of the driver, like :func:`bulk_insert`.
+
+    The statement is compiled once and each column's bind processor (the same one SQLAlchemy would apply:
+    UTC times, JSON) is applied column by column: Core's executemany builds every row's parameters through
+    the compiler, which cost several times the driver's own insert."""
+    if not count:
+        return
+    table_columns = table.columns
     # a Connection runs driver SQL itself; a Session through its connection (in its transaction)
     connection = executor if hasattr(executor, "exec_driver_sql") else executor.connection()
     dialect = connection.dialect
     compiled = insert(table).compile(
-        dialect=dialect, column_keys=[key for key in keys if key in columns], for_executemany=True
+        dialect=dialect, column_keys=[key for key in columns if key in table_columns], for_executemany=True
     )
     # the compiled statement also binds the columns that have Python-side defaults
-    bound = {name: bind.key for name, bind in compiled.binds.items()}
-    raw = _raw_columns(rows, [columns[key].key for key in bound.values()])
     values = {
-        name: _bound_column(raw[columns[key].key], columns[key], dialect) for name, key in bound.items()
+        name: _bound_column(columns.get(bind.key) or [None] * count, table_columns[bind.key], dialect)
+        for name, bind in compiled.binds.items()
     }
     order = list(compiled.positiontup or []) if dialect.positional else list(values)
     tuples = zip(*(values[name] for name in order), strict=True)
@@ -150,6 +158,38 @@ def _bound_column(raw: list[Any], column, dialect) -> list[Any]:
         bound: dict[Any, Any] = {}
         return [bound[v] if v in bound else bound.setdefault(v, process(v)) for v in raw]
     return [process(value) for value in raw]
+
+
+def plain_rows(executor, statement) -> list[tuple]:
+    """The rows of a Core ``SELECT`` as plain tuples, fetched from the driver's cursor (``executor``: a
+    repository's :attr:`Repository.core`).  Each column's result processor (the one SQLAlchemy applies:
+    aware UTC times, JSON) is applied here, a time column's once per distinct value: a refit reads back
+    every measurement of its stars, and building a ``Row`` per measurement cost more than the query."""
+    connection = executor if hasattr(executor, "exec_driver_sql") else executor.connection()
+    dialect = connection.dialect
+    compiled = statement.compile(dialect=dialect, compile_kwargs={"render_postcompile": True})
+    parameters = compiled.construct_params()
+    binds = compiled._bind_processors  # noqa: SLF001 - the binds' processors, as Core would apply them
+    values = {key: binds[key](v) if key in binds else v for key, v in parameters.items()}
+    bound = tuple(values[key] for key in compiled.positiontup or []) if dialect.positional else values
+    result = connection.exec_driver_sql(str(compiled), bound)
+    rows, description = result.cursor.fetchall(), result.cursor.description
+    result.close()
+    processors = [  # (column, processor) where the type has one for the driver's column type
+        (k, column.type, column.type.dialect_impl(dialect).result_processor(dialect, described[1]))
+        for k, (column, described) in enumerate(zip(statement.selected_columns, description, strict=True))
+    ]
+    processors = [entry for entry in processors if entry[2] is not None]
+    if not processors or not rows:
+        return rows
+    converted = [list(column) for column in zip(*rows, strict=True)]
+    for k, column_type, process in processors:
+        if _is_time(column_type):
+            seen: dict[Any, Any] = {}
+            converted[k] = [seen[v] if v in seen else seen.setdefault(v, process(v)) for v in converted[k]]
+        else:
+            converted[k] = [process(v) for v in converted[k]]
+    return list(zip(*converted, strict=True))
 
 
 def _is_time(column_type) -> bool:

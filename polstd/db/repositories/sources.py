@@ -17,7 +17,14 @@ from polstd.db.records import (
     SourceFileRecord,
     SourceRecord,
 )
-from polstd.db.repositories.common import Repository, bulk_insert, chunks, columns_of
+from polstd.db.repositories.common import (
+    Repository,
+    bulk_insert,
+    chunks,
+    columns_of,
+    insert_columns,
+    plain_rows,
+)
 from polstd.polarimetry.fit_inputs import FIT_KINDS, FitInput, FitMeasurement
 
 SOURCE_COLUMNS = (
@@ -187,6 +194,10 @@ class MeasurementRepository(Repository):
         if rows:
             bulk_insert(self.core, tables.measurements, rows)
 
+    def insert_columns(self, columns: dict[str, list[Any]], count: int) -> None:
+        """Bulk-insert ``count`` measurements given column by column (column → values)."""
+        insert_columns(self.core, tables.measurements, columns, count)
+
     def of_stars(
         self, star_ids, kinds: tuple[str, ...] | None = None, with_names: bool = True
     ) -> dict[int, list[MeasurementRecord]]:
@@ -254,8 +265,8 @@ class MeasurementRepository(Repository):
                 .where(table.c.star_id.in_(chunk), table.c.kind.in_(FIT_KINDS))
                 .order_by(table.c.id)
             )
-            for row in self.core.execute(query):
-                grouped[row[0]].append(FitMeasurement(*row[1:]))
+            for star_id, *measurement in plain_rows(self.core, query):
+                grouped[star_id].append(FitMeasurement(*measurement))
         return [
             FitInput(
                 i,
