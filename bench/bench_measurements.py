@@ -79,13 +79,14 @@ def main() -> None:
         report = ingest_measurements(UnitOfWork(engine), path)
         elapsed = time.perf_counter() - start
         peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        worker_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024  # the fit worker, if any
         print(
             f"{rows:,} rows ({size_mb:.0f} MB; {args.stars:,} stars × {args.epochs} epochs, {args.bands} band(s)); "
             f"streamed: {report.streamed}"
         )
         print(
             f"ingest {elapsed:.0f} s: {rows / elapsed:,.0f} rows/s (target ≥ 50,000); peak RSS {peak_mb:,.0f} MB "
-            f"(target ≤ 1,024 MB, the process as a whole); {report.measurements:,} measurements, "
+            f"+ {worker_mb:,.0f} MB in the fit worker (target ≤ 1,024 MB in all); {report.measurements:,} measurements, "
             f"{len(report.new_stars):,} new stars, refits {report.refit_counts}"
         )
         print(f"baseline: reading and validating only, {baseline:,.0f} rows/s")

@@ -9,6 +9,7 @@ every core.  Measurements without a positive uncertainty cannot be weighted
 
 from __future__ import annotations
 
+import functools
 import math
 import multiprocessing
 import os
@@ -22,6 +23,7 @@ import numpy as np
 
 from polstd.errors import InputError
 from polstd.execution import die_with_parent
+from polstd.garbage_collection import cyclic_gc_paused
 from polstd.polarimetry.band_designs import DesignFactory
 from polstd.polarimetry.batched_predictions import predict_many
 from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement, FitSettings
@@ -487,6 +489,58 @@ def _fit_on_workers(stars, k_mode, settings, code_version, *, workers, progress)
             by_star.update((fit.star_id, fit) for fit in task.result())
             report(progress, "fitting", len(by_star), len(stars))
     return [by_star[star.star_id] for star in stars]
+
+
+class BackgroundFits:
+    """Blocks of stars fitted in one worker process while the caller works on (reads the next block, stores
+    the one before): a streamed ingest's refits use both cores.  The process is started when this is made
+    (its imports, about 3.5 s, overlap whatever the caller does first) and dies with its parent; it keeps
+    one design factory for all its blocks.  The fits are :func:`fit_values_many`'s, bit for bit.
+
+    Used as a context manager; :meth:`submit` returns a future of the block's fits.  Raises
+    :class:`~concurrent.futures.process.BrokenProcessPool` from the future when the worker could not run
+    (the caller then fits the block itself)."""
+
+    def __init__(self, settings: FitSettings, code_version: str):
+        self._task = (validate_k_mode(settings.k_mode), settings.spectra_dir, code_version)
+        self._pool = ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=multiprocessing.get_context("spawn"),  # a forked child would share the connections
+            initializer=die_with_parent,
+            initargs=(os.getpid(),),
+        )
+        self._pool.submit(_background_factory, settings.spectra_dir)  # start the process now
+
+    @staticmethod
+    def worthwhile(stars_expected: int) -> bool:
+        """Whether fitting up to ``stars_expected`` stars in the background can save time: two cores, a
+        worker that can start, and enough stars to repay its start-up."""
+        return (os.cpu_count() or 1) >= 2 and stars_expected >= BACKGROUND_MIN_STARS and _workers_can_start()
+
+    def submit(self, stars: list[FitInput]):
+        return self._pool.submit(_fit_in_background, stars, *self._task)
+
+    def __enter__(self) -> BackgroundFits:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+#: Stars a streamed ingest must refit for :class:`BackgroundFits` to be worth its worker's start-up.
+BACKGROUND_MIN_STARS = 20_000
+
+
+@functools.cache
+def _background_factory(spectra_dir: str | None) -> DesignFactory:
+    """In the worker process only: its one design factory, kept across blocks (a new factory per block
+    computes every design again: a fifth of a block's time)."""
+    return make_design_factory(spectra_dir)
+
+
+def _fit_in_background(stars, k_mode, spectra_dir, code_version) -> list[StarFit]:
+    with cyclic_gc_paused():
+        return fit_values_many(stars, k_mode, _background_factory(spectra_dir), code_version)
 
 
 #: Stars per task on a cluster (a task carries its stars' inputs and returns their fits).

@@ -10,6 +10,7 @@ changes nothing.
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,12 +28,19 @@ from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_mea
 from polstd.io.polarization_units import p_scale
 from polstd.io.text_tables import file_digest, read_table
 from polstd.polarimetry.fit_inputs import FitMeasurement
-from polstd.polarimetry.star_fits import FitSettings, make_design_factory
+from polstd.polarimetry.star_fits import BackgroundFits, FitSettings, fit_stars, make_design_factory
 from polstd.polarimetry.stokes import qu_of
 from polstd.progress import StageProgress
 from polstd.progress import report as report_progress
 from polstd.services.ingest_conflicts import store_or_report_conflict
-from polstd.services.refits import ReadAhead, RefitSummary, precompute_planned_fits, refit_in
+from polstd.services.refits import (
+    ReadAhead,
+    RefitSummary,
+    precompute_planned_fits,
+    refit_in,
+    refit_inputs,
+    store_refits,
+)
 from polstd.services.star_assignment import assign_stars, plan_assignment
 from polstd.services.watched_sets import moved_stars, queue_watched_budgets
 
@@ -378,56 +386,121 @@ def ingest_streamed(
 
 
 def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_unit, progress, lines):
-    from polstd.io.measurement_files import StreamedUnitCheck, check_measurement_columns
-    from polstd.io.text_tables import streamed_csv_table
-    from polstd.services.star_assignment import new_matcher
+    from polstd.budget.report import code_version
 
     with uow.writes():
         source_id = _source_of_file(uow, path, report, name=name, reference=reference)
         if source_id is None:
             return report
-        scale, known = p_scale(None, p_unit, "percent")
-        units = StreamedUnitCheck(scale, known)
-        matcher, keys_of = new_matcher(uow), IdentifierKeys()
-        touched: set[int] = set()
-        with streamed_csv_table(path, STREAM_BLOCK_ROWS) as (columns, blocks):
-            check_measurement_columns(columns, str(path))
-            report.ignored_columns = sorted(set(columns) - KNOWN_COLUMNS)
-            for block in blocks:
-                block_report = IngestReport(file=str(path), source=name, sha256="", already_ingested=False)
-                with cyclic_gc_paused():  # per block: the collector runs between blocks
-                    rows = units.parse(block, str(path), factory.library)
-                    touched |= _store_rows(
-                        uow,
-                        rows,
-                        source_id,
-                        reference=reference,
-                        path=str(path),
-                        report=block_report,
-                        matches=_match_records(keys_of),  # one plan per block: no records to share
-                        matcher=matcher,
-                    )
-                report.rows += len(rows)
-                report.measurements += block_report.measurements
-                report.new_stars += block_report.new_stars
-                report_progress(progress, "reading", report.rows, max(lines - 1, report.rows))
-        units.finish(str(path))
-        uow.flush()
-        _refit_in_blocks(uow, sorted(touched), settings, factory, progress=progress, report=report)
+        # started before the reading, so that its start-up overlaps it
+        with (
+            BackgroundFits(settings, code_version())
+            if BackgroundFits.worthwhile(lines - 1)
+            else nullcontext()
+        ) as background:
+            touched = _store_blocks(
+                uow, path, report, source_id, reference=reference, factory=factory, p_unit=p_unit,
+                progress=progress, lines=lines,
+            )  # fmt: skip
+            uow.flush()
+            _refit_in_blocks(
+                uow,
+                sorted(touched),
+                settings,
+                factory,
+                progress=progress,
+                report=report,
+                background=background,
+            )
         uow.commit()
     return report
 
 
-def _refit_in_blocks(uow, star_ids: list[int], settings, factory, *, progress, report: IngestReport) -> None:
+def _store_blocks(uow, path, report, source_id, *, reference, factory, p_unit, progress, lines) -> set[int]:
+    """Read, check, match and store the file's rows a block at a time; returns the stars they went to."""
+    from polstd.io.measurement_files import StreamedUnitCheck, check_measurement_columns
+    from polstd.io.text_tables import streamed_csv_table
+    from polstd.services.star_assignment import new_matcher
+
+    scale, known = p_scale(None, p_unit, "percent")
+    units = StreamedUnitCheck(scale, known)
+    matcher, keys_of = new_matcher(uow), IdentifierKeys()
+    touched: set[int] = set()
+    with streamed_csv_table(path, STREAM_BLOCK_ROWS) as (columns, blocks):
+        check_measurement_columns(columns, str(path))
+        report.ignored_columns = sorted(set(columns) - KNOWN_COLUMNS)
+        for block in blocks:
+            block_report = IngestReport(
+                file=str(path), source=report.source, sha256="", already_ingested=False
+            )
+            with cyclic_gc_paused():  # per block: the collector runs between blocks
+                rows = units.parse(block, str(path), factory.library)
+                touched |= _store_rows(
+                    uow,
+                    rows,
+                    source_id,
+                    reference=reference,
+                    path=str(path),
+                    report=block_report,
+                    matches=_match_records(keys_of),  # one plan per block: no records to share
+                    matcher=matcher,
+                )
+            report.rows += len(rows)
+            report.measurements += block_report.measurements
+            report.new_stars += block_report.new_stars
+            report_progress(progress, "reading", report.rows, max(lines - 1, report.rows))
+    units.finish(str(path))
+    return touched
+
+
+def _refit_in_blocks(
+    uow, star_ids: list[int], settings, factory, *, progress, report: IngestReport, background=None
+) -> None:
+    """Refit the stars :data:`REFIT_BLOCK_STARS` at a time.  With ``background`` (a
+    :class:`~polstd.polarimetry.star_fits.BackgroundFits`) as a pipeline: a block is fitted in the worker
+    while this process stores the block before it and reads the block after."""
+    blocks = [star_ids[k : k + REFIT_BLOCK_STARS] for k in range(0, len(star_ids), REFIT_BLOCK_STARS)]
     counts: dict[str, int] = {}
-    for first in range(0, len(star_ids), REFIT_BLOCK_STARS):
-        with cyclic_gc_paused():
-            summaries = refit_in(uow, star_ids[first : first + REFIT_BLOCK_STARS], settings, factory)
-        for summary in summaries:
-            counts[summary.status] = counts.get(summary.status, 0) + 1
-        listed = max(MAX_LISTED_REFITS - len(report.refits), 0)
-        report.refits += summaries[:listed]
-        report.unlisted_moved |= moved_stars(summaries[listed:])
-        report_progress(progress, "fitting", min(first + REFIT_BLOCK_STARS, len(star_ids)), len(star_ids))
+    fitting: list[tuple] = []  # (inputs, future of their fits), oldest first: one block in the worker
+    if background is not None and len(blocks) < 2:
+        background = None  # nothing to overlap: fitted here
+    for k, block in enumerate(blocks):
+        if background is None:
+            with cyclic_gc_paused():
+                summaries = refit_in(uow, block, settings, factory)
+        else:
+            inputs = refit_inputs(uow, block)
+            fitting.append((inputs, background.submit(inputs.stars)))
+            if len(fitting) < 2 and k + 1 < len(blocks):
+                continue
+            summaries = _store_background(uow, *fitting.pop(0), settings=settings, factory=factory)
+        _count_refits(summaries, counts, report)
+        report_progress(progress, "fitting", sum(counts.values()), len(star_ids))
+    for inputs, fits in fitting:
+        _count_refits(
+            _store_background(uow, inputs, fits, settings=settings, factory=factory), counts, report
+        )
     report.refit_counts = counts
     report.refits_omitted = len(star_ids) - len(report.refits)
+
+
+def _store_background(uow, inputs, fits, *, settings, factory) -> list[RefitSummary]:
+    """Store a block fitted in the background (fitted here if the worker could not run)."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    from polstd.budget.report import code_version
+
+    with cyclic_gc_paused():
+        try:
+            fitted = fits.result()
+        except BrokenProcessPool:
+            fitted = fit_stars(inputs.stars, settings, code_version(), factory)
+        return store_refits(uow, inputs, fitted)
+
+
+def _count_refits(summaries: list[RefitSummary], counts: dict[str, int], report: IngestReport) -> None:
+    for summary in summaries:
+        counts[summary.status] = counts.get(summary.status, 0) + 1
+    listed = max(MAX_LISTED_REFITS - len(report.refits), 0)
+    report.refits += summaries[:listed]
+    report.unlisted_moved |= moved_stars(summaries[listed:])

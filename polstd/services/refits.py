@@ -153,18 +153,33 @@ def refit_in(
     inputs are those of a fit in ``precomputed`` (computed before the write transaction) takes that fit."""
     from polstd.budget.report import code_version
 
+    inputs = refit_inputs(uow, star_ids)
+    fitted = fit_stars(inputs.stars, settings, code_version(), factory, progress, precomputed=precomputed)
+    return store_refits(uow, inputs, fitted)
+
+
+class RefitInputs(NamedTuple):
+    """What a refit reads in its write transaction: each star's fit inputs, and its band values before."""
+
+    stars: list[FitInput]
+    before: dict[int, dict[str, BandValue]]
+
+
+def refit_inputs(uow, star_ids) -> RefitInputs:
+    """:func:`refit_in`'s first step: lock the stars (PostgreSQL), then read their inputs and values."""
     star_ids = sorted({int(i) for i in star_ids})
     uow.stars.lock_for_refit(star_ids)  # then read: what a concurrent refit of these stars committed is seen
     inputs = uow.measurements.fit_inputs(uow.fits.star_inputs(star_ids))
-    before = uow.fits.band_values(star_ids, SUMMARY_BANDS)
-    fitted = fit_stars(inputs, settings, code_version(), factory, progress, precomputed=precomputed)
+    return RefitInputs(inputs, uow.fits.band_values(star_ids, SUMMARY_BANDS))
+
+
+def store_refits(uow, inputs: RefitInputs, fitted: list[StarFit]) -> list[RefitSummary]:
+    """:func:`refit_in`'s last step: store the fits of ``inputs``' stars (``fitted``, in their order)."""
     fit_ids = uow.fits.insert([f.values for f in fitted], [f.predictions for f in fitted])
-    summaries = []
-    for star, fit, fit_id in zip(inputs, fitted, fit_ids, strict=True):
-        summaries.append(
-            RefitSummary(star=star.name, fit_id=fit_id, stored=fit, values_before=before[star.star_id])
-        )
-    return summaries
+    return [
+        RefitSummary(star=star.name, fit_id=fit_id, stored=fit, values_before=inputs.before[star.star_id])
+        for star, fit, fit_id in zip(inputs.stars, fitted, fit_ids, strict=True)
+    ]
 
 
 def refit_stars(

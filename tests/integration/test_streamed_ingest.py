@@ -127,3 +127,55 @@ def test_a_watched_set_sees_a_refit_the_streamed_report_does_not_list(
         job = uow.jobs.get(job_id)
     assert job.kind == "budget" and job.request["set"] == "fpm" and job.state == "queued"
     engine.dispose()
+
+
+def _fits_and_predictions(engine) -> tuple[list, list]:
+    """Every fit and prediction as stored, without the ids and times that the database gives."""
+    from sqlalchemy import text
+
+    with engine.connect() as connection:
+        fits = connection.execute(text("SELECT * FROM fits ORDER BY star_id, id")).mappings().all()
+        predictions = (
+            connection.execute(
+                text(
+                    "SELECT f.star_id, p.* FROM band_predictions p JOIN fits f ON f.id = p.fit_id "
+                    "ORDER BY f.star_id, p.band"
+                )
+            )
+            .mappings()
+            .all()
+        )
+    drop = {"id", "created_at", "fit_id"}
+    return (
+        [{k: v for k, v in row.items() if k not in drop} for row in fits],
+        [{k: v for k, v in row.items() if k not in drop} for row in predictions],
+    )
+
+
+def test_fits_in_the_background_worker_are_the_fits_made_here(
+    sqlite_template, tmp_path, small_blocks, monkeypatch
+):
+    """A streamed ingest that fits its blocks in a worker process (both cores) stores exactly the fits,
+    predictions and provenance of one that fits them in its own process."""
+    from polstd.polarimetry.star_fits import BackgroundFits
+
+    path = _write(tmp_path / "big.csv", _rows(14, 3))  # 14 stars: three refit blocks of 5
+    submitted = []
+    original_submit = BackgroundFits.submit
+
+    def counted_submit(self, stars):
+        submitted.append(len(stars))
+        return original_submit(self, stars)
+
+    monkeypatch.setattr(BackgroundFits, "submit", counted_submit)
+    catalogs = {}
+    for background in (False, True):
+        monkeypatch.setattr(BackgroundFits, "worthwhile", staticmethod(lambda stars, on=background: on))
+        shutil.copy(sqlite_template, tmp_path / f"{background}.sqlite")
+        engine = make_engine(f"sqlite:///{tmp_path / str(background)}.sqlite")
+        report = ingest_measurements(UnitOfWork(engine), path)
+        assert sum(report.refit_counts.values()) == 14
+        catalogs[background] = (_catalog(engine), _fits_and_predictions(engine))
+        engine.dispose()
+    assert submitted == [5, 5, 4]  # every block went to the worker
+    assert catalogs[True] == catalogs[False]

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from itertools import repeat
+from operator import is_
 from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import DateTime, insert
@@ -152,8 +154,8 @@ def _bound_column(raw: list[Any], column, dialect) -> list[Any]:
     process = column.type.dialect_impl(dialect).bind_processor(dialect)
     if process is None:
         return raw
-    if len(set(map(id, raw))) == 1:  # one object throughout (equal values may bind differently: 1, True)
-        return [process(raw[0])] * len(raw)
+    if all(map(is_, raw, repeat(raw[0]))):  # one object throughout (equal values may bind differently: 1,
+        return [process(raw[0])] * len(raw)  # True); stops at the first other object
     if _is_time(column.type):  # a file's epochs repeat across its stars: each distinct time bound once
         bound: dict[Any, Any] = {}
         return [bound[v] if v in bound else bound.setdefault(v, process(v)) for v in raw]
