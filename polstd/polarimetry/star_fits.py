@@ -10,6 +10,7 @@ every core.  Measurements without a positive uncertainty cannot be weighted
 from __future__ import annotations
 
 import functools
+import json
 import math
 import multiprocessing
 import os
@@ -517,8 +518,8 @@ class BackgroundFits:
         worker that can start, and enough stars to repay its start-up."""
         return (os.cpu_count() or 1) >= 2 and stars_expected >= BACKGROUND_MIN_STARS and _workers_can_start()
 
-    def submit(self, stars: list[FitInput]):
-        return self._pool.submit(_fit_in_background, stars, *self._task)
+    def submit(self, stars: list[FitInput]) -> PendingFits:
+        return PendingFits(self._pool.submit(_fit_in_background, _packed_inputs(stars), *self._task))
 
     def __enter__(self) -> BackgroundFits:
         return self
@@ -538,9 +539,66 @@ def _background_factory(spectra_dir: str | None) -> DesignFactory:
     return make_design_factory(spectra_dir)
 
 
-def _fit_in_background(stars, k_mode, spectra_dir, code_version) -> list[StarFit]:
+def _fit_in_background(packed, k_mode, spectra_dir, code_version) -> tuple:
     with cyclic_gc_paused():
-        return fit_values_many(stars, k_mode, _background_factory(spectra_dir), code_version)
+        stars = [
+            FitInput(star_id, name, bp_rp, spectral_type, tuple(map(FitMeasurement._make, rows)), object_type)
+            for star_id, name, bp_rp, spectral_type, object_type, rows in packed
+        ]
+        return _packed_fits(fit_values_many(stars, k_mode, _background_factory(spectra_dir), code_version))
+
+
+class PendingFits:
+    """The fits of a block sent to :class:`BackgroundFits`: :meth:`result` waits for them."""
+
+    def __init__(self, future):
+        self._future = future
+
+    def result(self) -> list[StarFit]:
+        with cyclic_gc_paused():
+            return _unpacked_fits(self._future.result())
+
+
+# Blocks cross between the processes packed into plain tuples (the field order given once, the provenance as
+# JSON text): pickled as they are (a dataclass per star, a named tuple per measurement, a dict per prediction,
+# nested dicts of provenance) a block took 0.2 s to send and 0.26 s to receive, five times as long, in this
+# process's threads, where it held the GIL from the work that the worker is there to overlap (about 30 s of
+# a 3.2 M-row ingest, by the profile).
+
+
+def _packed_inputs(stars: list[FitInput]) -> list[tuple]:
+    return [
+        (s.star_id, s.name, s.bp_rp, s.spectral_type, s.object_type, list(map(tuple, s.measurements)))
+        for s in stars
+    ]
+
+
+def _packed_fits(fits: list[StarFit]) -> tuple:
+    """("packed", value keys, prediction keys, rows), or ("as is", fits) for fits of other shapes."""
+    value_keys = tuple(fits[0].values) if fits else ()
+    prediction_keys = next((tuple(f.predictions[0]) for f in fits if f.predictions), ())
+    rows = []
+    for fit in fits:
+        if tuple(fit.values) != value_keys or any(tuple(p) != prediction_keys for p in fit.predictions):
+            return ("as is", fits)
+        values = tuple(json.dumps(v) if k == "provenance" else v for k, v in fit.values.items())
+        rows.append((fit.star_id, values, [tuple(p.values()) for p in fit.predictions]))
+    return ("packed", value_keys, prediction_keys, rows)
+
+
+def _unpacked_fits(packed: tuple) -> list[StarFit]:
+    if packed[0] == "as is":
+        return packed[1]
+    _, value_keys, prediction_keys, rows = packed
+    fits = []
+    for star_id, values, predictions in rows:
+        stored = dict(zip(value_keys, values, strict=True))
+        if "provenance" in stored:
+            stored["provenance"] = json.loads(stored["provenance"])
+        fits.append(
+            StarFit(star_id, stored, [dict(zip(prediction_keys, p, strict=True)) for p in predictions])
+        )
+    return fits
 
 
 #: Stars per task on a cluster (a task carries its stars' inputs and returns their fits).

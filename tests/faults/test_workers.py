@@ -38,12 +38,27 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_fit_workers_die_with_their_parent(tmp_path):
+BACKGROUND_PARENT = textwrap.dedent("""\
+    import time
+    from polstd.polarimetry.star_fits import BackgroundFits, FitSettings
+
+    if __name__ == "__main__":
+        background = BackgroundFits(FitSettings(), "test")  # the streamed ingest's fit worker
+        time.sleep(3)
+        print(" ".join(str(pid) for pid in background._pool._processes), flush=True)
+        time.sleep(120)
+    """)
+
+
+@pytest.mark.parametrize(
+    "parent_script", [PARENT, BACKGROUND_PARENT], ids=["refit workers", "background fits"]
+)
+def test_fit_workers_die_with_their_parent(tmp_path, parent_script):
     script = tmp_path / "parent.py"
-    script.write_text(PARENT)
+    script.write_text(parent_script)
     parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
     workers = [int(pid) for pid in parent.stdout.readline().split()]
-    assert len(workers) == 2 and all(_alive(pid) for pid in workers)
+    assert len(workers) == (2 if parent_script is PARENT else 1) and all(_alive(pid) for pid in workers)
     os.kill(parent.pid, signal.SIGKILL)
     parent.wait(timeout=10)
     deadline = time.monotonic() + 5
