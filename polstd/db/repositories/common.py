@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from itertools import repeat
 from operator import is_
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from sqlalchemy import DateTime, insert
 
@@ -113,8 +113,7 @@ def insert_columns(executor, table, columns: dict[str, list[Any]], count: int) -
     if not count:
         return
     table_columns = table.columns
-    # a Connection runs driver SQL itself; a Session through its connection (in its transaction)
-    connection = executor if hasattr(executor, "exec_driver_sql") else executor.connection()
+    connection = _connection_of(executor)
     dialect = connection.dialect
     compiled = insert(table).compile(
         dialect=dialect, column_keys=[key for key in columns if key in table_columns], for_executemany=True
@@ -157,9 +156,19 @@ def _bound_column(raw: list[Any], column, dialect) -> list[Any]:
     if all(map(is_, raw, repeat(raw[0]))):  # one object throughout (equal values may bind differently: 1,
         return [process(raw[0])] * len(raw)  # True); stops at the first other object
     if _is_time(column.type):  # a file's epochs repeat across its stars: each distinct time bound once
-        bound: dict[Any, Any] = {}
-        return [bound[v] if v in bound else bound.setdefault(v, process(v)) for v in raw]
+        return _per_distinct(raw, process)
     return [process(value) for value in raw]
+
+
+def _per_distinct(values: list[Any], process: Callable[[Any], Any]) -> list[Any]:
+    """``process`` of each value, computed once per distinct value (times repeat down a column)."""
+    done: dict[Any, Any] = {}
+    return [done[v] if v in done else done.setdefault(v, process(v)) for v in values]
+
+
+def _connection_of(executor) -> Connection:
+    """Where driver SQL runs: a Connection itself, a Session through its connection (in its transaction)."""
+    return executor if hasattr(executor, "exec_driver_sql") else executor.connection()
 
 
 def plain_rows(executor, statement) -> list[tuple]:
@@ -167,7 +176,7 @@ def plain_rows(executor, statement) -> list[tuple]:
     repository's :attr:`Repository.core`).  Each column's result processor (the one SQLAlchemy applies:
     aware UTC times, JSON) is applied here, a time column's once per distinct value: a refit reads back
     every measurement of its stars, and building a ``Row`` per measurement cost more than the query."""
-    connection = executor if hasattr(executor, "exec_driver_sql") else executor.connection()
+    connection = _connection_of(executor)
     dialect = connection.dialect
     compiled = statement.compile(dialect=dialect, compile_kwargs={"render_postcompile": True})
     parameters = compiled.construct_params()
@@ -175,7 +184,7 @@ def plain_rows(executor, statement) -> list[tuple]:
     values = {key: binds[key](v) if key in binds else v for key, v in parameters.items()}
     bound = tuple(values[key] for key in compiled.positiontup or []) if dialect.positional else values
     result = connection.exec_driver_sql(str(compiled), bound)
-    rows, description = result.cursor.fetchall(), result.cursor.description
+    rows, description = cast(list[tuple], result.cursor.fetchall()), result.cursor.description
     result.close()
     processors = [  # (column, processor) where the type has one for the driver's column type
         (k, column.type, column.type.dialect_impl(dialect).result_processor(dialect, described[1]))
@@ -186,11 +195,11 @@ def plain_rows(executor, statement) -> list[tuple]:
         return rows
     converted = [list(column) for column in zip(*rows, strict=True)]
     for k, column_type, process in processors:
-        if _is_time(column_type):
-            seen: dict[Any, Any] = {}
-            converted[k] = [seen[v] if v in seen else seen.setdefault(v, process(v)) for v in converted[k]]
-        else:
-            converted[k] = [process(v) for v in converted[k]]
+        converted[k] = (
+            _per_distinct(converted[k], process)
+            if _is_time(column_type)
+            else [process(v) for v in converted[k]]
+        )
     return list(zip(*converted, strict=True))
 
 
