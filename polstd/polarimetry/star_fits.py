@@ -539,7 +539,7 @@ def _background_factory(spectra_dir: str | None) -> DesignFactory:
     return make_design_factory(spectra_dir)
 
 
-def _fit_in_background(packed, k_mode, spectra_dir, code_version) -> tuple:
+def _fit_in_background(packed, k_mode, spectra_dir, code_version) -> tuple[list[tuple], list[tuple]]:
     with cyclic_gc_paused():
         stars = [
             FitInput(star_id, name, bp_rp, spectral_type, tuple(map(FitMeasurement._make, rows)), object_type)
@@ -559,11 +559,11 @@ class PendingFits:
             return _unpacked_fits(self._future.result())
 
 
-# Blocks cross between the processes packed into plain tuples (the field order given once, the provenance as
-# JSON text): pickled as they are (a dataclass per star, a named tuple per measurement, a dict per prediction,
-# nested dicts of provenance) a block took 0.2 s to send and 0.26 s to receive, five times as long, in this
-# process's threads, where it held the GIL from the work that the worker is there to overlap (about 30 s of
-# a 3.2 M-row ingest, by the profile).
+# Blocks cross between the processes packed into plain tuples (each shape of field names given once, the
+# provenance as JSON text): pickled as they are (a dataclass per star, a named tuple per measurement, a dict
+# per prediction, nested dicts of provenance) a block took 0.2 s to send and 0.26 s to receive, five times as
+# long, in this process's threads, where it held the GIL from the work that the worker is there to overlap
+# (about 30 s of a 3.2 M-row ingest, by the profile).
 
 
 def _packed_inputs(stars: list[FitInput]) -> list[tuple]:
@@ -573,30 +573,36 @@ def _packed_inputs(stars: list[FitInput]) -> list[tuple]:
     ]
 
 
-def _packed_fits(fits: list[StarFit]) -> tuple:
-    """("packed", value keys, prediction keys, rows), or ("as is", fits) for fits of other shapes."""
-    value_keys = tuple(fits[0].values) if fits else ()
-    prediction_keys = next((tuple(f.predictions[0]) for f in fits if f.predictions), ())
+def _packed_fits(fits: list[StarFit]) -> tuple[list[tuple], list[tuple]]:
+    """(shapes, rows): each distinct shape (a fit's value keys and its predictions' keys) once, and per fit
+    its star, the index of its shape and its values (a failed fit has fewer columns than one with a model)."""
+    shapes: dict[tuple, int] = {}
     rows = []
     for fit in fits:
-        if tuple(fit.values) != value_keys or any(tuple(p) != prediction_keys for p in fit.predictions):
-            return ("as is", fits)
+        shape = (tuple(fit.values), tuple(tuple(p) for p in fit.predictions))
         values = tuple(json.dumps(v) if k == "provenance" else v for k, v in fit.values.items())
-        rows.append((fit.star_id, values, [tuple(p.values()) for p in fit.predictions]))
-    return ("packed", value_keys, prediction_keys, rows)
+        predictions = [tuple(p.values()) for p in fit.predictions]
+        rows.append((fit.star_id, shapes.setdefault(shape, len(shapes)), values, predictions))
+    return list(shapes), rows
 
 
-def _unpacked_fits(packed: tuple) -> list[StarFit]:
-    if packed[0] == "as is":
-        return packed[1]
-    _, value_keys, prediction_keys, rows = packed
+def _unpacked_fits(packed: tuple[list[tuple], list[tuple]]) -> list[StarFit]:
+    shapes, rows = packed
     fits = []
-    for star_id, values, predictions in rows:
+    for star_id, shape, values, predictions in rows:
+        value_keys, prediction_keys = shapes[shape]
         stored = dict(zip(value_keys, values, strict=True))
         if "provenance" in stored:
             stored["provenance"] = json.loads(stored["provenance"])
         fits.append(
-            StarFit(star_id, stored, [dict(zip(prediction_keys, p, strict=True)) for p in predictions])
+            StarFit(
+                star_id,
+                stored,
+                [
+                    dict(zip(keys, p, strict=True))
+                    for keys, p in zip(prediction_keys, predictions, strict=True)
+                ],
+            )
         )
     return fits
 

@@ -1,0 +1,43 @@
+"""The background fit worker's packing: a block's inputs and fits cross between the processes as plain tuples
+and come back exactly as they were, whatever mix of statuses (and so of columns) the block holds."""
+
+import datetime as dt
+import pickle
+
+from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement
+from polstd.polarimetry.star_fits import (
+    _fit_in_background,
+    _packed_fits,
+    _packed_inputs,
+    _unpacked_fits,
+    fit_values_many,
+    make_design_factory,
+)
+
+EPOCH = dt.datetime(2026, 1, 2, tzinfo=dt.UTC)
+
+
+def _measurement(band, p, p_err, pa, k):
+    return FitMeasurement(band, None, None, None, None, None, p, p_err, pa, k, EPOCH, "ref", "survey", "c1")
+
+
+STARS = [
+    FitInput(1, "one band", None, None, (_measurement("V", 1.0, 0.05, 30.0, 1), _measurement("V", 1.1, 0.05, 31.0, 2))),
+    FitInput(2, "no uncertainty", None, None, (_measurement("V", 1.0, None, 30.0, 3),)),
+    FitInput(3, "no measurement", 0.4, "G2V", ()),
+    FitInput(4, "three bands", 0.5, None, tuple(_measurement(b, p, 0.05, 30.0, 4 + k) for k, (b, p) in
+                                               enumerate([("V", 1.0), ("R", 1.2), ("I", 1.1)])), "Star"),
+]  # fmt: skip
+
+
+def test_fits_come_back_as_they_were_made_whatever_their_columns():
+    fits = fit_values_many(STARS, "1.15", make_design_factory(None), "test")
+    assert len({tuple(f.values) for f in fits}) > 1  # the block mixes fits with and without a model
+    packed = pickle.loads(pickle.dumps(_packed_fits(fits)))
+    assert _unpacked_fits(packed) == fits
+
+
+def test_the_worker_fits_the_packed_inputs_as_they_are_fitted_here():
+    here = fit_values_many(STARS, "1.15", make_design_factory(None), "test")
+    packed = pickle.loads(pickle.dumps(_packed_inputs(STARS)))
+    assert _unpacked_fits(_fit_in_background(packed, "1.15", None, "test")) == here
