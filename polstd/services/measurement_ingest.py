@@ -399,9 +399,16 @@ def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_
             else nullcontext()
         ) as background:
             touched = _store_blocks(
-                uow, path, report, source_id, reference=reference, factory=factory, p_unit=p_unit,
-                progress=progress, lines=lines,
-            )  # fmt: skip
+                uow,
+                path,
+                report,
+                source_id,
+                reference=reference,
+                factory=factory,
+                p_unit=p_unit,
+                progress=progress,
+                lines=lines,
+            )
             uow.flush()
             _refit_in_blocks(
                 uow,
@@ -461,25 +468,22 @@ def _refit_in_blocks(
     while this process stores the block before it and reads the block after."""
     blocks = [star_ids[k : k + REFIT_BLOCK_STARS] for k in range(0, len(star_ids), REFIT_BLOCK_STARS)]
     counts: dict[str, int] = {}
-    fitting: list[tuple] = []  # (inputs, future of their fits), oldest first: one block in the worker
+    fitting: list[tuple] = []  # (inputs, pending fits) of the blocks sent to the worker and not yet stored
     if background is not None and len(blocks) < 2:
         background = None  # nothing to overlap: fitted here
     for k, block in enumerate(blocks):
         if background is None:
             with cyclic_gc_paused():
-                summaries = refit_in(uow, block, settings, factory)
+                stored = [refit_in(uow, block, settings, factory)]
         else:
             inputs = refit_inputs(uow, block)
             fitting.append((inputs, background.submit(inputs.stars)))
-            if len(fitting) < 2 and k + 1 < len(blocks):
-                continue
-            summaries = _store_background(uow, *fitting.pop(0), settings=settings, factory=factory)
-        _count_refits(summaries, counts, report)
+            # store every block but the one just sent (all of them after the last)
+            ready, fitting = (fitting, []) if k + 1 == len(blocks) else (fitting[:-1], fitting[-1:])
+            stored = [_store_background(uow, *entry, settings=settings, factory=factory) for entry in ready]
+        for summaries in stored:
+            _count_refits(summaries, counts, report)
         report_progress(progress, "fitting", sum(counts.values()), len(star_ids))
-    for inputs, fits in fitting:
-        _count_refits(
-            _store_background(uow, inputs, fits, settings=settings, factory=factory), counts, report
-        )
     report.refit_counts = counts
     report.refits_omitted = len(star_ids) - len(report.refits)
 

@@ -72,7 +72,9 @@ def test_streamed_ingest_gives_the_catalog_of_the_whole_file_path(sqlite_templat
     monkeypatch.setattr(measurement_ingest, "REFIT_BLOCK_STARS", 5)
     monkeypatch.setattr(measurement_ingest, "MAX_LISTED_REFITS", 4)
     calls = []
-    streamed = ingest_measurements(UnitOfWork(engines[1]), path, progress=lambda *a: calls.append(a))
+    streamed = ingest_measurements(
+        UnitOfWork(engines[1]), path, progress=lambda *a, calls=calls: calls.append(a)
+    )
     assert streamed.streamed and not whole.streamed
     assert streamed.rows == whole.rows == 36 and streamed.measurements == whole.measurements == 36
     assert sorted(streamed.new_stars) == sorted(whole.new_stars) and len(streamed.new_stars) == 12
@@ -173,8 +175,12 @@ def test_fits_in_the_background_worker_are_the_fits_made_here(
         monkeypatch.setattr(BackgroundFits, "worthwhile", staticmethod(lambda stars, on=background: on))
         shutil.copy(sqlite_template, tmp_path / f"{background}.sqlite")
         engine = make_engine(f"sqlite:///{tmp_path / str(background)}.sqlite")
-        report = ingest_measurements(UnitOfWork(engine), path)
+        calls = []
+        report = ingest_measurements(
+            UnitOfWork(engine), path, progress=lambda *a, calls=calls: calls.append(a)
+        )
         assert sum(report.refit_counts.values()) == 14
+        assert calls[-1] == ("fitting", 14, 14)  # the last blocks reported too
         catalogs[background] = (_catalog(engine), _fits_and_predictions(engine))
         engine.dispose()
     assert submitted == [5, 5, 4]  # every block went to the worker
