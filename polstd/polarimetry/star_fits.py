@@ -473,16 +473,21 @@ def _fit_here(stars, k_mode, factory, code_version, progress) -> list[StarFit]:
     return fits
 
 
-def _fit_on_workers(stars, k_mode, settings, code_version, *, workers, progress) -> list[StarFit]:
-    # "spawn": a forked child would share the parent's database connections.
-    chunks = [stars[i :: 4 * workers] for i in range(4 * workers)]
-    by_star: dict[int, StarFit] = {}
-    with ProcessPoolExecutor(
+def _fit_process_pool(workers: int) -> ProcessPoolExecutor:
+    """Worker processes for fits: spawned ("spawn": a forked child would share the parent's database
+    connections), each stopping when this process dies (:func:`~polstd.execution.die_with_parent`)."""
+    return ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=die_with_parent,
         initargs=(os.getpid(),),
-    ) as pool:
+    )
+
+
+def _fit_on_workers(stars, k_mode, settings, code_version, *, workers, progress) -> list[StarFit]:
+    chunks = [stars[i :: 4 * workers] for i in range(4 * workers)]
+    by_star: dict[int, StarFit] = {}
+    with _fit_process_pool(workers) as pool:
         tasks = [
             pool.submit(_fit_chunk, (chunk, k_mode, settings.spectra_dir, code_version)) for chunk in chunks
         ]
@@ -504,12 +509,7 @@ class BackgroundFits:
 
     def __init__(self, settings: FitSettings, code_version: str):
         self._task = (validate_k_mode(settings.k_mode), settings.spectra_dir, code_version)
-        self._pool = ProcessPoolExecutor(
-            max_workers=1,
-            mp_context=multiprocessing.get_context("spawn"),  # a forked child would share the connections
-            initializer=die_with_parent,
-            initargs=(os.getpid(),),
-        )
+        self._pool = _fit_process_pool(1)
         self._pool.submit(_background_factory, settings.spectra_dir)  # start the process now
 
     @staticmethod
