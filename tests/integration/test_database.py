@@ -214,3 +214,20 @@ def test_plain_rows_are_the_rows_core_reads(ready_engine):
     assert epochs[0] == epochs[1] == dt.datetime(2026, 1, 2, tzinfo=dt.UTC) and epochs[2] is None
     assert epochs[0].tzinfo is not None
     assert plain[-1][4] == {"night": [1, 2]}
+
+
+def test_fit_inputs_are_read_through_the_star_index(tmp_path):
+    """A refit reads its stars' measurements through the star_id index: a plan that scans the measurements
+    table for every chunk of stars made a streamed ingest's refits quadratic in the catalog's size."""
+    from polstd.db.repositories.sources import fit_inputs_query
+
+    engine = make_engine(f"sqlite:///{tmp_path / 'plan.sqlite'}")
+    ensure_ready(engine)
+    query = fit_inputs_query(list(range(1, 5001))).compile(
+        dialect=engine.dialect, compile_kwargs={"literal_binds": True}
+    )
+    with engine.connect() as connection:
+        plan = [row[-1] for row in connection.exec_driver_sql(f"EXPLAIN QUERY PLAN {query}")]
+    engine.dispose()
+    measurements = [step for step in plan if "measurements" in step]
+    assert measurements and all(step.startswith("SEARCH measurements USING INDEX") for step in measurements)

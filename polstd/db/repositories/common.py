@@ -157,7 +157,7 @@ def _bound_column(raw: list[Any], column, dialect) -> list[Any]:
         return [process(raw[0])] * len(raw)  # True); stops at the first other object
     if _is_time(column.type):  # a file's epochs repeat across its stars: each distinct time bound once
         return _per_distinct(raw, process)
-    return [process(value) for value in raw]
+    return list(map(process, raw))
 
 
 def _per_distinct(values: list[Any], process: Callable[[Any], Any]) -> list[Any]:

@@ -78,6 +78,24 @@ FIT_MEASUREMENT_COLUMNS = (
 )
 
 
+def fit_inputs_query(star_ids: list[int]):
+    """The fit-relevant measurements of the stars, with their sources' names: each star's in id order, read
+    through the star_id index (ordered by id alone, SQLite scanned the whole table for every chunk of stars,
+    which made a streamed ingest's refits quadratic in the catalog's size)."""
+    table, sources = tables.measurements, tables.sources  # Core: no ORM row handling per measurement
+    return (
+        select(
+            table.c.star_id,
+            *(table.c[c] for c in FIT_MEASUREMENT_COLUMNS),
+            sources.c.name,
+            table.c.constants_version,
+        )
+        .join(sources, sources.c.id == table.c.source_id)
+        .where(table.c.star_id.in_(star_ids), table.c.kind.in_(FIT_KINDS))
+        .order_by(table.c.star_id, table.c.id)
+    )
+
+
 def source_record(source: Source) -> SourceRecord:
     return SourceRecord(
         **columns_of(source, SOURCE_COLUMNS),
@@ -256,17 +274,9 @@ class MeasurementRepository(Repository):
         type)), with their sources and constants versions."""
         ids = sorted(stars)
         grouped: dict[int, list[FitMeasurement]] = {i: [] for i in ids}
-        table, sources = tables.measurements, tables.sources  # Core: no ORM row handling per measurement
-        columns = [table.c[c] for c in FIT_MEASUREMENT_COLUMNS]
         for chunk in chunks(ids):
-            query = (
-                select(table.c.star_id, *columns, sources.c.name, table.c.constants_version)
-                .join(sources, sources.c.id == table.c.source_id)
-                .where(table.c.star_id.in_(chunk), table.c.kind.in_(FIT_KINDS))
-                .order_by(table.c.id)
-            )
             make = FitMeasurement._make  # a row slice to a named tuple: a third faster than unpacking it
-            for row in plain_rows(self.core, query):
+            for row in plain_rows(self.core, fit_inputs_query(chunk)):
                 grouped[row[0]].append(make(row[1:]))
         return [
             FitInput(
