@@ -25,6 +25,7 @@ import numpy as np
 from polstd.errors import InputError
 from polstd.execution import die_with_parent
 from polstd.garbage_collection import cyclic_gc_paused
+from polstd.json_text import JSONText, decoded
 from polstd.polarimetry.band_designs import DesignFactory
 from polstd.polarimetry.batched_predictions import predict_many
 from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement, FitSettings
@@ -563,7 +564,11 @@ class PendingFits:
 # provenance as JSON text): pickled as they are (a dataclass per star, a named tuple per measurement, a dict
 # per prediction, nested dicts of provenance) a block took 0.2 s to send and 0.26 s to receive, five times as
 # long, in this process's threads, where it held the GIL from the work that the worker is there to overlap
-# (about 30 s of a 3.2 M-row ingest, by the profile).
+# (about 30 s of a 3.2 M-row ingest, by the profile).  The JSON text is then stored as it is.
+
+
+#: A fit's values that cross as JSON text, and stay so (:class:`~polstd.json_text.JSONText`) until stored.
+_JSON_VALUES = frozenset({"provenance", "covariance"})
 
 
 def _packed_inputs(stars: list[FitInput]) -> list[tuple]:
@@ -580,7 +585,7 @@ def _packed_fits(fits: list[StarFit]) -> tuple[list[tuple], list[tuple]]:
     rows = []
     for fit in fits:
         shape = (tuple(fit.values), tuple(tuple(p) for p in fit.predictions))
-        values = tuple(json.dumps(v) if k == "provenance" else v for k, v in fit.values.items())
+        values = tuple(json.dumps(v) if k in _JSON_VALUES else v for k, v in fit.values.items())
         predictions = [tuple(p.values()) for p in fit.predictions]
         rows.append((fit.star_id, shapes.setdefault(shape, len(shapes)), values, predictions))
     return list(shapes), rows
@@ -592,8 +597,8 @@ def _unpacked_fits(packed: tuple[list[tuple], list[tuple]]) -> list[StarFit]:
     for star_id, shape, values, predictions in rows:
         value_keys, prediction_keys = shapes[shape]
         stored = dict(zip(value_keys, values, strict=True))
-        if "provenance" in stored:
-            stored["provenance"] = json.loads(stored["provenance"])
+        for key in _JSON_VALUES & stored.keys():
+            stored[key] = JSONText(stored[key])
         fits.append(
             StarFit(
                 star_id,
@@ -652,7 +657,7 @@ def fit_dict(
         "spectrum": values.get("spectrum"),
         "teff_k": values.get("teff_k"),
         "flags": [f for f in (values.get("flags") or "").split(",") if f],
-        "provenance": values.get("provenance"),
+        "provenance": decoded(values.get("provenance")),
         "code_version": values.get("code_version"),
         "fit_id": fit_id,
         "is_current": is_current,

@@ -1,5 +1,6 @@
 """The catalog database on SQLite and PostgreSQL: migrations, built-in data, constraints, backups."""
 
+import json
 import sqlite3
 
 import pytest
@@ -231,3 +232,44 @@ def test_fit_inputs_are_read_through_the_star_index(tmp_path):
     engine.dispose()
     measurements = [step for step in plan if "measurements" in step]
     assert measurements and all(step.startswith("SEARCH measurements USING INDEX") for step in measurements)
+
+
+def test_json_made_in_the_fit_worker_is_stored_as_its_value(ready_engine):
+    """A fit's provenance and covariance that arrive as JSON text (from the background worker) are stored as
+    the same documents as the values themselves, on both backends: as the text on SQLite, decoded and bound
+    through the driver's JSON adapter on PostgreSQL."""
+    import dataclasses
+    import datetime as dt
+
+    from polstd.db import tables
+    from polstd.json_text import JSONText
+    from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement
+    from polstd.polarimetry.star_fits import fit_values_many, make_design_factory
+
+    with UnitOfWork(ready_engine) as uow, uow.writes():
+        star = uow.stars.get("HD 175634").id
+        epoch = dt.datetime(2026, 1, 2, tzinfo=dt.UTC)
+        measurements = tuple(
+            FitMeasurement(band, None, None, None, None, None, p, 0.05, 30.0, k, epoch, "ref", "survey", None)
+            for k, (band, p) in enumerate([("V", 1.0), ("R", 1.2), ("I", 1.1)])
+        )
+        (fit,) = fit_values_many([FitInput(star, "HD 175634", 0.5, None, measurements)], "1.15",
+                                 make_design_factory(None), "test")  # fmt: skip
+        assert {"provenance", "covariance"} <= fit.values.keys()
+        as_text = dataclasses.replace(
+            fit,
+            values={
+                k: JSONText(json.dumps(v)) if k in ("provenance", "covariance") else v
+                for k, v in fit.values.items()
+            },
+        )
+        ids = uow.fits.insert([as_text.values], [[]]) + uow.fits.insert(
+            [fit.values | {"is_current": False}], [[]]
+        )
+        stored = [
+            uow.fits.core.execute(
+                select(tables.fits.c.provenance, tables.fits.c.covariance).where(tables.fits.c.id == i)
+            ).one()
+            for i in ids
+        ]
+    assert stored[0] == stored[1] == (fit.values["provenance"], fit.values["covariance"])

@@ -1,9 +1,13 @@
 """The background fit worker's packing: a block's inputs and fits cross between the processes as plain tuples
-and come back exactly as they were, whatever mix of statuses (and so of columns) the block holds."""
+and come back exactly as they were, whatever mix of statuses (and so of columns) the block holds; their
+provenance and covariance as the JSON text the database would have written for them."""
 
+import dataclasses
 import datetime as dt
+import json
 import pickle
 
+from polstd.json_text import JSONText, decoded
 from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement
 from polstd.polarimetry.star_fits import (
     _fit_in_background,
@@ -30,14 +34,39 @@ STARS = [
 ]  # fmt: skip
 
 
+JSON_VALUES = ("provenance", "covariance")
+
+
+def _serialized(fits):
+    """The fits with their JSON values as the text ``json.dumps`` makes (what SQLAlchemy writes on SQLite)."""
+    return [
+        dataclasses.replace(
+            f, values={k: json.dumps(v) if k in JSON_VALUES else v for k, v in f.values.items()}
+        )
+        for f in fits
+    ]
+
+
+def _check_json_text(fits, made_here) -> None:
+    for fit, original in zip(fits, made_here, strict=True):
+        for key in set(JSON_VALUES) & fit.values.keys():
+            assert type(fit.values[key]) is JSONText
+            assert decoded(fit.values[key]) == original.values[key]
+
+
 def test_fits_come_back_as_they_were_made_whatever_their_columns():
     fits = fit_values_many(STARS, "1.15", make_design_factory(None), "test")
     assert len({tuple(f.values) for f in fits}) > 1  # the block mixes fits with and without a model
+    assert any("covariance" in f.values for f in fits) and any("provenance" in f.values for f in fits)
     packed = pickle.loads(pickle.dumps(_packed_fits(fits)))
-    assert _unpacked_fits(packed) == fits
+    unpacked = _unpacked_fits(packed)
+    assert unpacked == _serialized(fits)
+    _check_json_text(unpacked, fits)
 
 
 def test_the_worker_fits_the_packed_inputs_as_they_are_fitted_here():
     here = fit_values_many(STARS, "1.15", make_design_factory(None), "test")
     packed = pickle.loads(pickle.dumps(_packed_inputs(STARS)))
-    assert _unpacked_fits(_fit_in_background(packed, "1.15", None, "test")) == here
+    there = _unpacked_fits(_fit_in_background(packed, "1.15", None, "test"))
+    assert there == _serialized(here)
+    _check_json_text(there, here)

@@ -7,7 +7,9 @@ from itertools import repeat
 from operator import is_
 from typing import TYPE_CHECKING, Any, cast
 
-from sqlalchemy import DateTime, insert
+from sqlalchemy import JSON, DateTime, insert
+
+from polstd.json_text import JSONText, decoded
 
 if TYPE_CHECKING:
     from sqlalchemy import Connection
@@ -153,11 +155,24 @@ def _bound_column(raw: list[Any], column, dialect) -> list[Any]:
     process = column.type.dialect_impl(dialect).bind_processor(dialect)
     if process is None:
         return raw
+    if isinstance(column.type, JSON):
+        return _bound_json(raw, process, dialect)
     if all(map(is_, raw, repeat(raw[0]))):  # one object throughout (equal values may bind differently: 1,
         return [process(raw[0])] * len(raw)  # True); stops at the first other object
     if _is_time(column.type):  # a file's epochs repeat across its stars: each distinct time bound once
         return _per_distinct(raw, process)
     return list(map(process, raw))
+
+
+def _bound_json(raw: list[Any], process: Callable[[Any], Any], dialect) -> list[Any]:
+    """A JSON column: a document already serialized (:class:`~polstd.json_text.JSONText`, the same text the
+    processor would make) is written as it is where the driver takes JSON as text (SQLite), and decoded then
+    bound as usual elsewhere (psycopg binds a JSON value through its own adapter)."""
+    as_text = dialect.name == "sqlite"
+    return [
+        process(value) if type(value) is not JSONText else str(value) if as_text else process(decoded(value))
+        for value in raw
+    ]
 
 
 def _per_distinct(values: list[Any], process: Callable[[Any], Any]) -> list[Any]:
