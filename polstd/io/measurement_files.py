@@ -20,7 +20,16 @@ import numpy as np
 from polstd.catalog.identifiers import parse_gaia_source_id
 from polstd.errors import InputError
 from polstd.io.polarization_units import PERCENT_MAX, check_guessed_unit, p_scale
-from polstd.io.text_tables import RawTable, RowBlock, TableRow, parse_float, require_columns
+from polstd.io.text_tables import (
+    PlainLines,
+    RawTable,
+    RowBlock,
+    TableRow,
+    line_by_line_block,
+    parse_float,
+    plain_row_block,
+    require_columns,
+)
 from polstd.names import check_name, name_problem
 from polstd.polarimetry.passbands import canonical_filter_name
 from polstd.polarimetry.stokes import normalize_pa, pa_error_from_p
@@ -334,8 +343,17 @@ class StreamedUnitCheck:
     p_max: float = 0.0
     p_err_max: float = 0.0
 
-    def parse(self, rows: Sequence[TableRow], path: str, library) -> list[MeasurementRow]:
-        parsed = parse_rows(rows, path, library, self.scale)
+    def parse(
+        self, rows: Sequence[TableRow] | PlainLines, path: str, library, columns: list[str] | None = None
+    ) -> list[MeasurementRow]:
+        """Validate a block (``columns``: the table's, for a block of :class:`PlainLines`)."""
+        if isinstance(rows, PlainLines):
+            assert columns is not None
+            rows = plain_row_block(rows, columns, path) or line_by_line_block(rows, columns, path)
+        return self.note(parse_rows(rows, path, library, self.scale))
+
+    def note(self, parsed: list[MeasurementRow]) -> list[MeasurementRow]:
+        """Count in a block validated elsewhere (:func:`parse_plain_lines`)."""
         if parsed:
             self.p_max = max(self.p_max, max(r.p for r in parsed))
             self.p_err_max = max(self.p_err_max, max(r.p_err for r in parsed))
@@ -344,3 +362,13 @@ class StreamedUnitCheck:
     def finish(self, path: str) -> None:
         if not self.known:
             check_guessed_unit(np.array([self.p_max]), np.array([self.p_err_max]), self.scale, file=path)
+
+
+def parse_plain_lines(
+    block: PlainLines, columns: list[str], path: str, scale: float, library
+) -> list[MeasurementRow] | None:
+    """The validated rows of a block of plain lines (in a worker process: picklable in and out; any problem
+    raises ``FILE:LINE: field: reason`` as :meth:`StreamedUnitCheck.parse` would); None when the lines must be
+    read line by line (the caller's :meth:`StreamedUnitCheck.parse` does)."""
+    rows = plain_row_block(block, columns, path)
+    return None if rows is None else parse_rows(rows, path, library, scale)

@@ -208,10 +208,15 @@ def iter_csv_records(handle, name: str) -> Iterator[tuple[int, list[str | None]]
         done += len(chunk)
 
 
+def _is_plain(chunk: list[str]) -> bool:
+    """Whether every line is one record: no quote, ``#`` or NUL, no blank line."""
+    text = "".join(chunk)
+    return not ('"' in text or "#" in text or "\x00" in text or any(not line.strip() for line in chunk))
+
+
 def _plain_records(chunk: list[str]) -> list[list[str | None]] | None:
     """The records of a chunk of plain lines, one per line; None when the chunk is not plain."""
-    text = "".join(chunk)
-    if '"' in text or "#" in text or "\x00" in text or any(not line.strip() for line in chunk):
+    if not _is_plain(chunk):
         return None
     try:
         rows = list(csv.reader(chunk, skipinitialspace=True))
@@ -248,30 +253,97 @@ def _records_line_by_line(
             yield line, list[str | None](row)
 
 
+@dataclass(frozen=True)
+class PlainLines:
+    """Lines of a CSV table that are one record each (no quote, ``#``, NUL or blank line), not yet split
+    into cells: :func:`plain_row_block` splits them, in whichever process has the time.  The first one is
+    physical line ``first_line``."""
+
+    first_line: int
+    lines: list[str]
+
+
 @contextmanager
-def streamed_csv_table(path: str | Path, block_rows: int) -> Iterator[tuple[list[str], Iterator[RowBlock]]]:
+def streamed_csv_table(
+    path: str | Path, block_rows: int, *, keep_plain: bool = False
+) -> Iterator[tuple[list[str], Iterator[RowBlock | PlainLines]]]:
     """A CSV table read ``block_rows`` rows at a time, with the checks of :func:`read_cells` (decoding,
     physical lines, column counts, an empty or header-only file refused): ``(columns, blocks)``, the
-    columns in lower case.  Memory is bounded by one block, whatever the file's size."""
+    columns in lower case.  Memory is bounded by one block, whatever the file's size.
+
+    With ``keep_plain``, a file whose header is a plain line gives its blocks of plain lines as
+    :class:`PlainLines` (to be split by :func:`plain_row_block`), and from its first block that is not
+    plain, :class:`RowBlock` as above."""
     name = str(path)
     with open_text(path) as handle:
         try:
-            records = iter_csv_records(handle, name)
+            first = list(islice(handle, 1)) if keep_plain else []
+            if first and _is_plain(first):
+                columns = _columns(next(csv.reader(first, skipinitialspace=True), []), name)
+                yield columns, _plain_blocks(handle, columns, name, block_rows)
+                return
+            records = iter_csv_records(chain(first, handle), name)
             header = next(records, None)
-            if header is None or not header[1]:
-                raise InputError("empty file: no header line and no data", file=name)
-            columns = [str(c).strip().lower() for c in header[1]]
-            if len(set(columns)) != len(columns):
-                raise InputError(f"duplicate column names in the header: {header[1]}", file=name)
+            columns = _columns(header[1] if header else [], name)
             yield columns, _blocks(records, columns, name, block_rows)
         except UnicodeDecodeError as exc:
             raise decoding_error(path, exc) from None
 
 
-def _blocks(records, columns: list[str], name: str, block_rows: int) -> Iterator[RowBlock]:
+def _columns(header: list, name: str) -> list[str]:
+    if not header:
+        raise InputError("empty file: no header line and no data", file=name)
+    columns = [str(c).strip().lower() for c in header]
+    if len(set(columns)) != len(columns):
+        raise InputError(f"duplicate column names in the header: {header}", file=name)
+    return columns
+
+
+def _plain_blocks(handle, columns: list[str], name: str, block_rows: int) -> Iterator[RowBlock | PlainLines]:
+    """After a plain header line: blocks of plain lines left unsplit, then (from the first block that is not
+    plain) the records of the line-by-line reader."""
+    done, seen = 1, False  # physical lines read, and whether any data row was
+    while chunk := list(islice(handle, block_rows)):
+        if not _is_plain(chunk):
+            records = _records_line_by_line(chain(chunk, handle), name, done + 1, header=False)
+            yield from _blocks(records, columns, name, block_rows, seen=seen)
+            return
+        yield PlainLines(done + 1, chunk)
+        done, seen = done + len(chunk), True
+    if not seen:
+        raise InputError("has a header but no data rows", file=name)
+
+
+def plain_row_block(block: PlainLines, columns: list[str], name: str) -> RowBlock | None:
+    """The rows of a block of plain lines, as :func:`streamed_csv_table` would have given them (column counts
+    checked); None when the CSV reader does not see one record per line (then read it line by line:
+    :func:`line_by_line_block`)."""
+    records = _plain_records(block.lines)
+    if records is None:
+        return None
+    width = len(columns)
+    for k, row in enumerate(records):
+        if len(row) != width:
+            raise InputError(
+                f"expected {width} columns, found {len(row)}", file=name, line=block.first_line + k
+            )
+    return RowBlock(columns, list(range(block.first_line, block.first_line + len(records))), records)
+
+
+def line_by_line_block(block: PlainLines, columns: list[str], name: str) -> RowBlock:
+    """The rows of a block of lines read by the line-by-line reader (which reports any problem)."""
+    records = _records_line_by_line(iter(block.lines), name, block.first_line, header=False)
+    blocks = list(_blocks(records, columns, name, len(block.lines) + 1, seen=True))
+    return blocks[0] if blocks else RowBlock(columns, [], [])
+
+
+def _blocks(
+    records, columns: list[str], name: str, block_rows: int, *, seen: bool = False
+) -> Iterator[RowBlock]:
+    """``records`` (after the header) as blocks of ``block_rows`` rows (``seen``: whether data rows came
+    before them)."""
     lines: list[int] = []
     cells: list[list[str | None]] = []
-    seen = False
     width = len(columns)
     for line, row in records:
         if len(row) != width:

@@ -15,7 +15,7 @@ import math
 import multiprocessing
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any
@@ -511,7 +511,7 @@ class BackgroundFits:
     def __init__(self, settings: FitSettings, code_version: str):
         self._task = (validate_k_mode(settings.k_mode), settings.spectra_dir, code_version)
         self._pool = _fit_process_pool(1)
-        self._pool.submit(_background_factory, settings.spectra_dir)  # start the process now
+        self._started = self._pool.submit(_background_factory, settings.spectra_dir)  # start it now
 
     @staticmethod
     def worthwhile(stars_expected: int) -> bool:
@@ -521,6 +521,15 @@ class BackgroundFits:
 
     def submit(self, stars: list[FitInput]) -> PendingFits:
         return PendingFits(self._pool.submit(_fit_in_background, _packed_inputs(stars), *self._task))
+
+    def ready(self) -> bool:
+        """Whether the worker has started (its imports done): work sent now is taken at once."""
+        return self._started.done()
+
+    def call_with_library(self, function, *args) -> Future:
+        """A future of ``function(*args, library)`` run in the worker, ``library`` its filter library
+        (``function`` crosses by its name: a module-level function)."""
+        return self._pool.submit(_with_library, function, self._task[1], args)
 
     def __enter__(self) -> BackgroundFits:
         return self
@@ -538,6 +547,11 @@ def _background_factory(spectra_dir: str | None) -> DesignFactory:
     """In the worker process only: its one design factory, kept across blocks (a new factory per block
     computes every design again: a fifth of a block's time)."""
     return make_design_factory(spectra_dir)
+
+
+def _with_library(function, spectra_dir: str | None, args: tuple):
+    with cyclic_gc_paused():
+        return function(*args, _background_factory(spectra_dir).library)
 
 
 def _fit_in_background(packed, k_mode, spectra_dir, code_version) -> tuple[list[tuple], list[tuple]]:

@@ -10,6 +10,8 @@ changes nothing.
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Iterator
 from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,9 +26,14 @@ import astropy.coordinates  # noqa: F401
 from polstd.catalog.matching import IdentifierKeys, MatchRecord, MatchRecordCache
 from polstd.errors import InputError
 from polstd.garbage_collection import cyclic_gc_paused
-from polstd.io.measurement_files import KNOWN_COLUMNS, MeasurementRow, parse_measurement_rows
+from polstd.io.measurement_files import (
+    KNOWN_COLUMNS,
+    MeasurementRow,
+    parse_measurement_rows,
+    parse_plain_lines,
+)
 from polstd.io.polarization_units import p_scale
-from polstd.io.text_tables import file_digest, read_table
+from polstd.io.text_tables import PlainLines, file_digest, read_table
 from polstd.polarimetry.fit_inputs import FitMeasurement
 from polstd.polarimetry.star_fits import BackgroundFits, FitSettings, fit_stars, make_design_factory
 from polstd.polarimetry.stokes import qu_of
@@ -408,6 +415,7 @@ def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_
                 p_unit=p_unit,
                 progress=progress,
                 lines=lines,
+                background=background,
             )
             uow.flush()
             _refit_in_blocks(
@@ -423,8 +431,12 @@ def _store_streamed(uow, path, report, *, name, reference, settings, factory, p_
     return report
 
 
-def _store_blocks(uow, path, report, source_id, *, reference, factory, p_unit, progress, lines) -> set[int]:
-    """Read, check, match and store the file's rows a block at a time; returns the stars they went to."""
+def _store_blocks(
+    uow, path, report, source_id, *, reference, factory, p_unit, progress, lines, background=None
+) -> set[int]:
+    """Read, check, match and store the file's rows a block at a time; returns the stars they went to.  With
+    ``background`` (a :class:`~polstd.polarimetry.star_fits.BackgroundFits`), its worker validates the
+    plain blocks, one ahead of the block stored here."""
     from polstd.io.measurement_files import StreamedUnitCheck, check_measurement_columns
     from polstd.io.text_tables import streamed_csv_table
     from polstd.services.star_assignment import new_matcher
@@ -433,15 +445,17 @@ def _store_blocks(uow, path, report, source_id, *, reference, factory, p_unit, p
     units = StreamedUnitCheck(scale, known)
     matcher, keys_of = new_matcher(uow), IdentifierKeys()
     touched: set[int] = set()
-    with streamed_csv_table(path, STREAM_BLOCK_ROWS) as (columns, blocks):
+    with streamed_csv_table(path, STREAM_BLOCK_ROWS, keep_plain=background is not None) as (columns, blocks):
         check_measurement_columns(columns, str(path))
         report.ignored_columns = sorted(set(columns) - KNOWN_COLUMNS)
-        for block in blocks:
+        parsed = _validated_blocks(
+            blocks, columns, units, str(path), library=factory.library, background=background
+        )
+        for rows in parsed:
             block_report = IngestReport(
                 file=str(path), source=report.source, sha256="", already_ingested=False
             )
             with cyclic_gc_paused():  # per block: the collector runs between blocks
-                rows = units.parse(block, str(path), factory.library)
                 touched |= _store_rows(
                     uow,
                     rows,
@@ -458,6 +472,40 @@ def _store_blocks(uow, path, report, source_id, *, reference, factory, p_unit, p
             report_progress(progress, "reading", report.rows, max(lines - 1, report.rows))
     units.finish(str(path))
     return touched
+
+
+def _validated_blocks(blocks, columns, units, path: str, *, library, background) -> Iterator[list]:
+    """Each block's validated rows, in the file's order.  A block of plain lines is sent to ``background``'s
+    worker (once it has started) as soon as it is read, and its rows are asked for after the block before it
+    is stored: the worker validates while this process matches and stores.  Any other block, or one the
+    worker could not take, is validated here when its turn comes."""
+    pending: deque = deque()  # (block, the worker's future or None), in the file's order
+    for block in blocks:
+        sent = background is not None and isinstance(block, PlainLines) and background.ready()
+        future = (
+            background.call_with_library(parse_plain_lines, block, columns, path, units.scale)
+            if sent
+            else None
+        )
+        pending.append((block, future))
+        if len(pending) > 1:
+            yield _validated(*pending.popleft(), columns=columns, units=units, path=path, library=library)
+    while pending:
+        yield _validated(*pending.popleft(), columns=columns, units=units, path=path, library=library)
+
+
+def _validated(block, future, *, columns, units, path: str, library) -> list:
+    from concurrent.futures.process import BrokenProcessPool
+
+    if future is not None:
+        try:
+            rows = future.result()
+        except BrokenProcessPool:
+            rows = None
+        if rows is not None:
+            return units.note(rows)
+    with cyclic_gc_paused():
+        return units.parse(block, path, library, columns)
 
 
 def _refit_in_blocks(

@@ -12,6 +12,7 @@ import polstd.services.measurement_ingest as measurement_ingest
 from polstd.db import UnitOfWork, make_engine, session_scope
 from polstd.db.models import Measurement, SerkowskiFit, Star
 from polstd.errors import InputError
+from polstd.polarimetry.star_fits import BackgroundFits
 from polstd.services.measurement_ingest import ingest_measurements
 
 HEADER = "star,ra,dec,filter,p,p_err,pa,pa_err,reference"
@@ -185,3 +186,71 @@ def test_fits_in_the_background_worker_are_the_fits_made_here(
         engine.dispose()
     assert submitted == [5, 5, 4]  # every block went to the worker
     assert catalogs[True] == catalogs[False]
+
+
+CALL_WITH_LIBRARY = BackgroundFits.call_with_library  # as defined (a test patches it, in turn)
+
+
+def _validate_in_worker(monkeypatch, sent: list, *, there: bool) -> None:
+    """A background worker for every streamed file; with ``there``, every plain block goes to it as soon as
+    its process has started (a test file is read before its 3.5 s start-up is over), else none does.
+    ``sent`` gets the first line of each block sent."""
+
+    def counted(self, function, *args):
+        sent.append(args[0].first_line)
+        return CALL_WITH_LIBRARY(self, function, *args)
+
+    monkeypatch.setattr(BackgroundFits, "worthwhile", staticmethod(lambda stars: True))
+    monkeypatch.setattr(BackgroundFits, "ready", lambda self: there and self._started.result() is not None)
+    monkeypatch.setattr(BackgroundFits, "call_with_library", counted)
+
+
+def _measurements(engine) -> list:
+    from sqlalchemy import text
+
+    with engine.connect() as connection:
+        return connection.execute(text("SELECT * FROM measurements ORDER BY id")).all()
+
+
+def test_rows_validated_in_the_background_worker_are_the_rows_validated_here(
+    sqlite_template, tmp_path, small_blocks, monkeypatch
+):
+    """The worker validates the blocks of plain lines; from the first block that is not plain (a quoted
+    cell), the rows are read line by line here.  The catalog is the same as when every block is validated
+    here."""
+    rows = _rows(12, 3)
+    rows[24] = '"Big 0",,,V,2.000,0.05,30,0.7,"quoted, reference"'  # line 26: block 4 (lines 23-29)
+    rows.insert(30, "# a comment")
+    path = _write(tmp_path / "mixed.csv", rows)
+    catalogs, sent = {}, []
+    for there in (False, True):
+        _validate_in_worker(monkeypatch, sent, there=there)
+        shutil.copy(sqlite_template, tmp_path / f"{there}.sqlite")
+        engine = make_engine(f"sqlite:///{tmp_path / str(there)}.sqlite")
+        assert ingest_measurements(UnitOfWork(engine), path).rows == 36
+        catalogs[there] = (_catalog(engine), _measurements(engine), _fits_and_predictions(engine))
+        engine.dispose()
+    assert sent == [2, 9, 16]  # the three plain blocks before the quoted cell, all with `there`
+    assert catalogs[True] == catalogs[False]
+
+
+def test_a_bad_row_validated_in_the_worker_fails_the_file_as_here(
+    ready_sqlite_url, tmp_path, small_blocks, monkeypatch
+):
+    """A bad row in a block the worker validates gives the one-line error of the row-by-row reader, and the
+    database is left as it was."""
+    rows = _rows(10, 2)
+    rows[17] = "Big 7,,,V,abc,0.05,30,0.7,stream"
+    path = _write(tmp_path / "bad.csv", rows)
+    engine = make_engine(ready_sqlite_url)
+    before = table_contents(engine)
+    errors, sent = {}, []
+    for there in (False, True):
+        _validate_in_worker(monkeypatch, sent, there=there)
+        with pytest.raises(InputError) as error:
+            ingest_measurements(UnitOfWork(engine), path)
+        errors[there] = str(error.value)
+        assert table_contents(engine) == before
+    engine.dispose()
+    assert 16 in sent  # line 19's block went to the worker
+    assert errors[True] == errors[False] and errors[True].startswith(f"{path}:19: p:")
