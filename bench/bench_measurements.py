@@ -27,7 +27,6 @@ from pathlib import Path
 import numpy as np
 
 from polstd.db import UnitOfWork, ensure_ready, make_engine
-from polstd.garbage_collection import cyclic_gc_paused
 from polstd.io.measurement_files import StreamedUnitCheck
 from polstd.io.text_tables import streamed_csv_table
 from polstd.polarimetry.passbands import FilterLibrary
@@ -112,10 +111,9 @@ def fit_floor(engine, source: str) -> float:
             if not warm:  # the first call's imports and spectra are paid once by a worker too
                 fit_values_many(stars[:50], settings.k_mode, factory, "bench")
                 warm = True
-            with cyclic_gc_paused():  # as the ingest's fit worker runs them
-                start = time.perf_counter()
-                fit_values_many(stars, settings.k_mode, factory, "bench")
-                elapsed += time.perf_counter() - start
+            start = time.perf_counter()
+            fit_values_many(stars, settings.k_mode, factory, "bench")
+            elapsed += time.perf_counter() - start
     return elapsed
 
 

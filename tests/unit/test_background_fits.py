@@ -4,10 +4,12 @@ provenance and covariance as the JSON text the database would have written for t
 
 import dataclasses
 import datetime as dt
+import gc
 import json
 import pickle
 
 from polstd.json_text import JSONText, decoded
+from polstd.polarimetry import star_fits
 from polstd.polarimetry.fit_inputs import FitInput, FitMeasurement
 from polstd.polarimetry.star_fits import (
     _fit_in_background,
@@ -70,3 +72,20 @@ def test_the_worker_fits_the_packed_inputs_as_they_are_fitted_here():
     there = _unpacked_fits(_fit_in_background(packed, "1.15", None, "test"))
     assert there == _serialized(here)
     _check_json_text(there, here)
+
+
+def test_the_fits_run_with_the_cyclic_collector_paused_and_set_it_back(monkeypatch):
+    """A block's fits run without the cyclic collector (its scans of the block's live objects cost a third of
+    the fits' time), and it is on again afterwards."""
+    enabled_while_fitting = []
+    original = star_fits.star_fit
+
+    def observed(*args, **kwargs):
+        enabled_while_fitting.append(gc.isenabled())
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(star_fits, "star_fit", observed)
+    assert gc.isenabled()
+    fit_values_many(STARS, "1.15", make_design_factory(None), "test")
+    assert enabled_while_fitting and not any(enabled_while_fitting)
+    assert gc.isenabled()
