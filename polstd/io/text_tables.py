@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import sys
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -321,19 +322,18 @@ def plain_row_block(block: PlainLines, columns: list[str], name: str) -> RowBloc
     records = _plain_records(block.lines)
     if records is None:
         return None
-    width = len(columns)
-    for k, row in enumerate(records):
-        if len(row) != width:
-            raise InputError(
-                f"expected {width} columns, found {len(row)}", file=name, line=block.first_line + k
-            )
-    return RowBlock(columns, list(range(block.first_line, block.first_line + len(records))), records)
+    return _one_block(enumerate(records, start=block.first_line), columns, name)
 
 
 def line_by_line_block(block: PlainLines, columns: list[str], name: str) -> RowBlock:
     """The rows of a block of lines read by the line-by-line reader (which reports any problem)."""
     records = _records_line_by_line(iter(block.lines), name, block.first_line, header=False)
-    blocks = list(_blocks(records, columns, name, len(block.lines) + 1, seen=True))
+    return _one_block(records, columns, name)
+
+
+def _one_block(records, columns: list[str], name: str) -> RowBlock:
+    """All of ``records`` (rows after others: a block of the file) as one block, column counts checked."""
+    blocks = list(_blocks(records, columns, name, sys.maxsize, seen=True))
     return blocks[0] if blocks else RowBlock(columns, [], [])
 
 

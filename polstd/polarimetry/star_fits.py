@@ -519,6 +519,7 @@ class BackgroundFits:
 
     def __init__(self, settings: FitSettings, code_version: str):
         self._task = (validate_k_mode(settings.k_mode), settings.spectra_dir, code_version)
+        self._spectra_dir = settings.spectra_dir
         self._pool = _fit_process_pool(1)
         self._started = self._pool.submit(_background_factory, settings.spectra_dir)  # start it now
 
@@ -538,7 +539,7 @@ class BackgroundFits:
     def call_with_library(self, function, *args) -> Future:
         """A future of ``function(*args, library)`` run in the worker, ``library`` its filter library
         (``function`` crosses by its name: a module-level function)."""
-        return self._pool.submit(_with_library, function, self._task[1], args)
+        return self._pool.submit(_with_library, function, self._spectra_dir, args)
 
     def __enter__(self) -> BackgroundFits:
         return self
