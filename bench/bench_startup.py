@@ -4,13 +4,14 @@ Issue 11's target: ``polstd --help`` and ``polstd sets`` within 1.5× of that ba
 ``--repeat`` times in a fresh interpreter (after one warm-up run, so the file cache is warm for all of them),
 in rounds: every round runs every command once, so that this machine's drift in speed (±15-50 % within the
 hour) reaches the baseline and the commands alike.  The median wall time is printed with its ratio to the
-baseline's median, and the range of the per-round ratios.  ``polstd sets`` runs on a
-temporary SQLite catalog created before the timing.  Run with ``python bench/bench_startup.py``.
+baseline's median, and the range of the per-round ratios.  ``polstd sets`` runs on a temporary SQLite
+catalog created before the timing.  Run with ``python bench/bench_startup.py``.
 
-Two reference lines show where the floor is: a one-option Typer command beside SQLAlchemy (Typer ≥ 0.29
-validates every option with pydantic, which the baseline does not import), and the same with numpy, rich and
-the Core tables that a listing cannot do without.  Other read-only commands follow as references (the target
-names only the two).
+Three reference lines show where the floor is: a one-option Typer command beside SQLAlchemy (Typer ≥ 0.29
+validates every option with pydantic, which the baseline does not import); the same with numpy, rich and
+the Core tables that today's listing is built on; and the same with the Core tables, an engine and one query
+of the sets printed as plain lines, without numpy or rich (the least a listing of the catalog's sets can
+cost).  Other read-only commands follow as references (the target names only the two).
 """
 
 from __future__ import annotations
@@ -49,6 +50,19 @@ TYPER_FLOOR = "import sqlalchemy, typer\ndef main(db: str = typer.Option('x')):\
 LISTING_FLOOR = TYPER_FLOOR.replace(
     "import sqlalchemy, typer", "import sqlalchemy, typer, numpy, rich.table, polstd.db.tables"
 )
+#: A listing with neither numpy nor rich: the Core tables, an engine, one query of the sets and their
+#: members, printed as plain lines (what a listing costs at the least).
+QUERY_FLOOR = """import os, sqlalchemy, typer
+def main(db: str = typer.Option('x')):
+    from polstd.db import tables
+    engine = sqlalchemy.create_engine(os.environ['POLSTD_DB'])
+    query = sqlalchemy.select(tables.calibrator_sets.c.name, tables.calibrator_set_members.c.star_id).join(
+        tables.calibrator_set_members)
+    with engine.connect() as connection:
+        for row in connection.execute(query):
+            print(*row)
+typer.run(main)
+"""
 
 BASELINE = 'python -c "import sqlalchemy, typer"'
 #: The lines that show where the floor is, or how other commands fare: no target of their own.
@@ -75,6 +89,13 @@ def main() -> None:
             BASELINE: [sys.executable, "-c", "import sqlalchemy, typer"],
             "floor: one-option Typer command": [sys.executable, "-c", TYPER_FLOOR, "--db", "y"],
             "floor: + numpy, rich, Core tables": [sys.executable, "-c", LISTING_FLOOR, "--db", "y"],
+            "floor: + Core tables, one query, no numpy/rich": [
+                sys.executable,
+                "-c",
+                QUERY_FLOOR,
+                "--db",
+                "y",
+            ],
             "polstd --help": [polstd, "--help"],
             "polstd sets": [polstd, "sets"],
             "polstd budget --help": [polstd, "budget", "--help"],
@@ -86,13 +107,13 @@ def main() -> None:
         }
         times = _rounds(commands, env, args.repeat)
     baseline = statistics.median(times[BASELINE])
-    print(f"{'command':42s} {'median [s]':>10s} {'× baseline':>10s} {'per round':>11s}  target ≤ 1.5×")
+    print(f"{'command':48s} {'median [s]':>10s} {'× baseline':>10s} {'per round':>11s}  target ≤ 1.5×")
     for label, seconds in times.items():
         ratio = statistics.median(seconds) / baseline
         per_round = [s / b for s, b in zip(seconds, times[BASELINE], strict=True)]
         spread = f"{min(per_round):.2f}-{max(per_round):.2f}"
         print(
-            f"{label:42s} {statistics.median(seconds):10.3f} {ratio:10.2f} {spread:>11s}  {_verdict(label, ratio)}"
+            f"{label:48s} {statistics.median(seconds):10.3f} {ratio:10.2f} {spread:>11s}  {_verdict(label, ratio)}"
         )
 
 
