@@ -114,16 +114,12 @@ def read_cells(path: str | Path) -> tuple[list[str], list[tuple[int, list[str | 
                 columns, numbered = _csv_rows(handle, name)
         except UnicodeDecodeError as exc:
             raise decoding_error(path, exc) from None
-    if not columns:
-        raise InputError("empty file: no header line and no data", file=name)
-    lowered = [c.strip().lower() for c in columns]
-    if len(set(lowered)) != len(lowered):
-        raise InputError(f"duplicate column names in the header: {columns}", file=name)
+    _checked_columns(columns, name)
     for line, row in numbered:
         if len(row) != len(columns):
             raise InputError(f"expected {len(columns)} columns, found {len(row)}", file=name, line=line)
     if not numbered:
-        raise InputError("has a header but no data rows", file=name)
+        raise _no_data_rows(name)
     return [c.strip() for c in columns], numbered
 
 
@@ -280,24 +276,30 @@ def streamed_csv_table(
         try:
             first = list(islice(handle, 1)) if keep_plain else []
             if first and _is_plain(first):
-                columns = _columns(next(csv.reader(first, skipinitialspace=True), []), name)
+                columns = _checked_columns(next(csv.reader(first, skipinitialspace=True), []), name)
                 yield columns, _plain_blocks(handle, columns, name, block_rows)
                 return
             records = iter_csv_records(chain(first, handle), name)
             header = next(records, None)
-            columns = _columns(header[1] if header else [], name)
+            columns = _checked_columns(header[1] if header else [], name)
             yield columns, _blocks(records, columns, name, block_rows)
         except UnicodeDecodeError as exc:
             raise decoding_error(path, exc) from None
 
 
-def _columns(header: list, name: str) -> list[str]:
+def _checked_columns(header: list, name: str) -> list[str]:
+    """The header's column names in lower case; an empty header, or one naming a column twice (in any case),
+    is refused."""
     if not header:
         raise InputError("empty file: no header line and no data", file=name)
     columns = [str(c).strip().lower() for c in header]
     if len(set(columns)) != len(columns):
         raise InputError(f"duplicate column names in the header: {header}", file=name)
     return columns
+
+
+def _no_data_rows(name: str) -> InputError:
+    return InputError("has a header but no data rows", file=name)
 
 
 def _plain_blocks(handle, columns: list[str], name: str, block_rows: int) -> Iterator[RowBlock | PlainLines]:
@@ -312,7 +314,7 @@ def _plain_blocks(handle, columns: list[str], name: str, block_rows: int) -> Ite
         yield PlainLines(done + 1, chunk)
         done, seen = done + len(chunk), True
     if not seen:
-        raise InputError("has a header but no data rows", file=name)
+        raise _no_data_rows(name)
 
 
 def plain_row_block(block: PlainLines, columns: list[str], name: str) -> RowBlock | None:
@@ -355,7 +357,7 @@ def _blocks(
             yield RowBlock(columns, lines, cells)
             lines, cells = [], []
     if not seen:
-        raise InputError("has a header but no data rows", file=name)
+        raise _no_data_rows(name)
     if lines:
         yield RowBlock(columns, lines, cells)
 

@@ -518,8 +518,8 @@ class BackgroundFits:
     (the caller then fits the block itself)."""
 
     def __init__(self, settings: FitSettings, code_version: str):
-        self._task = (validate_k_mode(settings.k_mode), settings.spectra_dir, code_version)
-        self._spectra_dir = settings.spectra_dir
+        self._k_mode, self._spectra_dir = validate_k_mode(settings.k_mode), settings.spectra_dir
+        self._code_version = code_version
         self._pool = _fit_process_pool(1)
         self._started = self._pool.submit(_background_factory, settings.spectra_dir)  # start it now
 
@@ -530,7 +530,11 @@ class BackgroundFits:
         return (os.cpu_count() or 1) >= 2 and stars_expected >= BACKGROUND_MIN_STARS and _workers_can_start()
 
     def submit(self, stars: list[FitInput]) -> PendingFits:
-        return PendingFits(self._pool.submit(_fit_in_background, _packed_inputs(stars), *self._task))
+        return PendingFits(
+            self._pool.submit(
+                _fit_in_background, _packed_inputs(stars), self._k_mode, self._spectra_dir, self._code_version
+            )
+        )
 
     def ready(self) -> bool:
         """Whether the worker has started (its imports done): work sent now is taken at once."""

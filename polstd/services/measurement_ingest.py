@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterator
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -495,8 +496,6 @@ def _validated_blocks(blocks, columns, units, path: str, *, library, background)
 
 
 def _validated(block, future, *, columns, units, path: str, library) -> list:
-    from concurrent.futures.process import BrokenProcessPool
-
     if future is not None:
         try:
             rows = future.result()
@@ -538,8 +537,6 @@ def _refit_in_blocks(
 
 def _store_background(uow, inputs, fits, *, settings, factory) -> list[RefitSummary]:
     """Store a block fitted in the background (fitted here if the worker could not run)."""
-    from concurrent.futures.process import BrokenProcessPool
-
     from polstd.budget.report import code_version
 
     with cyclic_gc_paused():

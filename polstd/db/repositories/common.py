@@ -169,10 +169,13 @@ def _bound_json(raw: list[Any], process: Callable[[Any], Any], dialect) -> list[
     processor would make) is written as it is where the driver takes JSON as text (SQLite), and decoded then
     bound as usual elsewhere (psycopg binds a JSON value through its own adapter)."""
     as_text = dialect.name == "sqlite"
-    return [
-        process(value) if type(value) is not JSONText else str(value) if as_text else process(decoded(value))
-        for value in raw
-    ]
+
+    def bound(value: Any) -> Any:
+        if type(value) is not JSONText:
+            return process(value)
+        return str(value) if as_text else process(decoded(value))
+
+    return list(map(bound, raw))
 
 
 def _per_distinct(values: list[Any], process: Callable[[Any], Any]) -> list[Any]:
