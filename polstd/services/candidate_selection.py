@@ -18,7 +18,7 @@ from polstd.catalog.selection import (
 )
 from polstd.criteria import brightness_sample, polarization_class
 from polstd.db.records import SelectionInputs
-from polstd.errors import InputError
+from polstd.errors import ConflictError, InputError
 from polstd.garbage_collection import cyclic_gc_paused
 from polstd.polarimetry.variability import object_type_varies
 
@@ -211,7 +211,13 @@ def save_selection(uow, name: str, result: SelectionResult) -> int:
         "sample": result.sample,
         "class": result.pol_class,
     }
-    with uow.writes():
-        selection_id = uow.selections.save(name.strip(), stored_criteria, members)
-        uow.commit()
-    return selection_id
+    for attempt in (1, 2):  # a concurrent first save of the same name: the second attempt replaces it
+        try:
+            with uow.writes():
+                selection_id = uow.selections.save(name.strip(), stored_criteria, members)
+                uow.commit()
+            return selection_id
+        except ConflictError:
+            if attempt == 2:
+                raise
+    raise AssertionError("unreachable")

@@ -100,8 +100,9 @@ def constants_by_band(uow, version: str | None) -> tuple[dict[str, InstrumentCon
 
 def _night_source(uow, night: NightFiles, name: str, replace: bool, report: NightReport) -> int | None:
     """The night's source id (None when these exact files were ingested before); replaced contents' stars are
-    returned through ``report`` (``replaced``)."""
-    source = uow.sources.by_name(name)
+    returned through ``report`` (``replaced``). The source's row lock, taken here, protects the replace's
+    delete-then-insert against a concurrent replacer of the same night."""
+    source = uow.sources.by_name(name, lock=True)
     if source is not None:
         if {f.sha256 for f in source.files} == night.hashes and not replace:
             report.already_ingested = True

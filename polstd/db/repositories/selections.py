@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import insert, select
+from sqlalchemy import delete, insert, select, update
 
 from polstd.db.models import Selection, SelectionMember
 from polstd.db.repositories.common import Repository
@@ -15,19 +15,28 @@ class SelectionRepository(Repository):
     """Named selections and their members."""
 
     def save(self, name: str, criteria: dict[str, Any], members: list[dict[str, Any]]) -> int:
-        """Store (or replace) a named selection; returns its id."""
-        existing = self.session.scalars(select(Selection).where(Selection.name == name)).one_or_none()
-        if existing is not None:
-            self.session.delete(existing)
+        """Store (or replace) a named selection; returns its id.
+
+        A replaced selection keeps its row, locked first (``FOR UPDATE`` on PostgreSQL): that lock is what
+        keeps two concurrent saves of one name from interleaving their delete-then-insert of the members
+        (the second waits, then deletes what the first stored). Two first saves of a new name at once meet
+        on the unique name instead (a ConflictError, which :func:`save_selection` retries)."""
+        selection_id = self.session.scalars(
+            select(Selection.id).where(Selection.name == name).with_for_update()
+        ).one_or_none()
+        if selection_id is None:
+            selection = Selection(name=name, criteria=criteria)
+            self.session.add(selection)
             self.session.flush()
-        selection = Selection(name=name, criteria=criteria)
-        self.session.add(selection)
-        self.session.flush()
+            selection_id = selection.id
+        else:
+            self.session.execute(update(Selection).where(Selection.id == selection_id).values(criteria=criteria))
+            self.session.execute(delete(SelectionMember).where(SelectionMember.selection_id == selection_id))
         if members:
             self.session.execute(
-                insert(SelectionMember), [{"selection_id": selection.id, **m} for m in members]
+                insert(SelectionMember), [{"selection_id": selection_id, **m} for m in members]
             )
-        return selection.id
+        return selection_id
 
     def star_ids(self, name: str) -> list[int]:
         """The stars of a saved selection; NotFoundError when there is none of that name."""

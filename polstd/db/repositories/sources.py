@@ -140,7 +140,13 @@ _MEASUREMENTS_OF_STARS_OF_KINDS = _MEASUREMENTS_OF_STARS.where(
 class SourceRepository(Repository):
     """Sources and the files they were ingested from."""
 
-    def by_name(self, name: str) -> SourceRecord | None:
+    def by_name(self, name: str, *, lock: bool = False) -> SourceRecord | None:
+        """The source called ``name``; with ``lock``, its row is locked first (``FOR UPDATE`` on PostgreSQL,
+        until the transaction ends), so that a concurrent replacer of the same source waits for this one to
+        commit and then reads, and deletes, everything it stored (under READ COMMITTED each statement sees
+        what was committed when it began). SQLite writers already take turns (``BEGIN IMMEDIATE``)."""
+        if lock:
+            self.session.execute(select(Source.id).where(Source.name == name).with_for_update()).all()
         source = self.session.scalars(
             select(Source).where(Source.name == name).options(selectinload(Source.files))
         ).one_or_none()
@@ -178,7 +184,10 @@ class SourceRepository(Repository):
             )
 
     def delete_contents(self, source_id: int) -> list[int]:
-        """Remove a source's measurements and file records (for --replace); returns the affected star ids."""
+        """Remove a source's measurements and file records (for --replace); returns the affected star ids.
+
+        The caller holds the source's row lock (``by_name(name, lock=True)``): it is what keeps a concurrent
+        replacer's delete-then-insert from interleaving with this one on PostgreSQL."""
         star_ids = sorted(
             set(self.session.scalars(select(Measurement.star_id).where(Measurement.source_id == source_id)))
         )

@@ -355,7 +355,10 @@ class StarRepository(Repository):
         position, proper motion and epoch, and replace neighbours.
 
         Returns the ids of the stars updated and the conflicts (a Gaia id that already belongs to another star).
+        The stars' row locks (:meth:`lock_for_refit`), taken first, protect each star's delete-then-insert of
+        its neighbours against a concurrent import of the same stars on PostgreSQL.
         """
+        self.lock_for_refit([match.star_id for match in matches])
         taken = dict(
             self.session.execute(
                 select(Star.gaia_source_id, Star.id).where(Star.gaia_source_id.is_not(None))

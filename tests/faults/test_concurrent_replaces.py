@@ -1,0 +1,99 @@
+"""Concurrent delete-then-insert writers, as real ``polstd`` processes, on SQLite and PostgreSQL.
+
+Each path that replaces what it stored before (a HONIR night's ``--replace``, a saved selection's ``--save``)
+and a Gaia result's import, which replaces
+the stars' neighbours) is run three times at once on the same thing: afterwards the thing is stored exactly once, and every
+current fit counts each measurement once. On PostgreSQL (READ COMMITTED) a replacer that did not lock
+what it replaces deleted only the rows it saw, and the night kept two or three files' measurements.
+"""
+
+import datetime as dt
+import json
+import subprocess
+
+import numpy as np
+import pytest
+from gaia_results import result_for
+from honir_generator import night_rows, random_stars, write_rows
+from sqlalchemy import func, select
+from test_concurrent_ingests import COMMAND, _finish, _start
+
+from polstd.db import make_engine, session_scope
+from polstd.db.models import GaiaNeighbour, Measurement, SelectionMember, SerkowskiFit, Source, Star
+
+pytestmark = pytest.mark.slow
+
+STARS, SETS, BANDS = 30, 3, ("V", "R", "I")
+REPLACERS = 3
+
+
+def _counts(url: str) -> tuple[dict[str, int], set[int]]:
+    engine = make_engine(url)
+    with session_scope(engine) as session:
+        kinds = dict(
+            session.execute(
+                select(Measurement.kind, func.count())
+                .join(Source, Source.id == Measurement.source_id)
+                .where(Source.kind == "night")
+                .group_by(Measurement.kind)
+            ).all()
+        )
+        n_meas = set(
+            session.scalars(
+                select(SerkowskiFit.n_meas)
+                .join(Measurement, Measurement.star_id == SerkowskiFit.star_id)
+                .join(Source, Source.id == Measurement.source_id)
+                .where(Source.kind == "night", SerkowskiFit.is_current)
+            )
+        )
+    engine.dispose()
+    return kinds, n_meas
+
+
+def test_concurrent_replaces_of_one_night_leave_it_stored_once(ready_url, tmp_path):
+    rng = np.random.default_rng(31)
+    stars = random_stars(STARS, rng, prefix="Replace test star")
+    path = write_rows(tmp_path / "night.csv", night_rows(stars, dt.datetime(2026, 12, 1, 11), rng))
+    first = subprocess.run(
+        [*COMMAND, "--db", ready_url, "ingest", "honir", str(path), "--create-unknown"],
+        capture_output=True,
+        text=True,
+    )
+    assert first.returncode == 0, first.stderr
+    expected = {"set": STARS * len(BANDS) * SETS, "combined": STARS * len(BANDS)}
+    assert _counts(ready_url) == (expected, {len(BANDS)})
+
+    outcomes = _finish(
+        [_start(ready_url, "ingest", "honir", str(path), "--replace", "--json") for _ in range(REPLACERS)]
+    )
+    assert [code for code, _, _ in outcomes] == [0] * REPLACERS, [err for _, _, err in outcomes]
+    assert all(json.loads(out)["replaced"] for _, out, _ in outcomes)
+    assert _counts(ready_url) == (expected, {len(BANDS)})  # one night's rows, each counted once
+
+
+def test_concurrent_saves_of_one_selection_store_it_once(ready_url):
+    outcomes = _finish(
+        [_start(ready_url, "select", "--sample", "faint", "--save", "mine") for _ in range(REPLACERS)]
+    )
+    assert [code for code, _, _ in outcomes] == [0] * REPLACERS, [err for _, _, err in outcomes]
+    engine = make_engine(ready_url)
+    with session_scope(engine) as session:
+        members = session.scalars(select(SelectionMember.star_id)).all()
+    engine.dispose()
+    assert len(members) == len(set(members))
+
+
+def test_concurrent_imports_of_one_gaia_result_store_each_neighbour_once(ready_url, tmp_path):
+    engine = make_engine(ready_url)
+    with session_scope(engine) as session:
+        star_ids = session.scalars(select(Star.id).order_by(Star.id)).all()
+    engine.dispose()
+    result = tmp_path / "result.vot"
+    result_for(star_ids).write(result, format="votable")
+    outcomes = _finish([_start(ready_url, "gaia", "import", str(result)) for _ in range(REPLACERS)])
+    assert [code for code, _, _ in outcomes] == [0] * REPLACERS, [err for _, _, err in outcomes]
+    engine = make_engine(ready_url)
+    with session_scope(engine) as session:
+        neighbours = session.execute(select(GaiaNeighbour.star_id, GaiaNeighbour.source_id)).all()
+    engine.dispose()
+    assert len(neighbours) == len(star_ids) == len(set(neighbours))  # one neighbour per star, once
