@@ -30,7 +30,9 @@ class SelectionRepository(Repository):
             self.session.flush()
             selection_id = selection.id
         else:
-            self.session.execute(update(Selection).where(Selection.id == selection_id).values(criteria=criteria))
+            self.session.execute(
+                update(Selection).where(Selection.id == selection_id).values(criteria=criteria)
+            )
             self.session.execute(delete(SelectionMember).where(SelectionMember.selection_id == selection_id))
         if members:
             self.session.execute(
