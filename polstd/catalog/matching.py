@@ -135,6 +135,10 @@ class StarMatcher:
         Every star's id and ICRS position (deg).
     radius_arcsec
         The positional match radius.
+    nearest_only
+        When the nearest star within the radius contradicts a record's names, match no star rather than a
+        farther one (a HONIR frame names the one star the telescope pointed at: a name that contradicts that
+        star is a wrong name or another star, never a reason to attach it to a neighbour).
     """
 
     identifiers: dict[str, int]
@@ -143,6 +147,7 @@ class StarMatcher:
     ra: list[float]
     dec: list[float]
     radius_arcsec: float = DEFAULT_MATCH_RADIUS_ARCSEC
+    nearest_only: bool = False
     names_of: dict[int, set[str]] = field(default_factory=dict, repr=False)
     #: The stars' canonical names, case-folded (a new star's name must differ): filled by the caller when
     #: first needed, and kept up to date as stars are added.
@@ -213,7 +218,27 @@ class StarMatcher:
                 if not contradicts(names, self.names_of.get(star_id, set())):
                     out[i] = star_id
                     break
+                if self.nearest_only:
+                    break
         return out
+
+    def contradicting_neighbour(self, record: MatchRecord) -> tuple[int, float] | None:
+        """The nearest star within the radius and its separation (arcsec), when its identifiers contradict
+        the record's names; else None."""
+        tree = self._kd_tree()
+        if tree is None or record.ra is None or record.dec is None:
+            return None
+        distance, index = tree.query(
+            unit_vectors([record.ra], [record.dec]).reshape(-1, 3),
+            distance_upper_bound=chord(self.radius_arcsec),
+        )
+        distance, index = float(np.ravel(distance)[0]), int(np.ravel(index)[0])
+        if not np.isfinite(distance):
+            return None
+        star_id = self.star_ids[index]
+        if not contradicts(record.normalized, self.names_of.get(star_id, set())):
+            return None
+        return star_id, float(np.rad2deg(2 * np.arcsin(distance / 2)) * 3600)
 
     def match(self, record: MatchRecord, radius_arcsec: float | None = None) -> int | None:
         """The star of one record (steps 1-3), or None."""

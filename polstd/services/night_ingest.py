@@ -35,7 +35,7 @@ from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, make_desi
 from polstd.progress import StageProgress
 from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import RefitSummary, precompute_planned_fits, refit_in
-from polstd.services.star_assignment import assign_stars, plan_assignment
+from polstd.services.star_assignment import assign_stars, new_matcher, plan_assignment
 from polstd.services.watched_sets import moved_stars, queue_watched_budgets
 
 IDENTITY_NOTE = (
@@ -124,13 +124,39 @@ def _night_source(uow, night: NightFiles, name: str, replace: bool, report: Nigh
     )
 
 
+def _honir_matcher(uow):
+    """The matcher of a night's objects: 5″ (the pointing's precision), nearest star only."""
+    return new_matcher(uow, HONIR_MATCH_RADIUS_ARCSEC, nearest_only=True)
+
+
+def _refuse_contradicted(uow, matcher, unknown: list) -> None:
+    """One line for the first unknown object whose position is a catalog star that its name contradicts
+    (another number of the same catalogue): such a name is never attached to a neighbour."""
+    for s in unknown:
+        found = matcher.contradicting_neighbour(MatchRecord((s.object,), None, s.ra, s.dec))
+        if found is None:
+            continue
+        star_id, separation = found
+        star = uow.stars.get(uow.stars.name_map([star_id])[star_id])
+        raise InputError(
+            f"object {s.object!r} is {separation:.1f}″ from {star.name}, whose identifiers number the same "
+            f"catalogue differently ({', '.join(star.identifiers)}): not attached "
+            f"to any star; correct the name, or give --create-unknown to make it a new star",
+            file=s.file,
+            line=s.line,
+            field="object",
+        )
+
+
 def _objects(uow, night: NightFiles, create_unknown: bool, report: NightReport) -> dict[str, int]:
     """Normalized object name → star id, creating the unknown objects when allowed."""
     first = first_set_per_object(night.sets)
     records = [MatchRecord((s.object,), None, s.ra, s.dec) for s in first.values()]
-    assignment = assign_stars(uow, records, create=False, radius_arcsec=HONIR_MATCH_RADIUS_ARCSEC)
+    matcher = _honir_matcher(uow)
+    assignment = assign_stars(uow, records, create=False, matcher=matcher)
     unknown = [list(first.values())[i] for i in assignment.unknown]
     if unknown and not create_unknown:
+        _refuse_contradicted(uow, matcher, unknown)
         raise InputError(
             f"unknown object(s) not in the catalog: {', '.join(s.object for s in unknown)}; add them "
             f"first or give --create-unknown (with ra/dec)",
@@ -146,9 +172,7 @@ def _objects(uow, night: NightFiles, create_unknown: bool, report: NightReport) 
             )
     if unknown:
         created = assign_stars(
-            uow,
-            [MatchRecord((s.object,), None, s.ra, s.dec) for s in unknown],
-            radius_arcsec=HONIR_MATCH_RADIUS_ARCSEC,
+            uow, [MatchRecord((s.object,), None, s.ra, s.dec) for s in unknown], matcher=matcher
         )
         report.new_stars = created.created
         for i, star_id in zip(assignment.unknown, created.star_ids, strict=True):
@@ -234,14 +258,15 @@ def _fits_ahead(
         return None
     first = first_set_per_object(night.sets)
     records = [MatchRecord((s.object,), None, s.ra, s.dec) for s in first.values()]
-    known = plan_assignment(uow, records, create=False, radius_arcsec=HONIR_MATCH_RADIUS_ARCSEC)
+    matcher = _honir_matcher(uow)
+    known = plan_assignment(uow, records, create=False, matcher=matcher)
     unknown = [i for i, star_id in enumerate(known.star_of) if star_id is None]
     if unknown and (not create_unknown or any(records[i].ra is None for i in unknown)):
         return None
     plan = known
     targets: list[int | None] = list(known.star_of)
     if unknown:
-        plan = plan_assignment(uow, [records[i] for i in unknown], radius_arcsec=HONIR_MATCH_RADIUS_ARCSEC)
+        plan = plan_assignment(uow, [records[i] for i in unknown], matcher=matcher)
         for i, target in zip(unknown, plan.targets(), strict=True):
             targets[i] = target
     star_of = {key: int(t) for key, t in zip(first, targets, strict=True) if t is not None}

@@ -44,10 +44,18 @@ class Assignment:
         return ids
 
 
-def new_matcher(uow, radius_arcsec: float | None = None) -> StarMatcher:
-    """The star matcher over the catalog as it is in this unit of work."""
+def new_matcher(uow, radius_arcsec: float | None = None, *, nearest_only: bool = False) -> StarMatcher:
+    """The star matcher over the catalog as it is in this unit of work (``nearest_only``: see
+    :class:`~polstd.catalog.matching.StarMatcher`)."""
     snapshot = uow.stars.matcher_snapshot()
-    matcher = StarMatcher(snapshot.identifiers, snapshot.gaia, snapshot.star_ids, snapshot.ra, snapshot.dec)
+    matcher = StarMatcher(
+        snapshot.identifiers,
+        snapshot.gaia,
+        snapshot.star_ids,
+        snapshot.ra,
+        snapshot.dec,
+        nearest_only=nearest_only,
+    )
     if radius_arcsec is not None:
         matcher.radius_arcsec = radius_arcsec
     return matcher

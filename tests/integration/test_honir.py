@@ -143,6 +143,40 @@ def test_matching_by_coordinates_within_five_arcsec(ready_engine, tmp_path):
     assert [r.star for r in report.refits] == ["Glass C"]
 
 
+def _offset(ra, dec, east_arcsec, north_arcsec=0.0):
+    return ra + east_arcsec / 3600 / np.cos(np.deg2rad(dec)), dec + north_arcsec / 3600
+
+
+def test_a_name_that_contradicts_the_star_at_its_position_is_never_attached(ready_engine, tmp_path):
+    # TYC 3152-569-1 at (305.989, 39.095); a second star 3.5″ east of it, with no TYC
+    # number: within HONIR's 5″ of a frame pointed at HD 229232, so it used to take the made-up name.
+    from polstd.services.measurement_ingest import ingest_measurements
+
+    ra, dec = _offset(305.989, 39.095, 3.5)
+    neighbour = tmp_path / "neighbour.csv"
+    neighbour.write_text(
+        f"star,ra,dec,filter,p,p_err,pa,pa_err,reference\nNeighbour X,{ra},{dec},V,1,0.1,10,2,t\n"
+    )
+    ingest_measurements(UnitOfWork(ready_engine), neighbour)
+    star = TrueStar("TYC 9999-1-1", *_offset(305.989, 39.095, 0.5), {b: (1.0, 2.0) for b in "VRI"})
+    path = write_rows(tmp_path / "n.csv", night_rows([star], START, np.random.default_rng(4)))
+    before = table_contents(ready_engine)
+    with pytest.raises(InputError) as refused:
+        ingest_night(UnitOfWork(ready_engine), path)
+    message = str(refused.value)
+    assert message.startswith(f"{path}:3: object: object 'TYC 9999-1-1' is 0.5″ from TYC 3152-569-1, whose"), message
+    assert "--create-unknown" in message
+    assert table_contents(ready_engine) == before
+    report = ingest_night(UnitOfWork(ready_engine), path, create_unknown=True)
+    assert report.new_stars == ["TYC 9999-1-1"] and [r.star for r in report.refits] == ["TYC 9999-1-1"]
+    with session_scope(ready_engine) as session:
+        from polstd.db.repositories.stars import StarRepository
+
+        stars = StarRepository(session)
+        assert "TYC 9999-1-1" not in stars.find("TYC 3152-569-1").identifiers
+        assert "TYC 9999-1-1" not in stars.find("Neighbour X").identifiers
+
+
 def test_same_night_twice_replace_and_corrupted_copies(cli, tmp_path):
     rng = np.random.default_rng(3)
     stars = random_stars(3, rng)
