@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -14,6 +13,7 @@ from rich.table import Table
 from rich.text import Text
 
 from polstd.errors import InputError
+from polstd.json_text import strict_json
 from polstd_cli.support import (
     DefaultCommandGroup,
     FormatOption,
@@ -425,7 +425,7 @@ def run_command(
         figure = budget_grid_figure(report) if "targets" in report else budget_figure(report)
         plot = str(save_figure(figure, plot))
     if as_json:
-        typer.echo(json.dumps(report))
+        typer.echo(strict_json(report))
         return
     render_any(report)
     if save:
@@ -462,7 +462,7 @@ def list_command(
     with catalog_uow(ctx) as uow:
         runs = list_saved_runs(uow)
     if chosen == "json":
-        typer.echo(json.dumps([r.to_dict() for r in runs]))
+        typer.echo(strict_json([r.to_dict() for r in runs]))
         return
     if chosen in ("csv", "ecsv"):
         write_listing([r.to_dict() for r in runs], SAVED_RUN_COLUMNS, chosen)
@@ -509,7 +509,7 @@ def show_command(
     with api_catalog(ctx) as catalog:
         report = catalog.saved_budget(run_id).to_dict()
     if as_json:
-        typer.echo(json.dumps(report))
+        typer.echo(strict_json(report))
         return
     stdout_console().print(f"budget run {report['id']} saved {report['created_at']}")
     render_any(report)

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 import typer
 from rich.table import Table
 from rich.text import Text
 
+from polstd.json_text import strict_json
 from polstd_cli.resolve import ResolveOption, finish_ingest
 from polstd_cli.support import (
     PolstdGroup,
@@ -66,7 +66,7 @@ def fit_command(
             executor=None if workers is None and scheduler is None else executor,
         )
     if as_json:
-        typer.echo(json.dumps(refit_json(summaries)))
+        typer.echo(strict_json(refit_json(summaries)))
         return
     render_refits(summaries)
 
@@ -99,7 +99,7 @@ def star_command(
 
         plot = str(save_figure(star.plot(), plot))
     if as_json:
-        typer.echo(json.dumps(details))
+        typer.echo(strict_json(details))
         return
     console = stdout_console()
     console.print(Text.assemble((details["star"], "bold"), f"  ({', '.join(details['identifiers'])})"))

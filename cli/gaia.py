@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 import typer
 
+from polstd.json_text import strict_json
 from polstd_cli.support import PolstdGroup, catalog_uow, stage_progress, stdout_console
 
 app = typer.Typer(
@@ -26,7 +26,7 @@ RadiusOption = Annotated[
 
 def _print(report, as_json: bool) -> None:
     if as_json:
-        typer.echo(json.dumps(report.to_dict()))
+        typer.echo(strict_json(report.to_dict()))
         return
     console = stdout_console()
     console.print(

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 import typer
 from rich.table import Table
 
+from polstd.json_text import strict_json
 from polstd_cli.fitting import JsonOption, KOption, SpectraOption, ingest_app
 from polstd_cli.resolve import ResolveOption, finish_ingest
 from polstd_cli.support import (
@@ -114,7 +114,7 @@ def constants_show(ctx: typer.Context, as_json: JsonOption = False) -> None:
     with catalog_uow(ctx) as uow:
         rows = list_constants(uow)
     if as_json:
-        typer.echo(json.dumps(rows))
+        typer.echo(strict_json(rows))
         return
     if not rows:
         stdout_console().print("no HONIR constants: ingests use the identity")
@@ -201,7 +201,7 @@ def nights_command(ctx: typer.Context, as_json: JsonOption = False, fmt: FormatO
     with catalog_uow(ctx) as uow:
         rows = list_nights(uow)
     if chosen == "json":
-        typer.echo(json.dumps(rows))
+        typer.echo(strict_json(rows))
         return
     if chosen in ("csv", "ecsv"):
         write_listing(rows, NIGHT_COLUMNS, chosen)
@@ -234,7 +234,7 @@ def night_show(
     with catalog_uow(ctx) as uow:
         details = night_details(uow, night)
     if as_json:
-        typer.echo(json.dumps(details))
+        typer.echo(strict_json(details))
         return
     console = stdout_console()
     console.print(

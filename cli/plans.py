@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated, Any
 
 import typer
 from rich.table import Table
 
+from polstd.json_text import strict_json
 from polstd_cli.support import SchedulerOption, WorkersOption, catalog_uow, execution, stdout_console
 from polstd_cli.visibility import EndOption, StartOption, plan_app
 
@@ -83,7 +83,7 @@ def plan_command(
             plan["id"] = save_plan(uow, plan, save)
             plan["name"] = save
     if as_json:
-        typer.echo(json.dumps(plan))
+        typer.echo(strict_json(plan))
         return
     render_plan(plan)
     if save:
@@ -104,7 +104,7 @@ def list_command(
     with catalog_uow(ctx) as uow:
         plans = list_plans(uow)
     if as_json:
-        typer.echo(json.dumps(plans))
+        typer.echo(strict_json(plans))
         return
     table = Table(title="Saved plans")
     for column in (
@@ -144,7 +144,7 @@ def show_command(
     with catalog_uow(ctx) as uow:
         plan = saved_plan(uow, name)
     if as_json:
-        typer.echo(json.dumps(plan))
+        typer.echo(strict_json(plan))
         return
     stdout_console().print(f"plan {plan['name']!r} (#{plan['id']}) saved {plan['created_at']}")
     render_plan(plan)
@@ -161,7 +161,7 @@ def conventions_command(
     with catalog_uow(ctx) as uow:
         rows = conventions(uow)
     if as_json:
-        typer.echo(json.dumps(rows))
+        typer.echo(strict_json(rows))
         return
     console = stdout_console()
     for k, row in enumerate(rows):

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 import typer
 from rich.table import Table
 
 from polstd.errors import PolstdError
+from polstd.json_text import strict_json
 from polstd_cli.support import DefaultCommandGroup, catalog_uow, stdout_console
 
 app = typer.Typer(
@@ -96,7 +96,7 @@ def resolve_command(
             return
         report = resolve_names(uow, names or [], all_stars=all_stars, refresh=refresh)
     if as_json:
-        typer.echo(json.dumps(report.to_dict()))
+        typer.echo(strict_json(report.to_dict()))
         return
     render_resolution(report)
 
@@ -111,7 +111,7 @@ def import_command(
     with catalog_uow(ctx) as uow:
         report = import_result(uow, path)
     if as_json:
-        typer.echo(json.dumps(report.to_dict()))
+        typer.echo(strict_json(report.to_dict()))
         return
     render_resolution(report)
 
@@ -147,7 +147,7 @@ def finish_ingest(ctx: typer.Context, report, *, resolve: bool, as_json: bool, r
         if wanted:
             resolution = resolve_ingested(ctx, report.refits)
             out["resolve"] = None if resolution is None else resolution.to_dict()
-        typer.echo(json.dumps(out))
+        typer.echo(strict_json(out))
         return
     render(report)
     if wanted and (resolution := resolve_ingested(ctx, report.refits)) is not None:

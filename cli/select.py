@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 import typer
 from rich.table import Table
 from typer.core import TyperCommand
 
+from polstd.json_text import strict_json
 from polstd_cli.support import catalog_uow, stdout_console
 
 
@@ -62,7 +62,7 @@ def select_command(
     if ecsv_path:
         export_candidates(result, ecsv_path, "ecsv")
     if as_json:
-        typer.echo(json.dumps(selection_json(result)))
+        typer.echo(strict_json(selection_json(result)))
         return
     console = stdout_console()
     funnel = Table(

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from typing import Annotated
 
 import typer
 
 from polstd.execution import DEFAULT_JOB_NICENESS, DEFAULT_REQUEST_THREADS, MAX_NICENESS
+from polstd.json_text import strict_json
 from polstd_cli.support import PolstdGroup, catalog_uow, state, stdout_console
 
 user_app = typer.Typer(
@@ -169,7 +169,7 @@ def user_list(
             for u in list_users(uow)
         ]
     if as_json:
-        typer.echo(json.dumps(users))
+        typer.echo(strict_json(users))
         return
     for u in users:
         stdout_console().print(

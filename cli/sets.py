@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 import typer
 from rich.table import Table
 from rich.text import Text
 
+from polstd.json_text import strict_json
 from polstd_cli.support import (
     FormatOption,
     PolstdGroup,
@@ -112,7 +112,7 @@ def _set_table(s) -> Table:
 def render_sets(summaries, as_json: bool) -> None:
     """The sets as tables, or JSON."""
     if as_json:
-        typer.echo(json.dumps([s.to_dict() for s in summaries]))
+        typer.echo(strict_json([s.to_dict() for s in summaries]))
         return
     console = stdout_console()
     for s in summaries:
@@ -260,7 +260,7 @@ def set_suggest(
             )
             result["saved"] = save
     if as_json:
-        typer.echo(json.dumps(result))
+        typer.echo(strict_json(result))
         return
     _print_suggestions(result, scenario, band)
     if save:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 import typer
 from rich.table import Table
 
 from polstd.errors import InputError
+from polstd.json_text import strict_json
 from polstd_cli.support import (
     DefaultCommandGroup,
     FormatOption,
@@ -70,7 +70,7 @@ def visibility_command(
 
         written = save_figure(result.plot(), plot)
     if chosen == "json":
-        typer.echo(json.dumps(public))
+        typer.echo(strict_json(public))
         return
     if chosen in ("csv", "ecsv"):
         rows = [
@@ -141,7 +141,7 @@ def roll_command(
             uow, set_name, start=start, end=end, band=str(band), axis_offset_deg=axis_offset
         ).to_dict()
     if as_json:
-        typer.echo(json.dumps(data))
+        typer.echo(strict_json(data))
         return
     console = stdout_console()
     table = Table(
@@ -206,7 +206,7 @@ def plan_honir(
     if save:
         save_plan(plan, save)
     if as_json:
-        typer.echo(json.dumps(plan))
+        typer.echo(strict_json(plan))
         return
     console = stdout_console()
     table = Table(

@@ -35,7 +35,13 @@ from astropy.table import Table
 from polstd.catalog.identifiers import SuspectIdentifier, parse_gaia_source_id, survey_identifier
 from polstd.catalog.whittet import MISSING, read_whittet1992
 from polstd.errors import InputError
-from polstd.io.polarization_units import PERCENT_MAX, above_percent_max, check_guessed_unit, p_scale
+from polstd.io.polarization_units import (
+    MIN_UNCERTAINTY_PCT,
+    PERCENT_MAX,
+    above_percent_max,
+    check_guessed_unit,
+    p_scale,
+)
 from polstd.io.text_tables import ecsv_data_lines, file_sha256, read_cells
 from polstd.names import check_name
 from polstd.polarimetry.stokes import normalize_pa
@@ -546,8 +552,8 @@ def _record(i: int, cols: dict, numbers: _RowNumbers, *, spec: CatalogSpec, wher
         names.append(f"Gaia DR3 {gaia_id}")
 
     p_err = numbers.p_err[i]
-    error = p_err if math.isfinite(p_err) and p_err > 0 else None
-    flags = "" if error is not None else ("zero_error" if p_err == 0 else "no_error")
+    error = p_err if math.isfinite(p_err) and p_err >= MIN_UNCERTAINTY_PCT else None
+    flags = "" if error is not None else ("zero_error" if 0 <= p_err < MIN_UNCERTAINTY_PCT else "no_error")
     reference = _cell(cols["reference"], i) or spec.bibcode or spec.title
     optional = numbers.optional
     measurement = CatalogMeasurement(

@@ -34,7 +34,7 @@ from polstd.honir.reduction import (
     ratio_stokes,
 )
 from polstd.io.measurement_files import parse_coordinates
-from polstd.io.polarization_units import PERCENT_MAX
+from polstd.io.polarization_units import PERCENT_MAX, check_uncertainty
 from polstd.io.text_tables import RawTable, parse_float, read_table
 from polstd.polarimetry.stokes import p_pa_from_qu, pa_error_from_p
 from polstd.times import parse_utc
@@ -221,6 +221,7 @@ def check_stokes(q, u, q_err, u_err, *, file: str, line: int | None, field: str)
             line=line,
             field=field,
         )
+    check_uncertainty(float(min(values[2:])), file=file, line=line, field=field)
     p = float(np.hypot(values[0], values[1]))
     if not p < PERCENT_MAX or not (min(values[2:]) > 0 and max(values[2:]) <= PERCENT_MAX):
         raise InputError(
@@ -252,6 +253,8 @@ def read_reduced(table: RawTable) -> list[SetValue]:
         q, u = parse_float(row, "q", path, required=True), parse_float(row, "u", path, required=True)
         q_err = parse_float(row, "q_err", path, required=True, positive=True)
         u_err = parse_float(row, "u_err", path, required=True, positive=True)
+        check_uncertainty(q_err, file=path, line=row.line, field="q_err")
+        check_uncertainty(u_err, file=path, line=row.line, field="u_err")
         ra, dec = parse_coordinates(row, path)
         check_stokes(q, u, q_err, u_err, file=path, line=row.line, field="q")
         sets.append(

@@ -19,7 +19,13 @@ import numpy as np
 
 from polstd.catalog.identifiers import parse_gaia_source_id
 from polstd.errors import InputError
-from polstd.io.polarization_units import PERCENT_MAX, check_guessed_unit, p_scale
+from polstd.io.polarization_units import (
+    MIN_UNCERTAINTY_PCT,
+    PERCENT_MAX,
+    check_guessed_unit,
+    check_uncertainty,
+    p_scale,
+)
 from polstd.io.text_tables import (
     PlainLines,
     RawTable,
@@ -134,6 +140,7 @@ def _uncertainty(
 def _required_uncertainty(row: TableRow, column: str, path: str, *, scale: float = 1.0) -> float:
     value = _uncertainty(row, column, path, required=True, scale=scale)
     assert value is not None  # required: parse_float raised otherwise
+    check_uncertainty(value, file=path, line=row.line, field=column)
     return value
 
 
@@ -269,7 +276,7 @@ def _columnar_rows(rows: Sequence[TableRow], path: str, library, scale: float) -
     if (
         not (p >= 0).all()
         or (p > PERCENT_MAX).any()
-        or not (p_err > 0).all()
+        or not (p_err >= MIN_UNCERTAINTY_PCT).all()
         or (p_err >= MAX_UNCERTAINTY).any()
         or not (pa_err[~pa_err_blank] >= 0).all()
         or (pa_err[~pa_err_blank] >= MAX_UNCERTAINTY).any()

@@ -14,9 +14,25 @@ import numpy as np
 from polstd.errors import InputError
 
 PERCENT_MAX = 100.0
+#: The smallest polarization uncertainty (percent) a measurement may carry: 10⁻⁶ %, a hundred times finer
+#: than the best stellar polarimeters reach (~10⁻⁴ %). Finer errors are typing or unit errors, and their
+#: inverse squares (the fits' weights) overflow: a HONIR row with q_err = 1e-300 stored NaN.
+MIN_UNCERTAINTY_PCT = 1e-6
 #: A percent column this small everywhere (values and errors) is probably a fraction.
 FRACTION_LOOKING_P, FRACTION_LOOKING_ERR = 0.5, 0.05
 P_UNITS = ("percent", "fraction")
+
+
+def check_uncertainty(value: float, *, file: str | None, line: int | None, field: str) -> None:
+    """Refuse an uncertainty (percent) below :data:`MIN_UNCERTAINTY_PCT`, in one line naming where it is."""
+    if not value >= MIN_UNCERTAINTY_PCT:
+        raise InputError(
+            f"an uncertainty of {value:.3g} % is below {MIN_UNCERTAINTY_PCT:g} %: finer than any polarimeter "
+            f"measures (check the value and its unit)",
+            file=file,
+            line=line,
+            field=field,
+        )
 
 
 def p_scale(unit: str | None, p_unit: str | None, default: str) -> tuple[float, bool]:

@@ -164,7 +164,9 @@ def test_a_name_that_contradicts_the_star_at_its_position_is_never_attached(read
     with pytest.raises(InputError) as refused:
         ingest_night(UnitOfWork(ready_engine), path)
     message = str(refused.value)
-    assert message.startswith(f"{path}:3: object: object 'TYC 9999-1-1' is 0.5″ from TYC 3152-569-1, whose"), message
+    assert message.startswith(
+        f"{path}:3: object: object 'TYC 9999-1-1' is 0.5″ from TYC 3152-569-1, whose"
+    ), message
     assert "--create-unknown" in message
     assert table_contents(ready_engine) == before
     report = ingest_night(UnitOfWork(ready_engine), path, create_unknown=True)

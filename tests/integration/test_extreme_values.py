@@ -1,0 +1,74 @@
+"""Extreme values: an error whose square underflows is refused where it is read (never stored as NaN), and
+every ``--json`` output is strict JSON (no NaN, no Infinity), on both backends."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from helpers import cli_on, table_contents
+
+from polstd.db import make_engine
+from polstd.io.polarization_units import MIN_UNCERTAINTY_PCT
+from polstd.json_text import strict_json
+
+TINY = "1e-300"
+
+
+def _reduced_night(tmp_path, q_err: str, u_err: str = "0.05"):
+    path = tmp_path / "reduced.csv"
+    path.write_text(
+        "object,date_obs,band,set,q,q_err,u,u_err,ra,dec\n"
+        f"Glass C,2026-12-03T11:00:00,V,1,-1.9,{q_err},-6.3,{u_err},165.798,-77.351\n"
+    )
+    return path
+
+
+@pytest.mark.parametrize("field", ["q_err", "u_err"])
+def test_a_reduced_honir_error_below_the_floor_is_refused(ready_url, monkeypatch, tmp_path, field):
+    cli = cli_on(ready_url, monkeypatch)
+    path = _reduced_night(tmp_path, *((TINY, "0.05") if field == "q_err" else ("0.05", TINY)))
+    engine = make_engine(ready_url)
+    before = table_contents(engine)
+    result = cli("ingest", "honir", str(path))
+    assert result.exit_code == 1
+    assert f"{path}:2: {field}: an uncertainty of 1e-300 % is below 1e-06 %" in result.stderr
+    assert table_contents(engine) == before
+    engine.dispose()
+
+
+def test_the_error_floor_is_the_documented_one(ready_sqlite_url, monkeypatch, tmp_path):
+    # 10⁻⁶ % is read; a hair below it is not (the rule, not the example, is what is tested).
+    cli = cli_on(ready_sqlite_url, monkeypatch)
+    assert MIN_UNCERTAINTY_PCT == 1e-6
+    below = cli("ingest", "honir", str(_reduced_night(tmp_path, "9.9e-7", "9.9e-7")))
+    assert below.exit_code == 1 and "below 1e-06 %" in below.stderr
+    at = cli("ingest", "honir", str(_reduced_night(tmp_path, "1e-6", "1e-6")), "--json")
+    assert at.exit_code == 0, at.stderr
+
+
+@pytest.mark.parametrize("rows", [1, 300], ids=["row by row", "a block read column by column"])
+def test_a_measurement_error_below_the_floor_is_refused(ready_url, monkeypatch, tmp_path, rows):
+    cli = cli_on(ready_url, monkeypatch)
+    lines = ["star,ra,dec,filter,p,p_err,pa,pa_err,reference"]
+    lines += [f"Star {i},{10 + i * 0.01},10,V,1,0.1,10,2,t" for i in range(rows - 1)]
+    lines.append(f"Tiny,20,20,V,1,{TINY},10,2,t")
+    path = tmp_path / "m.csv"
+    path.write_text("\n".join(lines) + "\n")
+    result = cli("ingest", "measurements", str(path))
+    assert result.exit_code == 1
+    assert f"{path}:{rows + 1}: p_err: an uncertainty of 1e-300 % is below" in result.stderr
+
+
+def test_strict_json_writes_no_non_finite_number():
+    text = strict_json(
+        {"a": math.nan, "b": [math.inf, -math.inf, 1.5], "c": np.float64("nan"), "d": np.arange(2)}
+    )
+    assert json.loads(text) == {"a": None, "b": [None, None, 1.5], "c": None, "d": [0, 1]}
+    assert "NaN" not in text and "Infinity" not in text
+
+
+def test_star_json_is_strict_json(cli):
+    result = cli("star", "Glass C", "--json")
+    assert result.exit_code == 0
+    json.loads(result.stdout, parse_constant=lambda name: pytest.fail(f"{name} in --json output"))
