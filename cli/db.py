@@ -6,6 +6,7 @@ from typing import Annotated
 
 import typer
 
+from polstd.errors import InputError
 from polstd_cli.support import PolstdGroup, state
 
 app = typer.Typer(
@@ -37,14 +38,27 @@ def upgrade_command(
 
 @app.command("downgrade")
 def downgrade_command(
-    ctx: typer.Context, revision: Annotated[str, typer.Argument(help="target revision, or 'base'")]
+    ctx: typer.Context,
+    revision: Annotated[str, typer.Argument(help="target revision, or 'base'")],
+    yes: Annotated[bool, typer.Option("--yes", help="drop the tables named, with their rows")] = False,
 ) -> None:
-    """Migrate the database down to REVISION ('base' removes every polstd table)."""
+    """Migrate the database down to REVISION ('base' removes every polstd table). A downgrade that drops
+    tables says which, with their rows, and needs --yes."""
     from polstd.db import current_revision, downgrade, make_engine
+    from polstd.db.migrate import downgrade_losses
 
     engine = make_engine(state(ctx).db_url)
     try:
         before = current_revision(engine)
+        losses = downgrade_losses(engine, revision)
+        if losses and not yes:
+            lost = ", ".join(
+                f"{name} ({rows} row{'s' if rows != 1 else ''})" for name, rows in losses.items()
+            )
+            raise InputError(
+                f"downgrading to {revision} drops {lost}; back up first ('polstd db backup') and give --yes",
+                field="--yes",
+            )
         downgrade(engine, revision)
         typer.echo(
             f"database {engine.url.render_as_string(hide_password=True)}: "
@@ -85,3 +99,23 @@ def backup_command(
         typer.echo(f"backed up to {written}")
     finally:
         engine.dispose()
+
+
+@app.command("check")
+def check_command(ctx: typer.Context) -> None:
+    """Check the whole database for damage (SQLite: integrity_check and foreign_key_check; PostgreSQL: a
+    read of every table). Exit 0 when it is whole, 1 with the problems found otherwise."""
+    from polstd.db import check_database, make_engine
+
+    engine = make_engine(state(ctx).db_url)
+    try:
+        problems = check_database(engine)
+    finally:
+        engine.dispose()
+    where = engine.url.render_as_string(hide_password=True)
+    if not problems:
+        typer.echo(f"{where}: no damage found")
+        return
+    for problem in problems:
+        typer.echo(f"{where}: {problem}", err=True)
+    raise typer.Exit(1)

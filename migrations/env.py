@@ -9,7 +9,8 @@ SQLite.  Foreign keys stay on during migrations (downgrades rely on their
 cascades), so a revision must not make SQLite's batch mode *recreate* a table
 that other tables refer to (dropping the old copy would cascade-delete the rows
 that refer to it): add and drop columns with plain ``op.add_column`` and
-``op.drop_column``, which SQLite ≥ 3.35 does in place.
+``op.drop_column``, which SQLite ≥ 3.35 does in place.  With ``config.attributes["dry_run"]`` the
+migration runs and is rolled back, leaving the tables it would have left in ``tables_after``.
 """
 
 import sqlalchemy as sa
@@ -60,6 +61,10 @@ def run_migrations_online() -> None:
             )
             with context.begin_transaction():
                 context.run_migrations()
+            if config.attributes.get("dry_run"):
+                # What the migration would leave, then undone: ``polstd db downgrade`` says what it would drop.
+                config.attributes["tables_after"] = set(sa.inspect(connection).get_table_names())
+                connection.rollback()
 
 
 if context.is_offline_mode():

@@ -9,6 +9,7 @@ from polstd.lazy_names import lazy_names
 _EXPORTS = {
     "UnitOfWork": "polstd.db.unit_of_work",
     "backup_sqlite": "polstd.db.engine",
+    "check_database": "polstd.db.engine",
     "make_engine": "polstd.db.engine",
     "resolve_database_url": "polstd.db.engine",
     "session_scope": "polstd.db.engine",

@@ -92,12 +92,20 @@ def _message(text_: str) -> str | None:
     lower = text_.lower()
     if "database or disk is full" in lower or "no space left" in lower or "disk full" in lower:
         return "the disk is full: nothing was written; free some space and run the command again"
+    if "disk i/o error" in lower:
+        return (
+            "the disk failed a read or write (disk I/O error: full, removed or failing?): nothing was written; "
+            "check the disk and run the command again"
+        )
     if "readonly database" in lower:
         return (
             "the database is read-only here: reads work, writes need write access to the file and its folder"
         )
     if "file is not a database" in lower or "database disk image is malformed" in lower:
-        return "is not a usable SQLite database (damaged?); restore it from a backup ('polstd db backup')"
+        return (
+            "is not a usable SQLite database (damaged?): restore your last backup; 'polstd db check' says "
+            "what is damaged"
+        )
     if "unable to open database file" in lower:
         return "cannot open the database file (its folder is missing or not accessible)"
     if "connection refused" in lower or "could not connect" in lower or "connection timeout" in lower:

@@ -19,7 +19,7 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError
 
-from polstd.errors import InputError
+from polstd.errors import DatabaseStateError, InputError, PolstdError
 
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
@@ -156,7 +156,21 @@ def session_scope(engine: Engine) -> Iterator[Session]:
 
 
 def backup_sqlite(engine: Engine, destination: str | Path) -> Path:
-    """Copy a SQLite database with SQLite's online backup API (safe while in use)."""
+    """Copy a SQLite database with SQLite's online backup API (safe while in use), then check the copy
+    (``PRAGMA integrity_check``): a copy of a damaged catalog is refused, not written.
+
+    Parameters
+    ----------
+    engine
+        The SQLite catalog.
+    destination
+        The backup file (must not exist; its folder must).
+
+    Returns
+    -------
+    Path
+        The backup written.
+    """
     import sqlite3
 
     if engine.dialect.name != "sqlite":
@@ -166,22 +180,89 @@ def backup_sqlite(engine: Engine, destination: str | Path) -> Path:
         )
     from polstd.io.atomic import atomic_path
 
-    destination = Path(destination).expanduser()
-    destination.parent.mkdir(parents=True, exist_ok=True)
-    # Written to a temporary file beside the destination and renamed when complete: a full disk or a
-    # crash leaves no partial backup, and the command can simply be run again.
-    with atomic_path(destination, overwrite=False) as temporary:
-        raw = engine.raw_connection()
+    source = str(engine.url.database)
+    # Written to a temporary file beside the destination and renamed when complete and checked: a full disk,
+    # a crash or a damaged catalog leaves no partial backup, and the command can simply be run again.
+    with atomic_path(Path(destination).expanduser(), overwrite=False) as temporary:
         try:
-            target = sqlite3.connect(temporary)
-            try:
-                driver = raw.driver_connection
-                assert driver is not None  # an open SQLite connection
-                driver.backup(target)
-            except sqlite3.Error as exc:
-                raise InputError(f"cannot write the backup: {exc}", file=str(destination)) from None
-            finally:
-                target.close()
+            _copy_and_check(engine, temporary)
+        except sqlite3.DatabaseError as exc:
+            raise _backup_failure(exc, source) from None
         finally:
-            raw.close()
-    return destination
+            Path(f"{temporary}-journal").unlink(missing_ok=True)
+    return Path(destination).expanduser()
+
+
+def _copy_and_check(engine: Engine, temporary: Path) -> None:
+    import sqlite3
+
+    from sqlalchemy.exc import DBAPIError
+
+    try:
+        raw = engine.raw_connection()
+    except DBAPIError as exc:
+        raise exc.orig if isinstance(exc.orig, sqlite3.DatabaseError) else exc from None
+    try:
+        target = sqlite3.connect(temporary)
+        try:
+            driver = raw.driver_connection
+            assert driver is not None  # an open SQLite connection
+            driver.backup(target)
+            problems = [row[0] for row in target.execute("PRAGMA integrity_check(5)")]
+            if problems != ["ok"]:
+                raise sqlite3.DatabaseError(f"the copy fails SQLite's integrity check: {problems[0]}")
+        finally:
+            target.close()
+    finally:
+        raw.close()
+
+
+def _backup_failure(exc: Exception, source: str) -> PolstdError:
+    from sqlalchemy.engine import make_url
+
+    from polstd.db.conditions import database_failure
+
+    text = str(exc)
+    if "integrity check" in text or "malformed" in text or "not a database" in text:
+        return DatabaseStateError(
+            f"{source}: the catalog is damaged ({text}); no backup was written. Restore your last "
+            f"backup; 'polstd db check' lists what is damaged"
+        )
+    translated = database_failure(exc, make_url(f"sqlite:///{source}"))
+    return translated if translated is not None else InputError(f"cannot write the backup: {text}")
+
+
+def check_database(engine: Engine) -> list[str]:
+    """The problems SQLite's ``integrity_check`` and ``foreign_key_check`` find (up to 20), or, on
+    PostgreSQL, those met in reading every row of every polstd table; an empty list when there are none.
+
+    Parameters
+    ----------
+    engine
+        The catalog.
+
+    Returns
+    -------
+    list of str
+        One line per problem.
+    """
+    from sqlalchemy import inspect, text
+    from sqlalchemy.exc import DBAPIError
+
+    problems: list[str] = []
+    try:
+        with engine.connect() as connection:
+            if engine.dialect.name == "sqlite":
+                rows = connection.exec_driver_sql("PRAGMA integrity_check(20)").scalars().all()
+                problems += [str(r) for r in rows if r != "ok"]
+                problems += [
+                    f"foreign key: {row[0]} row {row[1]} refers to a missing {row[2]} row"
+                    for row in connection.exec_driver_sql("PRAGMA foreign_key_check").all()[:20]
+                ]
+            else:
+                for name in inspect(connection).get_table_names():  # a scan of each table reads its pages
+                    connection.execute(text(f'SELECT count(*) FROM "{name}"')).scalar_one()
+    except (DBAPIError, PolstdError) as exc:
+        driver = getattr(exc, "orig", None) or exc.__cause__ or exc.__context__
+        problems.append(f"cannot be read: {driver or exc}")
+    return problems

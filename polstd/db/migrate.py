@@ -101,6 +101,42 @@ def downgrade(engine: Engine, revision: str) -> None:
     _run("downgrade", engine, revision)
 
 
+def downgrade_losses(engine: Engine, revision: str) -> dict[str, int]:
+    """The tables that migrating down to ``revision`` would drop, with their rows now: the downgrade is run
+    in a transaction and rolled back (DDL is transactional on SQLite and PostgreSQL).
+
+    Parameters
+    ----------
+    engine
+        The database.
+    revision
+        The target revision, or ``base``.
+
+    Returns
+    -------
+    dict of str to int
+        Table name → its number of rows, for every table the downgrade drops.
+    """
+    from alembic import command
+    from alembic.util.exc import CommandError
+
+    refuse_newer(engine, current_revision(engine))
+    with engine.connect() as connection:
+        before = set(inspect(connection).get_table_names())
+    config = alembic_config(engine)
+    config.attributes["dry_run"] = True
+    try:
+        command.downgrade(config, revision)
+    except CommandError as exc:
+        raise InputError(str(exc), field="revision") from None
+    dropped = sorted(before - config.attributes.get("tables_after", before) - {"alembic_version"})
+    with engine.connect() as connection:
+        return {
+            name: int(connection.execute(text(f'SELECT count(*) FROM "{name}"')).scalar_one())
+            for name in dropped
+        }
+
+
 def check(engine: Engine) -> None:
     """Raise when the models and the migrations differ (``alembic check``)."""
     from alembic import command

@@ -221,7 +221,6 @@ def check_stokes(q, u, q_err, u_err, *, file: str, line: int | None, field: str)
             line=line,
             field=field,
         )
-    check_uncertainty(float(min(values[2:])), file=file, line=line, field=field)
     p = float(np.hypot(values[0], values[1]))
     if not p < PERCENT_MAX or not (min(values[2:]) > 0 and max(values[2:]) <= PERCENT_MAX):
         raise InputError(
@@ -231,6 +230,7 @@ def check_stokes(q, u, q_err, u_err, *, file: str, line: int | None, field: str)
             line=line,
             field=field,
         )
+    check_uncertainty(float(min(values[2:])), file=file, line=line, field=field)
 
 
 def read_reduced(table: RawTable) -> list[SetValue]:
