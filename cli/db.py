@@ -43,7 +43,7 @@ def downgrade_command(
     yes: Annotated[bool, typer.Option("--yes", help="drop the tables named, with their rows")] = False,
 ) -> None:
     """Migrate the database down to REVISION ('base' removes every polstd table). A downgrade that drops
-    tables says which, with their rows, and needs --yes."""
+    tables holding rows says which, with their rows, and needs --yes."""
     from polstd.db import current_revision, downgrade, make_engine
     from polstd.db.migrate import downgrade_losses
 
@@ -51,7 +51,7 @@ def downgrade_command(
     try:
         before = current_revision(engine)
         losses = downgrade_losses(engine, revision)
-        if losses and not yes:
+        if any(losses.values()) and not yes:
             lost = ", ".join(
                 f"{name} ({rows} row{'s' if rows != 1 else ''})" for name, rows in losses.items()
             )

@@ -16,6 +16,7 @@ clear error.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, Protocol
 
@@ -49,6 +50,11 @@ class LocalExecutor:
         return "in process"
 
 
+def max_local_workers() -> int:
+    """The most worker processes a local cluster may start: 4 per core of this machine."""
+    return 4 * (os.cpu_count() or 1)
+
+
 class DaskExecutor:
     """Tasks on a Dask cluster: ``address`` of a running scheduler, or a LocalCluster of ``workers``
     single-threaded worker processes on 127.0.0.1."""
@@ -56,8 +62,11 @@ class DaskExecutor:
     def __init__(self, *, workers: int | None = None, address: str | None = None):
         if (workers is None) == (address is None):
             raise InputError("give a number of workers or a scheduler address", field="workers")
-        if workers is not None and workers < 1:
-            raise InputError(f"must be at least 1, got {workers}", field="workers")
+        if workers is not None and not 1 <= workers <= max_local_workers():
+            raise InputError(
+                f"must be from 1 to {max_local_workers()} (4 × this machine's cores), got {workers}",
+                field="workers",
+            )
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:

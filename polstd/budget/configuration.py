@@ -26,7 +26,7 @@ from polstd.budget.geometry import (
     fixed_rolls,
     with_sign,
 )
-from polstd.budget.inputs import BudgetInputs, reconstruction_p_frac, validate_realizations
+from polstd.budget.inputs import BudgetInputs, BudgetLimits, reconstruction_p_frac, validate_realizations
 from polstd.budget.psf import DitherPattern, enclosed_flux_fraction, lambda_over_d_arcsec
 from polstd.budget.targets import TargetGrid, parse_target_p, parse_target_pa
 from polstd.errors import InputError
@@ -238,20 +238,23 @@ def configure_budget(
     *,
     member_rolls: tuple[tuple[float, ...], ...] | None = None,
     member_rolls_criterion: str | None = None,
+    limits: BudgetLimits | None = None,
 ) -> PreparedBudget:
     """Validate every input and choose what the request leaves open; nothing is run.
 
     ``member_rolls`` are the per-member rolls (three calibrators, then the target) when the members are
     observed on dates of their own (resolved by the caller from ``request.member_dates``), or the
-    request's own ``member_rolls_deg``.
+    request's own ``member_rolls_deg``. ``limits``: the largest budget allowed (default
+    :class:`~polstd.budget.inputs.BudgetLimits`), checked before anything else is computed.
     """
     validate_realizations(request.realizations)
+    targets = TargetGrid(parse_target_p(request.target_p_pct), parse_target_pa(request.target_pa_deg))
+    (limits or BudgetLimits()).check(int(request.realizations), len(targets.points))
     band = cgi_band(request.band)
     if request.member_dates is not None and request.member_rolls_deg is not None:
         raise InputError("give either member dates or member rolls, not both", field="member_rolls_deg")
     if member_rolls is None:
         member_rolls = request.member_rolls_deg
-    targets = TargetGrid(parse_target_p(request.target_p_pct), parse_target_pa(request.target_pa_deg))
     if request.sign not in ROLL_SIGNS:
         raise InputError(f"choose minus or plus, got {request.sign!r}", field="sign")
     mueller = resolve_mueller(request.mueller, band.name)

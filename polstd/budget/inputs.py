@@ -9,6 +9,7 @@ command line maps parameter names to its flags.
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -215,8 +216,59 @@ def validate_inputs(inputs: BudgetInputs) -> None:
         raise InputError("must be a finite 3x3 matrix", field="mueller")
 
 
+#: What one realization of one target point costs in memory while a budget runs (bytes: the measured
+#: 10-13 B on 2026-12-24, rounded up; docs/performance.md), beside a fixed ~150 MB.
+BYTES_PER_DRAW = 16
+BASE_MEMORY_BYTES = 150e6
+
+
+@dataclass(frozen=True)
+class BudgetLimits:
+    """The largest budget a caller may ask for, checked before any work: realizations per run, target points
+    (target LPFs × PAs), and their product, which sets the memory (:data:`BYTES_PER_DRAW`). The command
+    line's defaults allow about 3.4 GB; ``polstd serve`` has smaller ones (its ``--max-*`` options)."""
+
+    realizations: int = 100_000_000
+    target_points: int = 1_000
+    draws: int = 200_000_000
+
+    def check(self, realizations: int, target_points: int) -> None:
+        """InputError naming the option and the bound when the budget is larger than allowed.
+
+        Parameters
+        ----------
+        realizations
+            N, the realizations per run (already validated as a positive integer).
+        target_points
+            The number of simulated targets.
+        """
+        if realizations > self.realizations:
+            raise InputError(
+                f"at most {self.realizations:,} realizations, got {realizations:,}", field="realizations"
+            )
+        if target_points > self.target_points:
+            raise InputError(
+                f"at most {self.target_points:,} target points (target LPFs × PAs), got {target_points:,}",
+                field="target_pa_deg",
+            )
+        draws = realizations * target_points
+        if draws > self.draws:
+            gigabytes = (BASE_MEMORY_BYTES + BYTES_PER_DRAW * draws) / 1e9
+            raise InputError(
+                f"realizations × target points = {draws:,} is above {self.draws:,} (it would need about "
+                f"{gigabytes:.1f} GB): lower the realizations or the targets",
+                field="realizations",
+            )
+
+
 def validate_realizations(n: int) -> int:
     """N, the realizations per run: a positive integer."""
-    if isinstance(n, bool) or int(n) != n or n <= 0:
-        raise InputError(f"must be a positive number of realizations, got {n}", field="n")
+    if (
+        isinstance(n, bool)
+        or not isinstance(n, int | float | np.integer | np.floating)
+        or not math.isfinite(n)
+    ):
+        raise InputError(f"must be a positive number of realizations, got {n!r}", field="realizations")
+    if int(n) != n or n <= 0:
+        raise InputError(f"must be a positive number of realizations, got {n}", field="realizations")
     return int(n)

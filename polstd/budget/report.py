@@ -233,6 +233,15 @@ def _at_target(prepared: PreparedBudget, point: BudgetResult) -> PreparedBudget:
     return replace(prepared, inputs=inputs)
 
 
+def _grid_point_report(prepared: PreparedBudget, point: BudgetResult) -> dict[str, Any]:
+    """One grid point's object: the single-target object without the request (the grid's ``config`` has it
+    once: with it every point carried the whole target list, and the report grew as the square of the
+    targets)."""
+    report = budget_report(_at_target(prepared, point), point)
+    report["config"] = {k: v for k, v in report["config"].items() if k != "request"}
+    return report
+
+
 def budget_grid_report(prepared: PreparedBudget, result: BudgetGridResult) -> dict[str, Any]:
     """The JSON object of ``polstd budget --target-pa all --json``: the single-target object of every grid
     point under ``targets``, the lines and the total summarized over the grid (``terms_summary``,
@@ -247,7 +256,7 @@ def budget_grid_report(prepared: PreparedBudget, result: BudgetGridResult) -> di
         "seed": result.points[0].seed,
         "code_version": code_version(),
         "config": config,
-        "targets": [budget_report(_at_target(prepared, point), point) for point in result.points],
+        "targets": [_grid_point_report(prepared, point) for point in result.points],
         "terms_summary": grid_terms_summary(result),
         "summary": grid_summary_dict(result),
         "warnings": sorted({w for point in result.points for w in point.warnings}),

@@ -13,6 +13,11 @@ from polstd.times import add_months, parse_date
 CGI_PERIOD_START = dt.date(2026, 10, 30)
 CGI_PERIOD_MONTHS = 18
 CGI_PERIOD_END = add_months(CGI_PERIOD_START, CGI_PERIOD_MONTHS)
+#: The longest date range a visibility, roll table or plan covers (10 years: Roman's primary mission and its
+#: extension; every day of it is computed).
+MAX_RANGE_DAYS = 3653
+#: The dates a range may name (the years of polstd's Earth-orientation and ephemeris use).
+EARLIEST_DATE, LATEST_DATE = dt.date(1950, 1, 1), dt.date(2100, 12, 31)
 
 
 def date_range(
@@ -23,6 +28,13 @@ def date_range(
     last = parse_date(end, field="end", default=add_months(first, CGI_PERIOD_MONTHS))
     if last <= first:
         raise InputError(f"must be after the start ({first}), got {last}", field="end")
+    for name, day in (("start", first), ("end", last)):
+        if not EARLIEST_DATE <= day <= LATEST_DATE:
+            raise InputError(f"must be between {EARLIEST_DATE} and {LATEST_DATE}, got {day}", field=name)
+    if (last - first).days > MAX_RANGE_DAYS:
+        raise InputError(
+            f"at most {MAX_RANGE_DAYS} days after the start ({first}), got {(last - first).days}", field="end"
+        )
     return first, last
 
 

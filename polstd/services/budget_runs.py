@@ -13,16 +13,20 @@ from typing import Any
 
 from polstd.budget.configuration import BudgetRequest, PreparedBudget, configure_budget
 from polstd.budget.engine import ProgressCallback, total_realizations
+from polstd.budget.inputs import BudgetLimits, validate_realizations
 from polstd.budget.report import run_prepared_budget
+from polstd.budget.targets import TargetGrid, parse_target_p, parse_target_pa
 from polstd.errors import InputError
 from polstd.polarimetry.passbands import cgi_band
 from polstd.services.set_values import values_in_band
 from polstd.times import iso_utc
 
 
-def prepare_budget(uow, request: BudgetRequest) -> PreparedBudget:
+def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = None) -> PreparedBudget:
     """Resolve the set in the catalog (and the members' rolls on their dates, or a saved plan's); validate
-    everything; state the catalog's instrument convention."""
+    everything; state the catalog's instrument convention. ``limits``: the largest budget allowed, checked
+    first (default :class:`~polstd.budget.inputs.BudgetLimits`)."""
+    check_budget_size(request, limits)
     band = cgi_band(request.band)
     given = [
         k
@@ -70,7 +74,7 @@ def prepare_budget(uow, request: BudgetRequest) -> PreparedBudget:
             f"{', '.join(request.member_dates)}, plus the offsets"
         )
     prepared = configure_budget(
-        request, set_values, member_rolls=member_rolls, member_rolls_criterion=criterion
+        request, set_values, member_rolls=member_rolls, member_rolls_criterion=criterion, limits=limits
     )
     return replace(
         prepared,
@@ -84,6 +88,21 @@ def prepare_budget(uow, request: BudgetRequest) -> PreparedBudget:
             "convention_version": plan.convention_version,
         },
     )
+
+
+def check_budget_size(request: BudgetRequest, limits: BudgetLimits | None = None) -> None:
+    """InputError, before any work, when the request's realizations or targets are beyond ``limits``.
+
+    Parameters
+    ----------
+    request
+        The budget asked for.
+    limits
+        The bounds (default :class:`~polstd.budget.inputs.BudgetLimits`).
+    """
+    n = validate_realizations(request.realizations)
+    grid = TargetGrid(parse_target_p(request.target_p_pct), parse_target_pa(request.target_pa_deg))
+    (limits or BudgetLimits()).check(n, len(grid.points))
 
 
 def runs_in(prepared: PreparedBudget) -> int:

@@ -13,6 +13,7 @@ from typing import Any
 
 from polstd.budget.configuration import DEFAULT_SEED, BudgetRequest
 from polstd.budget.planning import PlanObjective, SetPlan, make_plan
+from polstd.errors import InputError
 from polstd.observing.rolls import member_calendars
 from polstd.services.budget_runs import prepare_budget
 from polstd.services.visibility_queries import stars_for
@@ -46,10 +47,19 @@ class PlanRequest:
     reconstruction: str = "full"
 
 
+#: The most realizations of a plan's screening (each candidate date is screened with them).
+MAX_SCREEN_REALIZATIONS = 1_000_000
+
+
 def plan_set(uow, request: PlanRequest, progress=None, executor=None) -> SetPlan:
     """Screen every member's dates, search, and confirm the best plan with the full Monte Carlo (the sign
     and axis offset default to the catalog's instrument convention)."""
     objective = PlanObjective.parse(request.objective)
+    if not 1 <= request.screen_realizations <= MAX_SCREEN_REALIZATIONS:
+        raise InputError(
+            f"must be from 1 to {MAX_SCREEN_REALIZATIONS:,} realizations, got {request.screen_realizations:,}",
+            field="screen_realizations",
+        )
     with uow:
         convention = uow.plans.current_convention()
     axis_offset = convention.axis_offset_deg if request.axis_offset_deg is None else request.axis_offset_deg

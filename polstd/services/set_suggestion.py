@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from polstd import criteria
+from polstd.budget.configuration import BudgetRequest
 from polstd.budget.triplets import (
     DEFAULT_MAX_TRIPLETS,
     PoolMember,
@@ -32,6 +33,7 @@ from polstd.observing.roman import roman_windows, sun_vectors
 from polstd.polarimetry.passbands import cgi_band
 from polstd.polarimetry.variability import object_type_varies
 from polstd.progress import StageProgress
+from polstd.services.budget_runs import check_budget_size
 
 if TYPE_CHECKING:
     from polstd.db.records import StarRecord
@@ -170,14 +172,32 @@ def suggest_sets(
     return run_suggestion(uow, SuggestionRequest(scenario, band, **options), progress, executor)
 
 
+#: The most triplets a suggestion runs through the full Monte Carlo (each one a budget).
+MAX_CONFIRMED = 1_000
+
+
 def _checked(request: SuggestionRequest) -> str:
     """The request's band name, after checking its scenario and counts."""
     if request.scenario not in criteria.SCENARIO_SAMPLES:
         raise InputError(f"unknown scenario {request.scenario!r}: fpm or nd", field="scenario")
     if request.top < 1 or request.confirm < request.top:
         raise InputError("must be at least 1 and no more than the number confirmed", field="top")
+    if request.confirm > MAX_CONFIRMED:
+        raise InputError(
+            f"at most {MAX_CONFIRMED:,} triplets confirmed, got {request.confirm:,}", field="confirm"
+        )
     if request.per_pair < 0:
         raise InputError(f"must be 0 (no limit) or more, got {request.per_pair}", field="per_pair")
+    for n in (request.realizations, request.reference_realizations or 1):
+        check_budget_size(
+            BudgetRequest(
+                set_name="",
+                band=request.band,
+                realizations=n,
+                target_p_pct=request.target_p_pct,
+                target_pa_deg=request.target_pa_deg,
+            )
+        )
     return cgi_band(request.band).name
 
 

@@ -214,7 +214,10 @@ def test_db_commands(new_cli, tmp_path):
     assert result.exit_code == 0 and "revision (none)" in result.stdout
     assert cli("db", "upgrade").exit_code == 0
     assert "up to date" in cli("db", "current").stdout
-    assert cli("db", "downgrade", "0001").exit_code == 0
+    refused = cli("db", "downgrade", "0001")  # drops the built-in instrument convention, among others
+    assert refused.exit_code == 1 and "instrument_conventions (1 row)" in refused.stderr
+    assert "up to date" in cli("db", "current").stdout
+    assert cli("db", "downgrade", "0001", "--yes").exit_code == 0
     assert "upgrade available" in cli("db", "current").stdout
     assert cli("budget", "fpm", "--band", "1").exit_code == 1  # outdated: asks for an upgrade
     assert cli("db", "upgrade", "head").exit_code == 0

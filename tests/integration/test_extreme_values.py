@@ -9,6 +9,7 @@ import pytest
 from helpers import cli_on, table_contents
 
 from polstd.db import make_engine
+from polstd.errors import InputError
 from polstd.io.polarization_units import MIN_UNCERTAINTY_PCT
 from polstd.json_text import strict_json
 
@@ -72,3 +73,51 @@ def test_star_json_is_strict_json(cli):
     result = cli("star", "Glass C", "--json")
     assert result.exit_code == 0
     json.loads(result.stdout, parse_constant=lambda name: pytest.fail(f"{name} in --json output"))
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("budget", "fpm", "--band", "1", "-n", str(10**12)), "-n: at most 100,000,000 realizations, got"),
+        (("budget", "fpm", "--band", "1", "-n", "100000001"), "-n: at most 100,000,000 realizations"),
+        (
+            ("budget", "fpm", "--band", "1", "--target-pa", ",".join(str(0.01 * i) for i in range(10_000))),
+            "--target-pa: at most 1,000 target points (target LPFs × PAs), got 10,000",
+        ),
+        (
+            ("budget", "fpm", "--band", "1", "-n", "1000000", "--target-pa", ",".join(map(str, range(201)))),
+            "-n: realizations × target points = 201,000,000 is above 200,000,000 (it would need about 3.4 GB)",
+        ),
+        (("plan", "run", "fpm", "--band", "1", "--screen-n", str(10**12)), "--screen-n: must be from 1 to"),
+        (
+            ("set", "suggest", "--scenario", "fpm", "--band", "1", "-n", str(10**12)),
+            "-n: at most 100,000,000",
+        ),
+        (
+            ("set", "suggest", "--scenario", "fpm", "--band", "1", "--confirm", "1001"),
+            "--confirm: at most 1,000",
+        ),
+        (("budget", "fpm", "--band", "1", "--workers", "100000"), "--workers: must be from 1 to"),
+        (("plan", "run", "fpm", "--band", "1", "--end", "9999-01-01"), "--end: must be between 1950-01-01"),
+        (("visibility", "--set", "fpm", "--start", "0001-01-01"), "--start: must be between 1950-01-01"),
+        (
+            ("visibility", "--set", "fpm", "--start", "2027-01-01", "--end", "2037-01-03"),
+            "--end: at most 3653 days after the start",
+        ),
+    ],
+)
+def test_every_size_is_bounded_before_any_work(cli, args, message):
+    result = cli(*args)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert result.stderr.strip() == f"error: {message}" or message in result.stderr, result.stderr
+
+
+def test_the_budget_bounds_are_the_documented_ones():
+    from polstd.budget.inputs import BudgetLimits
+
+    limits = BudgetLimits()
+    limits.check(100_000_000, 1)
+    limits.check(200_000, 1_000)
+    for n, points in ((100_000_001, 1), (1, 1_001), (200_001, 1_000)):
+        with pytest.raises(InputError):
+            limits.check(n, points)
