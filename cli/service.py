@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from polstd.budget.triplets import DEFAULT_MAX_TRIPLETS
 from polstd.execution import DEFAULT_JOB_NICENESS, DEFAULT_REQUEST_THREADS, MAX_NICENESS
 from polstd.json_text import strict_json
 from polstd_cli.support import PolstdGroup, catalog_uow, state, stdout_console
@@ -59,6 +60,14 @@ def serve_command(
             "connections open)",
         ),
     ] = DEFAULT_REQUEST_THREADS,
+    max_realizations: Annotated[
+        int, typer.Option(help="most realizations a budget or suggestion job may ask for")
+    ] = 1_000_000,
+    max_target_points: Annotated[int, typer.Option(help="most target points (LPFs × PAs) of a job")] = 36,
+    max_queued_jobs: Annotated[int, typer.Option(help="most jobs one user may have queued or running")] = 5,
+    max_triplets: Annotated[
+        int, typer.Option(help="largest candidate pool (triplets) of a suggestion job")
+    ] = DEFAULT_MAX_TRIPLETS,
 ) -> None:
     """Serve the catalog: web pages, the HTTP API (/api/v1, schema at /api/openapi.json), accounts and jobs."""
     import logging
@@ -78,6 +87,10 @@ def serve_command(
         run_jobs=jobs,
         job_niceness=job_niceness,
         request_threads=request_threads,
+        max_realizations=max_realizations,
+        max_target_points=max_target_points,
+        max_queued_jobs=max_queued_jobs,
+        max_triplets=max_triplets,
     )
     from polstd.web.processes import check_port_free
 

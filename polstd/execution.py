@@ -50,6 +50,15 @@ class LocalExecutor:
         return "in process"
 
 
+def dask_installed() -> bool:
+    """Whether Dask's distributed scheduler can be imported (the ``distributed`` extra)."""
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def max_local_workers() -> int:
     """The most worker processes a local cluster may start: 4 per core of this machine."""
     return 4 * (os.cpu_count() or 1)

@@ -12,11 +12,14 @@ import json
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from polstd.budget.configuration import BudgetRequest
+from polstd.budget.inputs import BudgetLimits
+from polstd.budget.triplets import DEFAULT_MAX_TRIPLETS
 from polstd.db.records import JobRecord
-from polstd.errors import InputError, PermissionDeniedError, PolstdError
+from polstd.errors import InputError, NotFoundError, PermissionDeniedError, PolstdError
 from polstd.honir.night_files import TABLE_SUFFIXES
 from polstd.names import upload_name
 from polstd.times import iso_utc
@@ -96,19 +99,60 @@ def job_dict(job: JobRecord) -> dict[str, Any]:
     }
 
 
-def submit_budget(uow, body: dict[str, Any], owner: str | None) -> int:
-    """Queue a budget job after checking its options (and that the set exists); returns the job id.  A job
-    that saves its run needs an account (the caller checks the role)."""
-    request, save = budget_request(body)
-    with uow:
-        uow.sets.get(request.set_name)  # NotFoundError now, not when the job runs
-    stored = {("set" if k == "set_name" else k): v for k, v in dataclasses.asdict(request).items()}
-    stored["save"] = save
+@dataclass(frozen=True)
+class ServiceLimits:
+    """What one user may ask the service for (``polstd serve --max-*``), checked when a job is submitted.
+
+    ``budget``: the realizations, target points and their product of a budget or a suggestion's runs;
+    ``queued_jobs``: a user's queued and running jobs at once; ``triplets``: the largest suggestion pool;
+    ``confirmed``: a suggestion's triplets run through the Monte Carlo.
+    """
+
+    budget: BudgetLimits = BudgetLimits(realizations=1_000_000, target_points=36, draws=10_000_000)
+    queued_jobs: int = 5
+    triplets: int = DEFAULT_MAX_TRIPLETS
+    confirmed: int = 200
+
+
+def _queue(uow, kind: str, request: dict[str, Any], owner: str | None, limits: ServiceLimits, **add) -> int:
+    """Add a job for ``owner`` (an account: no anonymous work) unless they already have
+    ``limits.queued_jobs`` queued or running; returns its id. The owner's account row lock (taken by
+    ``uow.jobs.active``) makes the count and the insert one step against a concurrent submission."""
+    if owner is None:
+        raise PermissionDeniedError("a job needs an account: sign in or send a token", needs_account=True)
     with uow.writes():
-        job_id = uow.jobs.add("budget", stored, owner)
-        uow.audit.add(owner, "run", f"budget job {job_id} of set {request.set_name}", {"save": save})
+        active = uow.jobs.active(owner)
+        if active >= limits.queued_jobs:
+            raise InputError(
+                f"{owner} has {active} jobs queued or running, the most this service allows "
+                f"(--max-queued-jobs {limits.queued_jobs}): wait for one to finish, or cancel one",
+                field="job",
+            )
+        job_id = uow.jobs.add(kind, request, owner, add.pop("files", ()))
+        uow.audit.add(owner, add.pop("action", "run"), add.pop("what", f"{kind} job {job_id}"), add or None)
         uow.commit()
     return job_id
+
+
+def submit_budget(
+    uow, body: dict[str, Any], owner: str | None, limits: ServiceLimits = ServiceLimits()
+) -> int:
+    """Queue a budget job after validating it as the job will (the set, the band's values, every option,
+    and ``limits``): a request that would fail is refused now (InputError naming the field), never queued.
+    Returns the job id. Every job needs an account (``owner``)."""
+    from polstd.services.budget_runs import check_budget_size, prepare_budget
+
+    request, save = budget_request(body)
+    check_budget_size(request, limits.budget)
+    try:
+        prepare_budget(uow, request, limits.budget)
+    except NotFoundError as exc:  # a body's set that does not exist is a bad field, not a missing page
+        raise InputError(str(exc), field="set") from None
+    stored = {("set" if k == "set_name" else k): v for k, v in dataclasses.asdict(request).items()}
+    stored["save"] = save
+    return _queue(
+        uow, "budget", stored, owner, limits, what=f"budget job of set {request.set_name}", save=save
+    )
 
 
 def get_job(uow, job_id: int) -> dict[str, Any]:
@@ -116,9 +160,23 @@ def get_job(uow, job_id: int) -> dict[str, Any]:
         return job_dict(uow.jobs.get(job_id))
 
 
-def list_jobs(uow, owner: str | None = None) -> list[dict[str, Any]]:
+#: The most jobs one page of ``GET /api/v1/jobs`` lists.
+MAX_JOBS_PAGE = 200
+
+
+def list_jobs(uow, owner: str | None = None, *, limit: int = 50, offset: int = 0) -> dict[str, Any]:
+    """One page of the jobs, newest first, without their results (``GET /api/v1/jobs/{id}`` has them):
+    ``{"total", "limit", "offset", "jobs"}``."""
+    if not 1 <= limit <= MAX_JOBS_PAGE:
+        raise InputError(f"must be from 1 to {MAX_JOBS_PAGE}, got {limit}", field="limit")
+    if offset < 0:
+        raise InputError(f"must be 0 or more, got {offset}", field="offset")
     with uow:
-        return [job_dict(j) for j in uow.jobs.list(owner)]
+        total = uow.jobs.count(owner)
+        jobs = [job_dict(j) for j in uow.jobs.list(owner, limit=limit, offset=offset)]
+    for job in jobs:
+        del job["result"]
+    return {"total": total, "limit": limit, "offset": offset, "jobs": jobs}
 
 
 def cancel_job(uow, job_id: int, user) -> str:
@@ -211,15 +269,12 @@ def _checked_files(files: list[tuple[str, bytes]]) -> tuple[tuple[str, bytes], .
     return named
 
 
-def _submit_upload(uow, kind: str, request: dict[str, Any], files, owner: str) -> int:
+def _submit_upload(
+    uow, kind: str, request: dict[str, Any], files, owner: str, *, limits: ServiceLimits = ServiceLimits()
+) -> int:
     named = _checked_files(files)
-    with uow.writes():
-        job_id = uow.jobs.add(kind, request, owner, named)
-        uow.audit.add(
-            owner, "ingest", f"{kind} job {job_id}: {', '.join(n for n, _ in named)[:400]}", request
-        )
-        uow.commit()
-    return job_id
+    what = f"{kind} job: {', '.join(n for n, _ in named)[:400]}"
+    return _queue(uow, kind, request, owner, limits, files=named, action="ingest", what=what, **request)
 
 
 def submit_night(
@@ -230,11 +285,12 @@ def submit_night(
     replace: bool = False,
     create_unknown: bool = False,
     constants: str | None = None,
+    limits: ServiceLimits = ServiceLimits(),
 ) -> int:
     """Queue the ingest of a HONIR night (its files: the night's photometry or reduced q/u tables) with the
     options of ``polstd ingest honir``; returns the job id."""
     request = {"replace": replace, "create_unknown": create_unknown, "constants": constants or None}
-    return _submit_upload(uow, "night", request, files, owner)
+    return _submit_upload(uow, "night", request, files, owner, limits=limits)
 
 
 def submit_measurements(
@@ -245,12 +301,13 @@ def submit_measurements(
     source: str | None = None,
     reference: str | None = None,
     p_unit: str | None = None,
+    limits: ServiceLimits = ServiceLimits(),
 ) -> int:
     """Queue the ingest of one measurement table (``polstd ingest measurements``); returns the job id."""
     if len(files) > 1:
         raise InputError(f"one table at a time, got {len(files)}", field="file")
     request = {"source": source or None, "reference": reference or None, "p_unit": p_unit or None}
-    return _submit_upload(uow, "measurements", request, files, owner)
+    return _submit_upload(uow, "measurements", request, files, owner, limits=limits)
 
 
 class _Spool:
@@ -266,8 +323,10 @@ class _Spool:
         self._folder = tempfile.TemporaryDirectory(prefix="polstd-job-")
         self.path = Path(self._folder.name)
         with self.uow:
+            self.names = []
             for name, content in self.uow.jobs.files(self.job_id):
                 (self.path / name).write_bytes(content)
+                self.names.append(name)
         return self
 
     def __exit__(self, exc_type, exc, traceback):
@@ -275,7 +334,9 @@ class _Spool:
         if isinstance(exc, InputError) and exc.file and exc.file.startswith(str(self.path)):
             from pathlib import Path
 
-            raise InputError(exc.reason, file=Path(exc.file).name, line=exc.line, field=exc.field) from None
+            # a night's error about all its files names the folder: name the files as uploaded instead
+            file = ", ".join(self.names) if Path(exc.file) == self.path else Path(exc.file).name
+            raise InputError(exc.reason, file=file, line=exc.line, field=exc.field) from None
         if isinstance(exc, PolstdError) and not isinstance(exc, InputError) and str(self.path) in str(exc):
             raise type(exc)(self.unspooled(str(exc))) from None
 
@@ -346,14 +407,22 @@ def suggestion_request(body: dict[str, Any]):
     return SuggestionRequest(**body)
 
 
-def submit_suggestion(uow, body: dict[str, Any], owner: str | None) -> int:
-    """Queue ``polstd set suggest`` as a job (the options checked now); returns the job id."""
+def submit_suggestion(
+    uow, body: dict[str, Any], owner: str | None, limits: ServiceLimits = ServiceLimits()
+) -> int:
+    """Queue ``polstd set suggest`` as a job (the options and ``limits`` checked now: the pool is capped at
+    ``limits.triplets``); returns the job id."""
+    from polstd.services.set_suggestion import check_suggestion
+
     request = suggestion_request(body)
-    with uow.writes():
-        job_id = uow.jobs.add("suggest", dataclasses.asdict(request), owner)
-        uow.audit.add(owner, "run", f"suggest job {job_id}: {request.scenario} Band {request.band}")
-        uow.commit()
-    return job_id
+    if request.max_triplets is not None and request.max_triplets > limits.triplets:
+        raise InputError(f"at most {limits.triplets:,} on this service", field="max_triplets")
+    if request.confirm > limits.confirmed:
+        raise InputError(f"at most {limits.confirmed:,} on this service", field="confirm")
+    request = dataclasses.replace(request, max_triplets=request.max_triplets or limits.triplets)
+    check_suggestion(request, limits.budget)
+    what = f"suggest job: {request.scenario} Band {request.band}"
+    return _queue(uow, "suggest", dataclasses.asdict(request), owner, limits, what=what)
 
 
 def _run_suggest_job(uow, job: JobRecord, executor) -> dict[str, Any]:

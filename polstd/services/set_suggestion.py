@@ -17,6 +17,7 @@ import numpy as np
 
 from polstd import criteria
 from polstd.budget.configuration import BudgetRequest
+from polstd.budget.inputs import BudgetLimits
 from polstd.budget.triplets import (
     DEFAULT_MAX_TRIPLETS,
     PoolMember,
@@ -176,8 +177,22 @@ def suggest_sets(
 MAX_CONFIRMED = 1_000
 
 
-def _checked(request: SuggestionRequest) -> str:
-    """The request's band name, after checking its scenario and counts."""
+def check_suggestion(request: SuggestionRequest, limits: BudgetLimits | None = None) -> str:
+    """The request's band name, after checking its scenario, counts, dates and the size of its runs
+    (``limits``: default :class:`~polstd.budget.inputs.BudgetLimits`), before any work.
+
+    Parameters
+    ----------
+    request
+        The suggestion asked for.
+    limits
+        The bounds of its Monte Carlo runs.
+
+    Returns
+    -------
+    str
+        The band's name.
+    """
     if request.scenario not in criteria.SCENARIO_SAMPLES:
         raise InputError(f"unknown scenario {request.scenario!r}: fpm or nd", field="scenario")
     if request.top < 1 or request.confirm < request.top:
@@ -196,8 +211,10 @@ def _checked(request: SuggestionRequest) -> str:
                 realizations=n,
                 target_p_pct=request.target_p_pct,
                 target_pa_deg=request.target_pa_deg,
-            )
+            ),
+            limits,
         )
+    date_range(request.start, request.end)
     return cgi_band(request.band).name
 
 
@@ -205,7 +222,7 @@ def run_suggestion(
     uow, request: SuggestionRequest, progress: StageProgress | None = None, executor=None
 ) -> dict[str, Any]:
     """Run a :class:`SuggestionRequest`."""
-    band = _checked(request)
+    band = check_suggestion(request)
     if not request.common_date:
         return _plan_suggestion(uow, request, band, progress, executor)
     scenario, selection, top, confirm = request.scenario, request.selection, request.top, request.confirm

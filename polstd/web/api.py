@@ -11,12 +11,12 @@ from polstd.web.auth import (
     catalog_snapshot,
     current_user,
     design_factory,
-    job_owner,
     reader,
     uow,
     uploaded,
     writer,
 )
+from polstd.web.requests import BudgetBody, SuggestBody, WatchBody
 
 router = APIRouter(dependencies=[Depends(reader)])
 
@@ -51,7 +51,7 @@ def stars(
     )
 
 
-@router.get("/stars/{name}", summary="One star (= polstd star NAME --json)")
+@router.get("/stars/{name:path}", summary="One star (= polstd star NAME --json; the name may contain /)")
 def star(request: Request, name: str) -> dict[str, Any]:
     from polstd.services.star_details import star_details
 
@@ -100,36 +100,26 @@ def delete_set(request: Request, name: str, user=Depends(admin)) -> Response:
 
 
 @router.post("/sets/{name}/watch", summary="Watch a set or stop (= polstd set watch NAME [--off])")
-def watch(
-    request: Request,
-    name: str,
-    body: Annotated[dict[str, Any], Body(examples=[{"watched": True}])],
-    user=Depends(writer),
-) -> dict[str, Any]:
-    """``{"watched": true|false}``: a watched set's saved budgets run again when an ingest moves a member's fit."""
-    from polstd.errors import InputError
+def watch(request: Request, name: str, body: WatchBody, user=Depends(writer)) -> dict[str, Any]:
+    """A watched set's saved budgets run again when an ingest moves a member's fit."""
     from polstd.services.watched_sets import watch_set
 
-    watched = body.get("watched") if isinstance(body, dict) else None
-    if not isinstance(watched, bool):
-        raise InputError("true or false", field="watched")
-    return {"set": name, "watched": watch_set(uow(request), name, watched, by=user.name)}
+    return {"set": name, "watched": watch_set(uow(request), name, body.watched, by=user.name)}
 
 
-@router.post("/budgets", status_code=202, summary="Run a budget as a job")
-def submit_budget(
-    request: Request,
-    body: Annotated[
-        dict[str, Any], Body(examples=[{"set": "fpm", "band": 1, "realizations": 20000, "seed": 7}])
-    ],
-) -> dict[str, Any]:
-    """The body: ``set``, ``band``, ``realizations``, ``seed`` and any option by its name in the budget JSON's
-    ``config``; ``"save": true`` stores the run (an account is needed for that).  → ``{"job": ID}``; the
-    finished job's ``result`` is ``polstd budget ... --json`` for the same inputs."""
+def _limits(request: Request):
+    return request.app.state.settings.limits
+
+
+@router.post("/budgets", status_code=202, summary="Run a budget as a job (an account is needed)")
+def submit_budget(request: Request, body: BudgetBody, user=Depends(writer)) -> dict[str, Any]:
+    """→ ``{"job": ID}``; the finished job's ``result`` is ``polstd budget ... --json`` for the same inputs.
+    The request is validated as the job will run it (the set, the band's values, every option, the
+    server's ``--max-realizations`` and ``--max-target-points``): 422 naming the field otherwise."""
     from polstd.services.jobs import submit_budget as submit
 
-    owner = job_owner(request, isinstance(body, dict) and bool(body.get("save")))
-    return {"job": submit(uow(request), body, owner)}
+    payload = body.model_dump(exclude_none=True)
+    return {"job": submit(uow(request), payload, user.name, _limits(request))}
 
 
 @router.get("/budgets", summary="Saved budget runs (= polstd budget list --json)")
@@ -146,14 +136,21 @@ def budget(request: Request, run_id: int) -> dict[str, Any]:
     return saved_run_report(uow(request), run_id)
 
 
-@router.get("/jobs", summary="Jobs, newest first (?mine=true: the caller's)")
-def jobs(request: Request, mine: bool = False) -> list[dict[str, Any]]:
+@router.get("/jobs", summary="Jobs, newest first, a page at a time, without their results")
+def jobs(
+    request: Request,
+    mine: Annotated[bool, Query(description="the caller's jobs only")] = False,
+    limit: Annotated[int, Query(ge=1, le=200, description="jobs per page")] = 50,
+    offset: Annotated[int, Query(ge=0, description="jobs skipped")] = 0,
+) -> dict[str, Any]:
+    """``{"total", "limit", "offset", "jobs": [...]}``; a job's ``result`` is at ``/jobs/{id}``."""
     from polstd.services.jobs import list_jobs
 
     user = current_user(request)
     if mine and user is None:
-        return []
-    return list_jobs(uow(request), user.name if mine and user is not None else None)
+        return {"total": 0, "limit": limit, "offset": offset, "jobs": []}
+    owner = user.name if mine and user is not None else None
+    return list_jobs(uow(request), owner, limit=limit, offset=offset)
 
 
 @router.get("/jobs/{job_id}", summary="A job: state, progress and, when done, its result")
@@ -199,6 +196,7 @@ def submit_night(
         replace=replace,
         create_unknown=create_unknown,
         constants=constants,
+        limits=_limits(request),
     )
     return {"job": job_id}
 
@@ -216,7 +214,13 @@ def submit_measurements(
     from polstd.services.jobs import submit_measurements as submit
 
     job_id = submit(
-        uow(request), uploaded([file]), owner=user.name, source=source, reference=reference, p_unit=p_unit
+        uow(request),
+        uploaded([file]),
+        owner=user.name,
+        source=source,
+        reference=reference,
+        p_unit=p_unit,
+        limits=_limits(request),
     )
     return {"job": job_id}
 
@@ -326,13 +330,10 @@ def export_catalog(request: Request, format: str = "ecsv", selection: str | None
 
 
 @router.post("/suggest", status_code=202, summary="Rank triplets as a job (= polstd set suggest --json)")
-def suggest(
-    request: Request,
-    body: Annotated[dict[str, Any], Body(examples=[{"scenario": "fpm", "band": 1, "confirm": 20}])],
-) -> dict[str, Any]:
-    """The body: ``polstd set suggest``'s options by name (``scenario``, ``band``, ``selection``, ``start``,
-    ``end``, ``top``, ``confirm``, ``realizations``, ``seed``, ``max_triplets``); the job's ``result`` is the
-    command's JSON.  Saving a suggestion as a set is ``POST /sets``."""
+def suggest(request: Request, body: SuggestBody, user=Depends(writer)) -> dict[str, Any]:
+    """The job's ``result`` is the command's JSON (the pool capped at the server's ``--max-triplets``).
+    Saving a suggestion as a set is ``POST /sets``."""
     from polstd.services.jobs import submit_suggestion
 
-    return {"job": submit_suggestion(uow(request), body, job_owner(request, save=False))}
+    payload = body.model_dump(exclude_none=True)
+    return {"job": submit_suggestion(uow(request), payload, user.name, _limits(request))}

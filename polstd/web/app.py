@@ -48,16 +48,30 @@ def _install_errors(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError):
-        first = exc.errors()[0] if exc.errors() else {}
-        field = ".".join(str(p) for p in first.get("loc", ())[1:]) or None
+        first = _telling_error(exc.errors())
+        field = ".".join(str(p) for p in first.get("loc", ())[1:] if not _union_member(p)) or None
         return _error_response(
             request, 422, f"{field + ': ' if field else ''}{first.get('msg', 'invalid')}", field
         )
 
 
+def _union_member(part) -> bool:
+    """A location part that names a member of a union type (``float``, ``list[float]``), not a field."""
+    return isinstance(part, str) and (part in ("float", "int", "str", "bool") or "[" in part)
+
+
+def _telling_error(errors) -> dict:
+    """Of pydantic's errors, the one that says most: a value's own problem (too long, not finite, out of
+    range) before "is not of this union member's type"."""
+    if not errors:
+        return {}
+    return min(errors, key=lambda e: e.get("type", "").endswith("_type") or e.get("type") == "literal_error")
+
+
 class UploadLimit:
     """413 for a request body over the limit: at once from Content-Length, else as soon as the streamed
-    body passes it (the rest is never read)."""
+    (chunked) body passes it; the rest is never read. The application then sees the client leave, and what it
+    would answer is dropped (a form parser that met the end of the body answered 400 before)."""
 
     def __init__(self, app, max_bytes: int):
         self.app, self.max_bytes = app, max_bytes
@@ -68,20 +82,29 @@ class UploadLimit:
         length = dict(scope.get("headers", [])).get(b"content-length")
         if length is not None and length.isdigit() and int(length) > self.max_bytes:
             return await self._refuse(send)
-        seen = 0
+        seen, refused = 0, False
 
         async def limited_receive():
-            nonlocal seen
+            nonlocal seen, refused
+            if refused:
+                return {"type": "http.disconnect"}
             message = await receive()
             seen += len(message.get("body", b""))
             if seen > self.max_bytes:
-                raise _TooLarge()
+                refused = True
+                await self._refuse(send)
+                return {"type": "http.disconnect"}
             return message
 
+        async def send_unless_refused(message):
+            if not refused:
+                await send(message)
+
         try:
-            await self.app(scope, limited_receive, send)
-        except _TooLarge:
-            await self._refuse(send)
+            await self.app(scope, limited_receive, send_unless_refused)
+        except Exception:
+            if not refused:  # what the application raised because the body ended is not an error
+                raise
 
     async def _refuse(self, send):
         body = json.dumps(
@@ -95,10 +118,6 @@ class UploadLimit:
             }
         )
         await send({"type": "http.response.body", "body": body})
-
-
-class _TooLarge(Exception):
-    pass
 
 
 class AccessLog:

@@ -50,8 +50,35 @@ def current_user(request: Request):
     elif cookie := request.cookies.get(SESSION_COOKIE):
         session = web_session(uow(request), cookie)
         user = None if session is None else session.user
+        if session is not None and request.url.path.startswith("/api/"):
+            _check_api_csrf(request, session.csrf_token)
     request.state.user, request.state.web_session = user, session
     return user
+
+
+#: The header a browser's script sends the session's CSRF token in (the pages' forms send it as a field).
+CSRF_HEADER = "x-csrf-token"
+
+
+def _check_api_csrf(request: Request, expected: str) -> None:
+    """A write to the API authenticated by the session cookie (which a browser sends to this site whatever
+    page made the request) must come from this site: the session's CSRF token in the ``X-CSRF-Token`` header,
+    and no foreign ``Origin``. Bearer-token requests are not checked (no browser attaches a token by
+    itself), nor reads."""
+    if request.method in READING_METHODS:
+        return
+    origin = request.headers.get("origin")
+    own = f"{request.url.scheme}://{request.url.netloc}"
+    submitted = request.headers.get(CSRF_HEADER)
+    if (
+        (origin is not None and origin != own)
+        or not submitted
+        or not hmac.compare_digest(expected, submitted)
+    ):
+        raise PermissionDeniedError(
+            "a write signed in by the session cookie needs the session's CSRF token in the X-CSRF-Token header "
+            "and this site's Origin (or use a bearer token)"
+        )
 
 
 async def reader(request: Request) -> None:
@@ -75,15 +102,6 @@ def admin(request: Request):
     user = current_user(request)
     require(user, "admin")
     return user
-
-
-def job_owner(request: Request, save: bool) -> str | None:
-    """Who submits a budget or a suggestion (None: anonymous): anyone may run one, saving what it makes
-    needs an account (an observer or an admin)."""
-    user = current_user(request)
-    if save:
-        require(user, "write")
-    return None if user is None else user.name
 
 
 def design_factory(request: Request):
@@ -131,7 +149,10 @@ def check_csrf(request: Request, submitted: str | None) -> None:
 
 
 class LoginLimiter:
-    """At most ``attempts`` failed logins per client address and user name in ``window_s`` (per server)."""
+    """At most ``attempts`` failed logins per client address and user name in ``window_s`` (per server
+    process). An attempt is counted as a failure when it starts (:meth:`attempt`, one step under the lock:
+    concurrent wrong passwords cannot all pass the check before the first is counted) and uncounted when it
+    succeeds (:meth:`succeeded`)."""
 
     def __init__(self, attempts: int, window_s: float):
         self.attempts, self.window_s = attempts, window_s
@@ -144,13 +165,22 @@ class LoginLimiter:
             failures.popleft()
         return failures
 
-    def allowed(self, key: tuple[str, str]) -> bool:
+    def attempt(self, key: tuple[str, str]) -> float | None:
+        """Count an attempt now, if allowed: its stamp (for :meth:`succeeded`), or None when refused."""
         with self._lock:
-            return len(self._recent(key, time.monotonic())) < self.attempts
+            now = time.monotonic()
+            recent = self._recent(key, now)
+            if len(recent) >= self.attempts:
+                return None
+            recent.append(now)
+            return now
 
-    def failed(self, key: tuple[str, str]) -> None:
+    def succeeded(self, key: tuple[str, str], stamp: float) -> None:
+        """Uncount an attempt that signed in."""
         with self._lock:
-            self._recent(key, time.monotonic()).append(time.monotonic())
+            recent = self._failures.get(key)
+            if recent is not None and stamp in recent:
+                recent.remove(stamp)
 
 
 class CatalogCache:

@@ -19,7 +19,6 @@ from polstd.web.auth import (
     csrf_token,
     current_user,
     design_factory,
-    job_owner,
     reader,
     uow,
     uploaded,
@@ -120,26 +119,13 @@ def sky_map(request: Request, frame: str = "icrs", band: str = "1"):
     return _svg(candidates_sky_figure(catalog_snapshot(request).stars(band), frame=frame))
 
 
-@router.get("/stars/{name}", response_class=HTMLResponse, dependencies=[Depends(reader)])
-def star_page(request: Request, name: str):
-    from polstd.services.set_management import sets_containing
-    from polstd.services.star_details import star_details
-
-    page_uow = uow(request)
-    with page_uow:  # one transaction (one connection) for the whole page
-        details = star_details(page_uow, name, factory=design_factory(request))
-        member_of = sets_containing(page_uow, details["star"])
-    nights = observed_nights(details)
-    return render(request, "star.html", {"star": details, "member_of": member_of, "nights": nights})
-
-
 def observed_nights(details: dict[str, Any]) -> list[str]:
     """The dates of the ingested HONIR nights that measured the star, newest first (``details``: its
     ``polstd star --json``, whose measurements name their nights)."""
     return sorted({m["night"] for m in details["measurements"] if m["night"] is not None}, reverse=True)
 
 
-@router.get("/stars/{name}/figure.svg", dependencies=[Depends(reader)])
+@router.get("/stars/{name:path}/figure.svg", dependencies=[Depends(reader)])
 def star_figure(request: Request, name: str):
     from polstd.plots import serkowski_figure
     from polstd.services.star_details import star_details
@@ -147,7 +133,7 @@ def star_figure(request: Request, name: str):
     return _svg(serkowski_figure(star_details(uow(request), name, factory=design_factory(request))))
 
 
-@router.get("/stars/{name}/visibility.svg", dependencies=[Depends(reader)])
+@router.get("/stars/{name:path}/visibility.svg", dependencies=[Depends(reader)])
 def star_visibility(request: Request, name: str, observatory: str = "roman"):
     """Roman's windows (or HONIR's hours per night, with the nights that observed it) over the CGI period."""
     from polstd import Catalog
@@ -160,6 +146,21 @@ def star_visibility(request: Request, name: str, observatory: str = "roman"):
     with Catalog.sharing(request.app.state.engine) as catalog:
         result = catalog.visibility([details["star"]], observatory)
         return _svg(result.plot(observed_nights=observed))
+
+
+# After the figures' routes: a star's name may contain "/" (every stored star has a page), so the page's route
+# takes the rest of the path, and would take theirs too if it came first.
+@router.get("/stars/{name:path}", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def star_page(request: Request, name: str):
+    from polstd.services.set_management import sets_containing
+    from polstd.services.star_details import star_details
+
+    page_uow = uow(request)
+    with page_uow:  # one transaction (one connection) for the whole page
+        details = star_details(page_uow, name, factory=design_factory(request))
+        member_of = sets_containing(page_uow, details["star"])
+    nights = observed_nights(details)
+    return render(request, "star.html", {"star": details, "member_of": member_of, "nights": nights})
 
 
 @router.get("/sets", response_class=HTMLResponse, dependencies=[Depends(reader)])
@@ -201,17 +202,16 @@ def run_budget_form(
     from polstd.services.jobs import submit_budget
 
     check_csrf(request, csrf)
-    owner = job_owner(request, save)
-    target = target_pa.strip()
+    user = writer(request)
     body = {
         "set": name,
         "band": band,
         "realizations": realizations,
         "seed": seed,
         "save": save,
-        "target_pa_deg": target if target == "all" else float(target),
+        "target_pa_deg": target_pa.strip(),  # what the CLI's --target-pa takes: A, A,B,... or all
     }
-    job_id = submit_budget(uow(request), body, owner)
+    job_id = submit_budget(uow(request), body, user.name, request.app.state.settings.limits)
     return RedirectResponse(f"/jobs/{job_id}", status_code=303)
 
 
@@ -220,7 +220,7 @@ def jobs_page(request: Request):
     from polstd.services.jobs import list_jobs
 
     user = current_user(request)
-    everybody = list_jobs(uow(request))
+    everybody = list_jobs(uow(request), limit=100)["jobs"]
     mine = [j for j in everybody if user is not None and j["owner"] == user.name]
     return render(request, "jobs.html", {"mine": mine, "everybody": everybody})
 
@@ -264,12 +264,13 @@ def login_form(
     check_csrf(request, csrf)
     limiter = request.app.state.limiter
     key = (request.client.host if request.client else "?", name)
-    if not limiter.allowed(key):
+    stamp = limiter.attempt(key)
+    if stamp is None:
         return render(request, "login.html", {"error": "too many failed attempts: wait a few minutes"}, 429)
     signed_in = login(uow(request), name, password)
     if signed_in is None:
-        limiter.failed(key)
         return render(request, "login.html", {"error": "wrong name or password"}, 401)
+    limiter.succeeded(key, stamp)
     response = RedirectResponse("/", status_code=303)
     response.set_cookie(
         SESSION_COOKIE,

@@ -7,9 +7,11 @@ import json
 import os
 from dataclasses import dataclass
 
+from polstd.budget.inputs import BudgetLimits
+from polstd.budget.triplets import DEFAULT_MAX_TRIPLETS
 from polstd.errors import InputError
 from polstd.execution import DEFAULT_JOB_NICENESS, DEFAULT_REQUEST_THREADS, MAX_NICENESS
-from polstd.services.jobs import STALE_AFTER_S
+from polstd.services.jobs import STALE_AFTER_S, ServiceLimits
 
 #: Connections a server process's pool keeps beside its request threads': the job thread's and a health
 #: check's.
@@ -46,6 +48,24 @@ class ServiceSettings:
     jobs_in_supervisor: bool = False
     job_niceness: int = DEFAULT_JOB_NICENESS
     request_threads: int = DEFAULT_REQUEST_THREADS
+    #: What one request or user may ask for (ServiceLimits' defaults; ``polstd serve --max-*``).
+    max_realizations: int = 1_000_000
+    max_target_points: int = 36
+    max_queued_jobs: int = 5
+    max_triplets: int = DEFAULT_MAX_TRIPLETS
+
+    @property
+    def limits(self) -> ServiceLimits:
+        """The limits every submitted job is checked against."""
+        return ServiceLimits(
+            budget=BudgetLimits(
+                realizations=self.max_realizations,
+                target_points=self.max_target_points,
+                draws=self.max_realizations * self.max_target_points,
+            ),
+            queued_jobs=self.max_queued_jobs,
+            triplets=self.max_triplets,
+        )
 
     def __post_init__(self):
         if self.workers < 0:
@@ -58,6 +78,15 @@ class ServiceSettings:
             raise InputError(f"must be 1 or more, got {self.request_threads}", field="request_threads")
         if not self.max_upload_mb > 0:
             raise InputError(f"must be positive, got {self.max_upload_mb}", field="max_upload_mb")
+        absolute = BudgetLimits()
+        for name, value, most in (
+            ("max_realizations", self.max_realizations, absolute.realizations),
+            ("max_target_points", self.max_target_points, absolute.target_points),
+            ("max_queued_jobs", self.max_queued_jobs, 10_000),
+            ("max_triplets", self.max_triplets, 10**12),
+        ):
+            if not 1 <= value <= most:
+                raise InputError(f"must be from 1 to {most:,}, got {value}", field=name)
 
     def to_environment(self) -> dict[str, str]:
         """The environment variable that gives these settings to a server process (:meth:`from_environment`)."""

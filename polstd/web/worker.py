@@ -9,7 +9,7 @@ import uuid
 
 from polstd.db import UnitOfWork
 from polstd.errors import PolstdError
-from polstd.execution import lower_thread_priority
+from polstd.execution import dask_installed, lower_thread_priority
 from polstd.services.jobs import claim_next_job, execute_job, execute_job_at, fail_stale_jobs
 
 log = logging.getLogger("polstd.web.jobs")
@@ -26,6 +26,7 @@ class JobWorker:
         self.ready = threading.Event()
         self.executor = None
         self.error: str | None = None
+        self.note: str | None = None
         self.thread = threading.Thread(target=self._run, name="polstd-jobs", daemon=True)
 
     def start(self) -> None:
@@ -46,6 +47,7 @@ class JobWorker:
             "backend": "in-process" if workers is None else "dask",
             "dask_workers": workers,
             "error": self.error,
+            "note": self.note,
         }
 
     def _open_executor(self):
@@ -54,6 +56,11 @@ class JobWorker:
         s = self.settings
         if s.scheduler is not None:
             return executor_for(None, s.scheduler)
+        if s.workers > 0 and not dask_installed():
+            # `pip install .` alone must give a working service: its jobs then run in this thread.
+            self.note = "Dask is not installed (pip install 'polstd[distributed]'): jobs run in the server's job thread"
+            log.warning("%s", self.note)
+            return executor_for(None, None)
         return executor_for(s.workers if s.workers > 0 else None, None)
 
     def _run_one(self) -> int | None:

@@ -192,7 +192,7 @@ def test_a_service_job_runs_whole_on_a_dask_worker(cluster, ready_sqlite_url, mo
 
     engine = make_engine(ready_sqlite_url)
     uow = UnitOfWork(engine)
-    job_id = submit_budget(uow, {"set": "fpm", "band": 1, "realizations": 3000, "seed": 11}, None)
+    job_id = submit_budget(uow, {"set": "fpm", "band": 1, "realizations": 3000, "seed": 11}, "olga")
     assert claim_next_job(uow, "test-server") == job_id
     cluster.client.submit(execute_job_at, ready_sqlite_url, job_id, pure=False).result()
     job = get_job(uow, job_id)

@@ -177,7 +177,7 @@ def test_the_job_thread_runs_below_the_pages(http_service):
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a thread's niceness: Linux")
 def test_a_job_on_a_worker_runs_at_the_niceness_it_is_given(ready_sqlite_url):
     engine = make_engine(ready_sqlite_url)
-    job_id = submit_budget(UnitOfWork(engine), {"set": "fpm", "band": 1, "realizations": 500}, None)
+    job_id = submit_budget(UnitOfWork(engine), {"set": "fpm", "band": 1, "realizations": 500}, "olga")
     seen: dict = {}
 
     def worker_thread():
@@ -193,23 +193,27 @@ def test_a_job_on_a_worker_runs_at_the_niceness_it_is_given(ready_sqlite_url):
 
 
 def test_a_budget_job_gives_polstd_budget_json(service):
-    client, cli, _ = service
-    submitted = client.post(
-        "/api/v1/budgets", json={"set": "fpm", "band": 1, "realizations": 3000, "seed": 7}
-    )
+    client, cli, tokens = service
+    olga = bearer(tokens["olga"])
+    body = {"set": "fpm", "band": 1, "realizations": 3000, "seed": 7}
+    assert client.post("/api/v1/budgets", json=body).status_code == 401  # no anonymous work
+    submitted = client.post("/api/v1/budgets", json=body, headers=olga)
     assert submitted.status_code == 202
     job = wait_for(client, submitted.json()["job"])
-    assert job["state"] == "done" and job["progress"] == 1.0 and job["owner"] is None
+    assert job["state"] == "done" and job["progress"] == 1.0 and job["owner"] == "olga"
     expected = json.loads(cli("budget", "fpm", "--band", "1", "-n", "3000", "--seed", "7", "--json").stdout)
     assert job["result"] == expected
     grid = client.post(
-        "/api/v1/budgets", json={"set": "fpm", "band": 1, "realizations": 2000, "target_pa_deg": "all"}
+        "/api/v1/budgets",
+        json={"set": "fpm", "band": 1, "realizations": 2000, "target_pa_deg": "all"},
+        headers=olga,
     )
     assert wait_for(client, grid.json()["job"])["result"]["summary"]["worst_target_pa_deg"] is not None
-    bad = client.post("/api/v1/budgets", json={"set": "fpm", "band": 1, "flat": 2})
+    bad = client.post("/api/v1/budgets", json={"set": "fpm", "band": 1, "flat": 2}, headers=olga)
     assert bad.status_code == 422 and bad.json()["field"] == "flat"
-    unknown = client.post("/api/v1/budgets", json={"set": "nope", "band": 1})
-    assert unknown.status_code == 404 and "unknown calibrator set" in unknown.json()["error"]
+    unknown = client.post("/api/v1/budgets", json={"set": "nope", "band": 1}, headers=olga)
+    assert unknown.status_code == 422 and unknown.json()["field"] == "set"
+    assert "unknown calibrator set" in unknown.json()["error"]
 
 
 def test_saved_budgets_need_an_account_and_match_budget_show(service):
@@ -254,14 +258,15 @@ def test_writes_need_the_right_role_and_are_audited(service):
 
 def test_jobs_can_be_cancelled_by_their_owner_or_an_admin(http_service):
     client, _, tokens = http_service
-    body = {"set": "fpm", "band": 1, "realizations": 5_000_000, "seed": 1}
+    body = {"set": "fpm", "band": 1, "realizations": 1_000_000, "seed": 1}
     job_id = client.post("/api/v1/budgets", json=body, headers=bearer(tokens["olga"])).json()["job"]
     assert client.delete(f"/api/v1/jobs/{job_id}").status_code == 401
     client.delete(f"/api/v1/jobs/{job_id}", headers=bearer(tokens["olga"]))
     job = wait_for(client, job_id)
     assert job["state"] == "cancelled" and job["result"] is None
     mine = client.get("/api/v1/jobs", params={"mine": True}, headers=bearer(tokens["olga"])).json()
-    assert [j["id"] for j in mine] == [job_id]
+    assert [j["id"] for j in mine["jobs"]] == [job_id] and mine["total"] == 1
+    assert "result" not in mine["jobs"][0]  # a listing never carries results
 
 
 def test_form_posts_need_their_csrf_token_and_logins_are_rate_limited(http_service):
@@ -359,7 +364,7 @@ def test_a_job_whose_server_stopped_fails_and_a_job_is_claimed_once(ready_url):
 
     engine = make_engine(ready_url)
     uow = UnitOfWork(engine)
-    job_id = submit_budget(uow, {"set": "fpm", "band": 1}, None)
+    job_id = submit_budget(uow, {"set": "fpm", "band": 1}, "olga")
     with uow.writes():
         claims = [
             uow.jobs.claim(f"server-{k}", dt.datetime.now(dt.UTC) - dt.timedelta(minutes=5)) for k in (1, 2)
@@ -383,7 +388,7 @@ def test_a_long_silent_job_keeps_its_heartbeat(ready_url, monkeypatch):
 
     engine = make_engine(ready_url)
     uow = UnitOfWork(engine)
-    job_id = submit_budget(uow, {"set": "fpm", "band": 1}, None)
+    job_id = submit_budget(uow, {"set": "fpm", "band": 1}, "olga")
     with uow.writes():
         uow.jobs.claim("server-1", dt.datetime.now(dt.UTC))
         uow.commit()
@@ -575,9 +580,11 @@ def test_a_watched_sets_budgets_run_again_when_a_night_moves_a_member(service, t
 
 
 def test_a_suggestion_job_is_polstd_set_suggest(http_service):
-    client, cli, _ = http_service
+    client, cli, tokens = http_service
+    olga = bearer(tokens["olga"])
     body = {"scenario": "fpm", "band": 1, "top": 2, "confirm": 2, "realizations": 1000, "seed": 4}
-    job = wait_for(client, client.post("/api/v1/suggest", json=body).json()["job"])
+    assert client.post("/api/v1/suggest", json=body).status_code == 401
+    job = wait_for(client, client.post("/api/v1/suggest", json=body, headers=olga).json()["job"])
     expected = cli(
         "set",
         "suggest",
@@ -601,9 +608,11 @@ def test_a_suggestion_job_is_polstd_set_suggest(http_service):
         report.pop("screening_seconds")
         report.pop("total_seconds")
     assert result == reference and result["triplets"] == 1
-    bad = client.post("/api/v1/suggest", json={"scenario": "fpm", "band": 1, "confirm": "many"})
+    bad = client.post("/api/v1/suggest", json={"scenario": "fpm", "band": 1, "confirm": "many"}, headers=olga)
     assert bad.status_code == 422 and bad.json()["field"] == "confirm"
-    bad = client.post("/api/v1/suggest", json={"scenario": "fpm", "band": 1, "common_date": "yes"})
+    bad = client.post(
+        "/api/v1/suggest", json={"scenario": "fpm", "band": 1, "common_date": "yes"}, headers=olga
+    )
     assert bad.status_code == 422 and bad.json()["field"] == "common_date"
     # Its page shows the ranked triplets with the members' dates (not a budget), and it has no figure.
     page = client.get(f"/jobs/{job['id']}")

@@ -198,3 +198,54 @@ def _alive(pid: int) -> bool:
 def test_processes_must_be_one_or_more(cli):
     result = cli("serve", "--processes", "0")
     assert result.exit_code == 1 and "--processes" in result.stderr and len(result.stderr.splitlines()) == 1
+
+
+#: ``polstd serve`` as it runs where the ``distributed`` extra was not installed: Dask cannot be imported.
+WITHOUT_DASK = (
+    "import sys; sys.modules.update(dict.fromkeys(['dask', 'dask.distributed', 'distributed'])); "
+    "from polstd_cli.main import main; sys.argv[0] = 'polstd'; main()"
+)
+
+
+def test_serve_without_dask_runs_its_jobs_in_process(ready_sqlite_url, tmp_path):
+    """`pip install .` alone gives no Dask: the default `polstd serve` (one Dask worker) must still run jobs
+    (in its job thread), and /healthz say so, not 503 for ever (.ci/run also checks a real plain install)."""
+    engine = make_engine(ready_sqlite_url)
+    add_user(UnitOfWork(engine), "olga", "observer")
+    token = create_token(UnitOfWork(engine), "olga")[1]
+    engine.dispose()
+    port, log_path = _free_port(), tmp_path / "serve.log"
+    process = subprocess.Popen(
+        [sys.executable, "-c", WITHOUT_DASK, "serve", "--port", str(port)],
+        env={**os.environ, "POLSTD_DB": ready_sqlite_url},
+        stdout=log_path.open("w"),
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        deadline = time.monotonic() + 90
+        while True:
+            assert time.monotonic() < deadline and process.poll() is None, log_path.read_text()
+            try:
+                health = _get(f"http://127.0.0.1:{port}/healthz")
+                break
+            except OSError:
+                time.sleep(0.2)
+        assert health["ok"] and health["jobs"]["backend"] == "in-process"
+        assert "Dask is not installed" in health["jobs"]["note"]
+        body = json.dumps({"set": "fpm", "band": 1, "realizations": 1000}).encode()
+        headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
+        request = urllib.request.Request(
+            f"http://127.0.0.1:{port}/api/v1/budgets", data=body, headers=headers
+        )
+        with urllib.request.urlopen(request, timeout=30) as answer:
+            job_id = json.loads(answer.read())["job"]
+        while (job := _get(f"http://127.0.0.1:{port}/api/v1/jobs/{job_id}"))["state"] in (
+            "queued",
+            "running",
+        ):
+            assert time.monotonic() < deadline, job
+            time.sleep(0.2)
+        assert job["state"] == "done" and job["result"]["set"] == "fpm"
+    finally:
+        process.send_signal(signal.SIGINT)
+        process.wait(timeout=30)

@@ -6,9 +6,9 @@ import builtins
 import datetime as dt
 from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import func, select, update
 
-from polstd.db.models import AuditEntry, Job, JobFile, utcnow
+from polstd.db.models import AuditEntry, Job, JobFile, User, utcnow
 from polstd.db.records import AuditRecord, JobRecord
 from polstd.db.repositories.common import Repository, columns_of
 from polstd.errors import NotFoundError
@@ -51,11 +51,33 @@ class JobRepository(Repository):
             raise NotFoundError(f"no job {job_id}")
         return JobRecord(**columns_of(job, JOB_COLUMNS))
 
-    def list(self, owner: str | None = None, limit: int = 200) -> list[JobRecord]:
-        query = select(Job).order_by(Job.id.desc()).limit(limit)
+    def list(self, owner: str | None = None, limit: int = 200, offset: int = 0) -> list[JobRecord]:
+        """Jobs newest first, without their results (``result`` is None: a listing never carries them)."""
+        columns = [getattr(Job, name) for name in JOB_COLUMNS if name != "result"]
+        query = select(*columns).order_by(Job.id.desc()).limit(limit).offset(offset)
         if owner is not None:
             query = query.where(Job.owner == owner)
-        return [JobRecord(**columns_of(j, JOB_COLUMNS)) for j in self.session.scalars(query)]
+        return [JobRecord(**row._asdict(), result=None) for row in self.session.execute(query)]
+
+    def count(self, owner: str | None = None) -> int:
+        query = select(func.count()).select_from(Job)
+        if owner is not None:
+            query = query.where(Job.owner == owner)
+        return int(self.session.scalar(query) or 0)
+
+    def active(self, owner: str) -> int:
+        """The owner's queued and running jobs. The owner's account row is locked first (``FOR UPDATE`` on
+        PostgreSQL; SQLite writers take turns), so that two submissions of one user count one after the other
+        and a queue limit cannot be passed by submitting at once."""
+        self.session.execute(select(User.id).where(User.name == owner).with_for_update()).all()
+        return int(
+            self.session.scalar(
+                select(func.count())
+                .select_from(Job)
+                .where(Job.owner == owner, Job.state.in_(("queued", "running")))
+            )
+            or 0
+        )
 
     def claim(self, runner: str, now: dt.datetime) -> int | None:
         """Claim the oldest queued job for ``runner``: the UPDATE matches only while the job is still queued,
