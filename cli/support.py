@@ -226,12 +226,24 @@ def say_waiting(message: str) -> None:
     stderr_console().print(message)
 
 
+def say_created(url: str | None) -> None:
+    """Tell the user (stderr) that a database they named did not exist and was created, empty but for the
+    built-in data (a mistyped path would otherwise go unnoticed)."""
+    from polstd.db.engine import is_explicit, resolve_database_url
+
+    if is_explicit(url):
+        shown = resolve_database_url(url).removeprefix("sqlite:///").split("@")[-1]
+        typer.echo(f"created a new catalog at {shown} (the built-in standards only)", err=True)
+
+
 @contextmanager
 def api_catalog(ctx: typer.Context):
     """The Python API's :class:`~polstd.api.catalog.Catalog` on the command's database (closed afterwards)."""
     from polstd.api.catalog import Catalog
 
     catalog = Catalog(state(ctx).db_url, on_wait=say_waiting)
+    if catalog.created:
+        say_created(state(ctx).db_url)
     try:
         yield catalog
     finally:
@@ -244,7 +256,9 @@ def catalog_uow(ctx: typer.Context) -> Iterator[UnitOfWork]:
     from polstd.db import UnitOfWork
     from polstd.services.database import open_catalog
 
-    engine, _ = open_catalog(state(ctx).db_url)
+    engine, created = open_catalog(state(ctx).db_url)
+    if created:
+        say_created(state(ctx).db_url)
     try:
         yield UnitOfWork(engine, on_wait=say_waiting)
     finally:

@@ -14,6 +14,12 @@ import datetime as dt
 
 from polstd.errors import InputError
 
+#: The dates and times a measurement, a frame or an epoch may carry: from the first photographic
+#: polarimetry to well past the mission (outside, the dates are typing errors; year 1 or 9999 overflowed the
+#: arithmetic of a night's date).
+EARLIEST_EPOCH = dt.datetime(1800, 1, 1, tzinfo=dt.UTC)
+LATEST_EPOCH = dt.datetime(2200, 12, 31, 23, 59, 59, tzinfo=dt.UTC)
+
 
 def parse_utc(
     text: str | dt.datetime, *, field: str, file: str | None = None, line: int | None = None
@@ -26,7 +32,7 @@ def parse_utc(
         Naming ``field`` (and ``file:line`` when given) when the text is not an ISO date/time.
     """
     if isinstance(text, dt.datetime):
-        value = text
+        value, raw = text, text.isoformat()
     else:
         raw = str(text).strip()
         try:
@@ -38,9 +44,18 @@ def parse_utc(
                 line=line,
                 field=field,
             ) from None
-    if value.tzinfo is None:
-        return value.replace(tzinfo=dt.UTC)
-    return value.astimezone(dt.UTC)
+    try:
+        value = value.replace(tzinfo=dt.UTC) if value.tzinfo is None else value.astimezone(dt.UTC)
+    except OverflowError:  # year 1 or 9999 with an offset
+        value = EARLIEST_EPOCH - dt.timedelta(days=1) if value.year < 1800 else LATEST_EPOCH + dt.timedelta(1)
+    if not EARLIEST_EPOCH <= value <= LATEST_EPOCH:
+        raise InputError(
+            f"must be between {EARLIEST_EPOCH:%Y-%m-%d} and {LATEST_EPOCH:%Y-%m-%d} (UTC), got {raw!r}",
+            file=file,
+            line=line,
+            field=field,
+        )
+    return value
 
 
 def parse_date(text: str | dt.date | None, *, field: str, default: dt.date | None = None) -> dt.date:

@@ -44,8 +44,10 @@ def _writable_folder(folder: Path) -> bool:
     return os.access(folder, os.W_OK | os.X_OK)
 
 
-def sqlite_target(url: URL) -> SqliteTarget:
-    """Check a SQLite URL's file and decide how to open it (see the module docstring)."""
+def sqlite_target(url: URL, *, create_folder: bool = True) -> SqliteTarget:
+    """Check a SQLite URL's file and decide how to open it (see the module docstring). A new file's
+    missing folders are made only with ``create_folder`` (the default catalog's user data folder): a path
+    the user named in a folder that does not exist is a typing error, not a place to make one."""
     database = url.database or ""
     if database in ("", ":memory:") or database.startswith("file::memory:"):
         raise InputError(
@@ -68,6 +70,10 @@ def sqlite_target(url: URL) -> SqliteTarget:
             access = "ro" if shm.exists() or _writable_folder(path.parent) else "immutable"
             return SqliteTarget(path, access)
         return SqliteTarget(path, "rw")
+    if not create_folder and not path.parent.is_dir():
+        raise InputError(
+            "its folder does not exist: give the path of a new catalog in an existing folder", file=str(path)
+        )
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

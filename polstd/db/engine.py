@@ -34,6 +34,11 @@ def default_database_url() -> str:
     return f"sqlite:///{directory / 'polstd.sqlite'}"
 
 
+def is_explicit(url: str | None = None) -> bool:
+    """Whether the user named the database (``url`` or ``$POLSTD_DB``), rather than taking the default."""
+    return bool(url or os.environ.get(ENV_VAR))
+
+
 def resolve_database_url(url: str | None = None) -> str:
     """The URL to use: the explicit one, else ``$POLSTD_DB``, else the default SQLite file."""
     return url or os.environ.get(ENV_VAR) or default_database_url()
@@ -92,7 +97,7 @@ def make_engine(url: str | None = None, *, pool_size: int | None = None) -> Engi
             field="db_url",
         ) from None
     if parsed.get_backend_name() == "sqlite":
-        target = sqlite_target(parsed)
+        target = sqlite_target(parsed, create_folder=not is_explicit(url))
         engine = create_engine(target.connect_url(), **_pool_options(pool_size))
         event.listen(engine, "connect", functools.partial(_configure_sqlite, writable=target.access == "rw"))
         event.listen(engine, "begin", _begin_sqlite)

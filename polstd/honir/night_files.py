@@ -16,6 +16,7 @@ frame or row raises ``FILE:LINE: field: reason``.  See
 from __future__ import annotations
 
 import datetime as dt
+import math
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -95,10 +96,22 @@ class CombinedRow:
     outlier_sets: list[int]
 
 
+#: The largest integer a cell may hold: a 32-bit signed integer, what both backends store in an INTEGER
+#: column (SQLite took 2³¹ and PostgreSQL refused it with a traceback).
+MAX_INTEGER_CELL = 2**31 - 1
+
+
 def _int_cell(row, column: str, path: str) -> int:
     value = parse_float(row, column, path, required=True)
-    if value != int(value):
+    if not math.isfinite(value) or value != int(value):
         raise InputError(f"not an integer: {row.get(column)!r}", file=path, line=row.line, field=column)
+    if not 1 <= value <= MAX_INTEGER_CELL:
+        raise InputError(
+            f"must be from 1 to {MAX_INTEGER_CELL:,}, got {row.get(column)}",
+            file=path,
+            line=row.line,
+            field=column,
+        )
     return int(value)
 
 

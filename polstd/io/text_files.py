@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import codecs
 import io
+import os
+import stat
 from pathlib import Path
 from typing import TextIO
 
@@ -29,6 +31,50 @@ def _declared_encoding(head: bytes) -> str:
     return "utf-8"
 
 
+#: Bytes looked at for binary content before a file is read, and the run of NUL bytes that no text has
+#: (UTF-16 text has single NULs between ASCII characters, never eight NUL characters in a row).
+BINARY_PEEK_BYTES, NUL_RUN = 1 << 16, b"\x00" * 16
+
+
+def check_input_file(path: str | Path) -> None:
+    """Refuse, before anything is read, what cannot be a user's table: a missing file, a folder, a pipe or
+    a device (polstd reads an input twice, to hash it and to parse it; a FIFO with no writer would wait for
+    ever), and a binary file (a run of NUL bytes in its first 64 KiB).
+
+    Parameters
+    ----------
+    path
+        The file given.
+
+    Raises
+    ------
+    InputError
+        Naming the file and what it is.
+    """
+    name = str(path)
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise InputError("no such file", file=name) from None
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror or exc}", file=name) from None
+    if stat.S_ISDIR(mode):
+        raise InputError("is a folder, not a file", file=name)
+    if not stat.S_ISREG(mode):
+        raise InputError(
+            "is a pipe or a device, not a regular file: polstd reads an input twice (to hash it and to "
+            "parse it); save it to a file first",
+            file=name,
+        )
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(BINARY_PEEK_BYTES)
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror or exc}", file=name) from None
+    if (at := head.find(NUL_RUN)) >= 0:
+        raise InputError(f"is a binary file (NUL bytes from byte {at}), not a text table", file=name)
+
+
 def open_text(path: str | Path) -> TextIO:
     """The file as a text stream (``newline=""``: the CSV reader sees quoted line breaks as they are).
 
@@ -38,6 +84,7 @@ def open_text(path: str | Path) -> TextIO:
         The file cannot be opened (naming it and the reason).
     """
     name = str(path)
+    check_input_file(path)
     try:
         raw = open(path, "rb")  # noqa: SIM115 (returned to the caller, who closes it)
     except FileNotFoundError:

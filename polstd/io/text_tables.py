@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Literal, NamedTuple, overload
 
 from polstd.errors import InputError
-from polstd.io.text_files import decoding_error, open_text
+from polstd.io.text_files import check_input_file, decoding_error, open_text
 
 
 class TableRow(NamedTuple):
@@ -79,6 +79,7 @@ def file_sha256(path: str | Path) -> str:
 
 def file_digest(path: str | Path) -> tuple[str, int]:
     """SHA-256 of a file's bytes and its number of line ends (an upper bound on its rows, for progress)."""
+    check_input_file(path)
     digest, lines = hashlib.sha256(), 0
     with open(path, "rb") as handle:
         for block in iter(lambda: handle.read(1 << 20), b""):

@@ -114,15 +114,19 @@ class ServiceLimits:
     confirmed: int = 200
 
 
-def _queue(uow, kind: str, request: dict[str, Any], owner: str | None, limits: ServiceLimits, **add) -> int:
+def _queue(
+    uow, kind: str, request: dict[str, Any], owner: str | None, limits: ServiceLimits | None, **add
+) -> int:
     """Add a job for ``owner`` (an account: no anonymous work) unless they already have
     ``limits.queued_jobs`` queued or running; returns its id. The owner's account row lock (taken by
-    ``uow.jobs.active``) makes the count and the insert one step against a concurrent submission."""
-    if owner is None:
+    ``uow.jobs.active``) makes the count and the insert one step against a concurrent submission.
+    ``limits`` None: a job the service queues itself (a watched set's budget after an ingest), owned by
+    whoever ingested (None from the command line), to which neither rule applies."""
+    if limits is not None and owner is None:
         raise PermissionDeniedError("a job needs an account: sign in or send a token", needs_account=True)
     with uow.writes():
-        active = uow.jobs.active(owner)
-        if active >= limits.queued_jobs:
+        active = 0 if limits is None or owner is None else uow.jobs.active(owner)
+        if limits is not None and active >= limits.queued_jobs:
             raise InputError(
                 f"{owner} has {active} jobs queued or running, the most this service allows "
                 f"(--max-queued-jobs {limits.queued_jobs}): wait for one to finish, or cancel one",
@@ -148,11 +152,23 @@ def submit_budget(
         prepare_budget(uow, request, limits.budget)
     except NotFoundError as exc:  # a body's set that does not exist is a bad field, not a missing page
         raise InputError(str(exc), field="set") from None
+    return _queue(
+        uow, "budget", _stored(request, save), owner, limits, what=f"budget of set {request.set_name}"
+    )
+
+
+def _stored(request: BudgetRequest, save: bool) -> dict[str, Any]:
+    """A budget job's request as stored (the body's names)."""
     stored = {("set" if k == "set_name" else k): v for k, v in dataclasses.asdict(request).items()}
     stored["save"] = save
-    return _queue(
-        uow, "budget", stored, owner, limits, what=f"budget job of set {request.set_name}", save=save
-    )
+    return stored
+
+
+def queue_budget_rerun(uow, body: dict[str, Any], by: str | None) -> int:
+    """Queue a watched set's saved budget again (an ingest moved a member's fit): the service's own job,
+    owned by who ingested (``by``; None from the command line); returns its id."""
+    request, save = budget_request(body)
+    return _queue(uow, "budget", _stored(request, save), by, None, what=f"rerun of set {request.set_name}")
 
 
 def get_job(uow, job_id: int) -> dict[str, Any]:

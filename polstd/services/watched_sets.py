@@ -41,7 +41,7 @@ def moved_stars(refits: Iterable) -> set[str]:
 def queue_watched_budgets(uow, moved: Collection[str], *, by: str | None = None) -> list[int]:
     """Queue the budget jobs of the watched sets with a member among ``moved`` (the canonical names of the
     stars whose current fit an ingest moved); returns the job ids (none when no watched set is touched)."""
-    from polstd.services.jobs import submit_budget
+    from polstd.services.jobs import queue_budget_rerun
 
     if not moved:
         return []
@@ -56,5 +56,5 @@ def queue_watched_budgets(uow, moved: Collection[str], *, by: str | None = None)
         for run in newest.values():
             body = _rerun_body(run)
             if body is not None:
-                jobs.append(submit_budget(uow, body, by))
+                jobs.append(queue_budget_rerun(uow, body, by))
     return jobs

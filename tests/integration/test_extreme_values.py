@@ -121,3 +121,83 @@ def test_the_budget_bounds_are_the_documented_ones():
     for n, points in ((100_000_001, 1), (1, 1_001), (200_001, 1_000)):
         with pytest.raises(InputError):
             limits.check(n, points)
+
+
+def _one_reduced_set(tmp_path, *, set_number="1", date="2026-12-03T11:00:00"):
+    path = tmp_path / "night.csv"
+    path.write_text(
+        "object,date_obs,band,set,q,q_err,u,u_err,ra,dec\n"
+        f"Glass C,{date},V,{set_number},-1.9,0.05,-6.3,0.05,165.798,-77.351\n"
+    )
+    return path
+
+
+@pytest.mark.parametrize(
+    "cell, message",
+    [
+        ({"set_number": str(10**23)}, "set: must be from 1 to 2,147,483,647, got 100000000000000000000000"),
+        ({"set_number": str(2**31)}, "set: must be from 1 to 2,147,483,647, got 2147483648"),
+        ({"set_number": "0"}, "set: must be from 1 to 2,147,483,647, got 0"),
+        ({"set_number": "inf"}, "set: not a finite number: 'inf'"),
+        ({"date": "0001-01-01T00:00:00"}, "date_obs: must be between 1800-01-01 and 2200-12-31 (UTC)"),
+        ({"date": "9999-12-31T23:00:00-05:00"}, "date_obs: must be between 1800-01-01 and 2200-12-31"),
+    ],
+)
+def test_integers_and_dates_beyond_what_both_backends_store_are_one_line(
+    ready_url, monkeypatch, tmp_path, cell, message
+):
+    cli = cli_on(ready_url, monkeypatch)
+    path = _one_reduced_set(tmp_path, **cell)
+    result = cli("ingest", "honir", str(path))
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert result.stderr.startswith(f"error: {path}:2: {message}") and result.stderr.count("\n") == 1, (
+        result.stderr
+    )
+
+
+def test_a_measurement_epoch_out_of_range_is_one_line(cli, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text(
+        "star,ra,dec,filter,p,p_err,pa,pa_err,reference,epoch\nX,10,10,V,1,0.1,10,2,t,0001-01-01\n"
+    )
+    result = cli("ingest", "measurements", str(path))
+    assert result.exit_code == 1 and f"{path}:2: epoch: must be between 1800-01-01" in result.stderr
+
+
+@pytest.mark.parametrize(
+    "command", [("ingest", "measurements"), ("ingest", "honir"), ("ingest", "catalog", "table")]
+)
+def test_pipes_and_fifos_are_refused_in_one_line_without_waiting(cli, tmp_path, command):
+    import os
+
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)  # no writer: opening it to read would wait for ever
+    result = cli(*command, str(fifo))
+    assert result.exit_code == 1
+    assert f"{fifo}: is a pipe or a device, not a regular file" in result.stderr
+
+
+def test_a_binary_file_is_refused_before_it_is_read(cli, tmp_path):
+    path = tmp_path / "zeros.csv"
+    with open(path, "wb") as handle:  # sparse: 2 GB of NUL bytes that take no disk
+        handle.truncate(2 * 2**30)
+    result = cli("ingest", "measurements", str(path))
+    assert result.exit_code == 1 and f"{path}: is a binary file (NUL bytes from byte 0)" in result.stderr
+    utf16 = tmp_path / "utf16.csv"  # UTF-16 (with its byte-order mark) has NUL bytes too, one at a time
+    utf16.write_bytes("star,ra,dec,filter,p,p_err,pa\nU16,10,10,V,1,0.1,10\n".encode("utf-16"))
+    assert cli("ingest", "measurements", str(utf16)).exit_code == 0
+
+
+def test_an_explicit_database_in_a_missing_folder_is_refused_and_a_new_one_is_announced(
+    tmp_path, monkeypatch
+):
+    missing = tmp_path / "no" / "such" / "folder" / "catalog.sqlite"
+    cli = cli_on(f"sqlite:///{missing}", monkeypatch)
+    result = cli("sets")
+    assert result.exit_code == 1 and "its folder does not exist" in result.stderr
+    assert not (tmp_path / "no").exists()
+    new = tmp_path / "new.sqlite"
+    cli = cli_on(f"sqlite:///{new}", monkeypatch)
+    first = cli("sets")
+    assert first.exit_code == 0 and f"created a new catalog at {new}" in first.stderr
+    assert "created" not in cli("sets").stderr  # the second command opens it

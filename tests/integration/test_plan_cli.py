@@ -137,7 +137,7 @@ def test_plan_refuses_sets_without_positions_and_bad_cluster_sizes(cli):
     reference = cli("plan", "zellem22", "--band", "1")
     assert reference.exit_code == 1 and "SET: set zellem22 has reference values" in reference.stderr
     workers = cli("budget", "fpm", "--band", "1", "--workers", "0")
-    assert workers.exit_code == 1 and "--workers: must be at least 1" in workers.stderr
+    assert workers.exit_code == 1 and "--workers: must be from 1 to" in workers.stderr
 
 
 def test_roll_keeps_cond_as_a_diagnostic(cli):
