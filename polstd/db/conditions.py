@@ -100,8 +100,8 @@ def _message(text_: str) -> str | None:
         return "the disk is full: nothing was written; free some space and run the command again"
     if "disk i/o error" in lower:
         return (
-            "the disk failed a read or write (disk I/O error: full, removed or failing?): nothing was written; "
-            "check the disk and run the command again"
+            "the disk failed a read or write (disk I/O error: full, removed or failing, or a file-size limit?): "
+            "nothing was written; check the disk and run the command again"
         )
     if "readonly database" in lower:
         return (

@@ -192,7 +192,7 @@ def backup_sqlite(engine: Engine, destination: str | Path) -> Path:
         try:
             _copy_and_check(engine, temporary)
         except sqlite3.DatabaseError as exc:
-            raise _backup_failure(exc, source) from None
+            raise _backup_failure(exc, source, Path(destination).expanduser()) from None
         finally:
             Path(f"{temporary}-journal").unlink(missing_ok=True)
     return Path(destination).expanduser()
@@ -205,7 +205,13 @@ def _copy_and_check(engine: Engine, temporary: Path) -> None:
 
     try:
         raw = engine.raw_connection()
-    except DBAPIError as exc:
+    except DBAPIError as exc:  # the catalog itself cannot be opened: damaged, or its disk
+        from polstd.db.conditions import database_failure
+
+        damaged = "malformed" in str(exc.orig) or "not a database" in str(exc.orig)
+        translated = None if damaged or exc.orig is None else database_failure(exc.orig, engine.url)
+        if translated is not None:
+            raise translated from None
         raise exc.orig if isinstance(exc.orig, sqlite3.DatabaseError) else exc from None
     try:
         target = sqlite3.connect(temporary)
@@ -222,12 +228,14 @@ def _copy_and_check(engine: Engine, temporary: Path) -> None:
         raw.close()
 
 
-def _backup_failure(exc: Exception, source: str) -> PolstdError:
+def _backup_failure(exc: Exception, source: str, destination: Path) -> PolstdError:
     from sqlalchemy.engine import make_url
 
     from polstd.db.conditions import database_failure
 
     text = str(exc)
+    if "full" in text.lower() or "disk i/o" in text.lower():  # the copy's disk (the catalog's opened)
+        return InputError(f"cannot write the backup ({text}): nothing was written", file=str(destination))
     if "integrity check" in text or "malformed" in text or "not a database" in text:
         return DatabaseStateError(
             f"{source}: the catalog is damaged ({text}); no backup was written. Restore your last "

@@ -9,6 +9,7 @@ file.  An existing destination is refused unless ``overwrite``; a destination th
 from __future__ import annotations
 
 import contextlib
+import errno
 import glob
 import os
 import tempfile
@@ -35,9 +36,12 @@ def atomic_path(path: str | Path, *, overwrite: bool = False) -> Iterator[Path]:
     """A temporary path beside ``path`` to write to; renamed over ``path`` when the block succeeds."""
     target = check_destination(path, overwrite=overwrite)
     _remove_abandoned(target)
-    handle, temporary = tempfile.mkstemp(
-        prefix=f".{target.name}.{os.getpid()}.", suffix=".partial", dir=target.parent
-    )
+    try:
+        handle, temporary = tempfile.mkstemp(
+            prefix=f".{target.name}.{os.getpid()}.", suffix=".partial", dir=target.parent
+        )
+    except OSError as exc:  # a read-only folder or file system, /proc, a full disk
+        raise InputError(f"cannot write: {_reason(exc)}", file=str(target)) from None
     os.close(handle)
     temporary_path = Path(temporary)
     try:
@@ -46,9 +50,18 @@ def atomic_path(path: str | Path, *, overwrite: bool = False) -> Iterator[Path]:
             os.fsync(written.fileno())
         os.replace(temporary_path, target)
     except OSError as exc:
-        raise InputError(f"cannot write: {exc.strerror or exc}", file=str(target)) from None
+        raise InputError(f"cannot write: {_reason(exc)}", file=str(target)) from None
     finally:
         temporary_path.unlink(missing_ok=True)
+
+
+def _reason(exc: OSError) -> str:
+    """An OSError in words: the disk's state named as the user would look for it."""
+    if exc.errno == errno.ENOSPC:
+        return "the disk is full"
+    if exc.errno == errno.EFBIG:
+        return "the file is over this process's size limit (ulimit -f)"
+    return str(exc.strerror or exc)
 
 
 def _remove_abandoned(target: Path) -> None:

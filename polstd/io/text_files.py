@@ -36,15 +36,17 @@ def _declared_encoding(head: bytes) -> str:
 BINARY_PEEK_BYTES, NUL_RUN = 1 << 16, b"\x00" * 16
 
 
-def check_input_file(path: str | Path) -> None:
+def check_input_file(path: str | Path, *, text: bool = True) -> None:
     """Refuse, before anything is read, what cannot be a user's table: a missing file, a folder, a pipe or
     a device (polstd reads an input twice, to hash it and to parse it; a FIFO with no writer would wait for
-    ever), and a binary file (a run of NUL bytes in its first 64 KiB).
+    ever), and, for a ``text`` file, a binary one (a run of NUL bytes in its first 64 KiB).
 
     Parameters
     ----------
     path
         The file given.
+    text
+        Whether the file must be text (a FITS table is not).
 
     Raises
     ------
@@ -66,6 +68,8 @@ def check_input_file(path: str | Path) -> None:
             "parse it); save it to a file first",
             file=name,
         )
+    if not text:
+        return
     try:
         with open(path, "rb") as handle:
             head = handle.read(BINARY_PEEK_BYTES)

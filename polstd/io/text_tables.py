@@ -79,7 +79,7 @@ def file_sha256(path: str | Path) -> str:
 
 def file_digest(path: str | Path) -> tuple[str, int]:
     """SHA-256 of a file's bytes and its number of line ends (an upper bound on its rows, for progress)."""
-    check_input_file(path)
+    check_input_file(path, text=False)
     digest, lines = hashlib.sha256(), 0
     with open(path, "rb") as handle:
         for block in iter(lambda: handle.read(1 << 20), b""):

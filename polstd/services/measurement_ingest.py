@@ -34,6 +34,7 @@ from polstd.io.measurement_files import (
     parse_plain_lines,
 )
 from polstd.io.polarization_units import p_scale
+from polstd.io.text_files import check_input_file
 from polstd.io.text_tables import PlainLines, file_digest, read_table
 from polstd.polarimetry.fit_inputs import FitMeasurement
 from polstd.polarimetry.star_fits import BackgroundFits, FitSettings, fit_stars, make_design_factory
@@ -180,6 +181,7 @@ def ingest_measurements(
     ``p_unit="fraction"``).  A CSV file above :data:`STREAM_MIN_BYTES` is read and stored in blocks
     (:func:`ingest_streamed`: memory bounded whatever its size).  Then queue the budgets of the watched sets
     whose members' fits moved (``by``: who ingested)."""
+    check_input_file(path)  # a pipe or a binary file: refused before it is hashed (2 GB of NUL took 10 s)
     report = _ingest_measurements(
         uow, path, source_name, reference, settings, p_unit=p_unit, progress=progress
     )

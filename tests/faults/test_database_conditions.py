@@ -63,6 +63,7 @@ def test_in_memory_databases_are_refused(new_cli):
 
 def test_a_tilde_in_a_sqlite_path_is_the_home_folder(new_cli, tmp_path, monkeypatch):
     monkeypatch.setenv("HOME", str(tmp_path))
+    (tmp_path / "catalogs").mkdir()  # an explicit path's folder must exist (it is never made silently)
     assert new_cli("--db", "sqlite:///~/catalogs/team.sqlite", "sets", "--json").exit_code == 0
     assert (tmp_path / "catalogs" / "team.sqlite").is_file() and not Path("~").exists()
 

@@ -3,6 +3,7 @@ beside the input and gone when the ingest fails, names printed as data (never as
 
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -61,16 +62,69 @@ def test_a_full_disk_leaves_the_previous_file_and_no_partial_one(cli, tmp_path):
         target.write_text("previous export\n")
         _fill(small / "filler")
         result = cli("export", "catalog", str(target), "--format", "ecsv", "--overwrite")
-        assert result.exit_code == 1 and "No space left on device" in result.output
+        assert result.exit_code == 1 and result.output.endswith("cannot write: the disk is full\n")
         assert "Traceback" not in result.output
         assert target.read_text() == "previous export\n" and _leftovers(small) == []
         backup = small / "backup.sqlite"
         failed = cli("db", "backup", str(backup))
         assert failed.exit_code == 1 and not backup.exists() and _leftovers(small) == []
+        assert "cannot write the backup" in failed.output and "Traceback" not in failed.output
+        assert not any(p.name.endswith("-journal") for p in small.iterdir())
         (small / "filler").unlink()
         target.unlink()
         assert cli("db", "backup", str(backup)).exit_code == 0  # the same command, once there is room
         assert backup.stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (("db", "backup", "{ro}/backup.sqlite"), "backup.sqlite: cannot write: Read-only file system"),
+        (("export", "catalog", "{ro}/catalog.ecsv"), "catalog.ecsv: cannot write: Read-only file system"),
+        (("budget", "fpm", "--band", "1", "-n", "1000", "--plot", "/proc/budget.png"), "cannot write"),
+        (
+            ("budget", "fpm", "--band", "1", "-n", "1000", "--plot", "{missing}/x.png"),
+            "its folder does not exist",
+        ),
+    ],
+    ids=["backup to a read-only file system", "export there", "a plot into /proc", "a plot into no folder"],
+)
+def test_an_unwritable_output_is_one_line_and_changes_nothing(cli, tmp_path, args, words):
+    from polstd.db import make_engine
+
+    with tmpfs(tmp_path / "ro", size="1m") as ro:
+        subprocess.run(["mount", "-o", "remount,ro", str(ro)], check=True)
+        engine = make_engine(cli.url)
+        before = table_contents(engine)
+        result = cli(*(a.format(ro=ro, missing=tmp_path / "missing") for a in args))
+        assert result.exit_code == 1 and "Traceback" not in result.output
+        assert result.output.count("\n") == 1 and words in result.output, result.output
+        assert table_contents(engine) == before and not (tmp_path / "missing").exists()
+        engine.dispose()
+
+
+def test_a_write_over_the_file_size_limit_is_one_line(cli, tmp_path):
+    import resource
+
+    target = tmp_path / "catalog.ecsv"
+    script = (
+        "import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (2048, 2048)); "
+        "from polstd_cli.main import main; sys.argv[0] = 'polstd'; main()"
+    )
+    big_enough = resource.getrlimit(resource.RLIMIT_FSIZE)
+    assert big_enough[0] == resource.RLIM_INFINITY or big_enough[0] > 2048
+    # The limit is the whole process's: the catalog's WAL files are written under it too, so the command meets
+    # it either there or in the export; either way it must say so in one line and write nothing.
+    result = subprocess.run(
+        [sys.executable, "-c", script, "--db", cli.url, "export", "catalog", str(target)],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    assert result.stderr.count("\n") == 1 and (
+        "size limit" in result.stderr or "file-size limit" in result.stderr
+    )
+    assert not target.exists()
 
 
 def test_a_killed_writer_s_temporary_file_is_removed_by_the_next_write(cli, tmp_path):
