@@ -19,7 +19,15 @@ from sqlalchemy import func, select
 from test_concurrent_ingests import COMMAND, _finish, _start
 
 from polstd.db import make_engine, session_scope
-from polstd.db.models import GaiaNeighbour, Measurement, SelectionMember, SerkowskiFit, Source, Star
+from polstd.db.models import (
+    GaiaNeighbour,
+    Measurement,
+    SelectionMember,
+    SerkowskiFit,
+    SimbadObject,
+    Source,
+    Star,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -97,3 +105,35 @@ def test_concurrent_imports_of_one_gaia_result_store_each_neighbour_once(ready_u
         neighbours = session.execute(select(GaiaNeighbour.star_id, GaiaNeighbour.source_id)).all()
     engine.dispose()
     assert len(neighbours) == len(star_ids) == len(set(neighbours))  # one neighbour per star, once
+
+
+#: One process's many stores of the same SIMBAD answers, each in its own write transaction.
+_SIMBAD_WRITER = """
+import sys
+from polstd.catalog.simbad import SimbadObject
+from polstd.db import UnitOfWork, make_engine
+
+engine = make_engine(sys.argv[1])
+answers = [SimbadObject(f"hd {k}", True, f"HD {k}", 10.0 + k, -70.0, 0.01) for k in range(50)]
+for _ in range(20):
+    uow = UnitOfWork(engine)
+    with uow.writes():
+        uow.simbad.store(answers)
+        uow.commit()
+"""
+
+
+def test_concurrent_stores_of_the_simbad_cache_keep_each_answer_once(ready_url):
+    import sys
+
+    writers = [
+        subprocess.Popen([sys.executable, "-c", _SIMBAD_WRITER, ready_url], stderr=subprocess.PIPE, text=True)
+        for _ in range(REPLACERS)
+    ]
+    errors = [w.communicate(timeout=600)[1] for w in writers]
+    assert [w.returncode for w in writers] == [0] * REPLACERS, errors
+    engine = make_engine(ready_url)
+    with session_scope(engine) as session:
+        queries = session.scalars(select(SimbadObject.query)).all()
+    engine.dispose()
+    assert len(queries) == 50 == len(set(queries))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from sqlalchemy import delete, insert, select
+from sqlalchemy import delete, insert, select, text
 
 from polstd.catalog.simbad import SimbadObject
 from polstd.db.models import SimbadObject as SimbadRow
@@ -23,6 +23,10 @@ CACHED_FIELDS = (
 )
 
 
+#: The PostgreSQL advisory lock of the SIMBAD cache's writers ("simbad" in ASCII; the migrations use "polstd").
+CACHE_LOCK_KEY = 0x73696D626164
+
+
 class SimbadCacheRepository(Repository):
     """The ``simbad_objects`` table."""
 
@@ -40,7 +44,13 @@ class SimbadCacheRepository(Repository):
         return out
 
     def store(self, objects) -> None:
-        """Store (replace) the answers, keyed by their normalized name."""
+        """Store (replace) the answers, keyed by their normalized name.
+
+        On PostgreSQL the cache's transaction-scoped advisory lock (:data:`CACHE_LOCK_KEY`) protects the
+        delete-then-insert: two resolvers of the same names would each delete only the rows they saw and then
+        both insert (a unique-key failure). SQLite writers already take turns."""
+        if self.session.get_bind().dialect.name == "postgresql":
+            self.session.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": CACHE_LOCK_KEY})
         objects = {o.key: o for o in objects}
         for chunk in chunks(sorted(objects)):
             self.session.execute(delete(SimbadRow).where(SimbadRow.query.in_(chunk)))
