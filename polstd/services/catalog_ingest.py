@@ -36,6 +36,7 @@ from polstd.progress import StageProgress
 from polstd.services.ingest_conflicts import store_or_report_conflict
 from polstd.services.refits import ReadAhead, RefitSummary, precompute_planned_fits, refit_in
 from polstd.services.star_assignment import assign_stars, plan_assignment
+from polstd.services.watched_sets import moved_stars, queue_watched_budgets
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,8 @@ class CatalogReport:
     refits: list[RefitSummary] = field(default_factory=list)
     #: Catalogue numbers that could not be read (the rows are kept, flagged ``suspect_identifier``).
     suspect_identifiers: list[dict[str, str]] = field(default_factory=list)
+    #: The budget jobs of watched sets queued because a refit moved a member's current fit.
+    watched_budget_jobs: list[int] = field(default_factory=list)
 
     @property
     def refit_statuses(self) -> dict[str, int]:
@@ -93,6 +96,7 @@ class CatalogReport:
             "rejected_file": self.rejected_file,
             "suspect_identifiers": self.suspect_identifiers,
             "refits": self.refit_statuses,
+            "watched_budget_jobs": self.watched_budget_jobs,
         }
 
 
@@ -314,7 +318,9 @@ def ingest_catalog(uow, name: str, path: str | None = None, **options: Any) -> C
 def run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:
     """Run an :class:`IngestCatalog` command."""
     with cyclic_gc_paused():  # the catalog's records, matches and fits live until the end: no garbage
-        return _run_ingest_catalog(uow, command)
+        report = _run_ingest_catalog(uow, command)
+    report.watched_budget_jobs = queue_watched_budgets(uow, moved_stars(report.refits))
+    return report
 
 
 def _run_ingest_catalog(uow, command: IngestCatalog) -> CatalogReport:

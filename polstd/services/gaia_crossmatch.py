@@ -20,6 +20,7 @@ from polstd.errors import InputError
 from polstd.progress import StageProgress
 from polstd.progress import report as progress_report
 from polstd.services.refits import fit_input_signature, refit_if_inputs_changed
+from polstd.services.watched_sets import moved_stars, queue_watched_budgets
 
 BATCH = 5000
 
@@ -37,6 +38,8 @@ class GaiaReport:
     methods: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     refitted: list[str] = field(default_factory=list)
+    #: The budget jobs of watched sets queued because a refit moved a member's current fit.
+    watched_budget_jobs: list[int] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -63,9 +66,11 @@ def _store(uow, result, radius: float, where: str, report: GaiaReport) -> None:
     with uow.writes():
         before = {s.id: fit_input_signature(s) for s in uow.stars.by_ids(matches)}
         updated, conflicts = uow.stars.store_gaia_matches(matches.values())
-        report.refitted += refit_if_inputs_changed(uow, before, updated)
+        refits = refit_if_inputs_changed(uow, before, updated)
+        report.refitted += [r.star for r in refits]
         names = uow.stars.name_map([m.star_id for m in matches.values() if m.note])
         uow.commit()
+    report.watched_budget_jobs += queue_watched_budgets(uow, moved_stars(refits))
     report.matched += len(updated)
     report.with_neighbours += sum(bool(m.neighbours) for m in matches.values())
     report.conflicts += conflicts

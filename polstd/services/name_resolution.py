@@ -28,6 +28,7 @@ from polstd.catalog.simbad import (
 )
 from polstd.errors import InputError
 from polstd.services.refits import fit_input_signature, refit_if_inputs_changed
+from polstd.services.watched_sets import moved_stars, queue_watched_budgets
 from polstd.sky import ecliptic_latitude
 
 BATCH = 5000
@@ -61,6 +62,9 @@ class ResolveReport:
     positions_adopted: int = 0
     problems: list[str] = field(default_factory=list)
     refitted: list[str] = field(default_factory=list)
+    #: The stars whose current fit the refits moved, and the watched sets' budget jobs queued for them.
+    moved: set[str] = field(default_factory=set)
+    watched_budget_jobs: list[int] = field(default_factory=list)
     #: Names of no catalog star that SIMBAD does not know, and catalog stars none of whose names it knows.
     not_found: list[str] = field(default_factory=list)
 
@@ -76,6 +80,7 @@ class ResolveReport:
             "positions_adopted": self.positions_adopted,
             "problems": self.problems,
             "refitted": self.refitted,
+            "watched_budget_jobs": self.watched_budget_jobs,
             "names": [n.to_dict() for n in self.names],
         }
 
@@ -191,7 +196,9 @@ def _apply(uow, targets: _Targets, answers: dict[str, SimbadObject], report: Res
             uow.stars.set_values(star_id, {**position, "ecl_lat_deg": float(lat)})
     report.identifiers_added += len(identifiers)
     report.positions_adopted += len(positions)
-    report.refitted += refit_if_inputs_changed(uow, before, [s.star_id for s, _ in wanted])
+    refits = refit_if_inputs_changed(uow, before, [s.star_id for s, _ in wanted])
+    report.refitted += [r.star for r in refits]
+    report.moved |= moved_stars(refits)
 
 
 def _store(
@@ -201,6 +208,7 @@ def _store(
         uow.simbad.store(new)
         _apply(uow, targets, answers, report)
         uow.commit()
+    report.watched_budget_jobs += queue_watched_budgets(uow, report.moved)
     held = {normalize_identifier(n): s.name for s in targets.stars for n in (s.name, *s.identifiers)}
     report.names = [
         ResolvedName(

@@ -20,6 +20,7 @@ from polstd.polarimetry.spectra import estimate_teff
 from polstd.polarimetry.star_fits import FitSettings, PrecomputedFits, StarFit, fit_dict, fit_stars
 from polstd.polarimetry.variability import object_type_varies
 from polstd.progress import StageProgress
+from polstd.services.watched_sets import moved_stars, queue_watched_budgets
 
 if TYPE_CHECKING:
     from polstd.services.star_assignment import AssignmentPlan
@@ -190,9 +191,11 @@ def refit_stars(
     settings: FitSettings = FitSettings(),
     progress: StageProgress | None = None,
     executor=None,
+    by: str | None = None,
 ) -> list[RefitSummary]:
     """``polstd fit``: refit the named stars (or all) in one transaction (the fits on ``executor``'s cluster
-    when given: :mod:`polstd.execution`).  The fits are computed first, from
+    when given: :mod:`polstd.execution`), then queue the budgets of the watched sets whose members' fits
+    moved (``by``: who asked).  The fits are computed first, from
     a read of the catalog, and written by a short writer that re-reads the inputs (a star changed in
     between by another writer is fitted again there): other writers are not kept waiting by the fits."""
     if not (all_stars or names):
@@ -204,6 +207,7 @@ def refit_stars(
     with uow.writes():
         summaries = refit_in(uow, _star_ids(uow, names, all_stars), settings, precomputed=ahead)
         uow.commit()
+    queue_watched_budgets(uow, moved_stars(summaries), by=by)
     return summaries
 
 
@@ -308,10 +312,10 @@ def fit_input_signature(star) -> tuple[str, bool]:
     return estimate_teff(star.bp_rp, star.spectral_type).method, object_type_varies(star.object_type)
 
 
-def refit_if_inputs_changed(uow, before: dict[int, tuple[str, bool]], star_ids) -> list[str]:
+def refit_if_inputs_changed(uow, before: dict[int, tuple[str, bool]], star_ids) -> list[RefitSummary]:
     """Refit, in the open unit of work, the measured stars among ``star_ids`` whose
-    :func:`fit_input_signature` is no longer ``before``'s; returns their names."""
+    :func:`fit_input_signature` is no longer ``before``'s; returns their refits."""
     after = {s.id: fit_input_signature(s) for s in uow.stars.by_ids(star_ids)}
     changed = [i for i, signature in after.items() if signature != before.get(i)]
     measured = sorted(uow.measurements.filters_of(changed)) if changed else []
-    return [r.star for r in refit_in(uow, measured)] if measured else []
+    return refit_in(uow, measured) if measured else []
