@@ -123,7 +123,7 @@ def survey_identifier(prefix: str, text: str | None) -> tuple[str | None, Suspec
         return f"{prefix}{sign}{int(zone):02d} {int(digits.ljust(width, '0'))}", None
     try:
         return f"{prefix} {int(float(text))}", None
-    except ValueError:
+    except (ValueError, OverflowError):  # not a number, or inf/nan: kept as written
         return f"{prefix} {text}", None
 
 

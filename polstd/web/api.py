@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Depends, File, Form, Query, Request, Response, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Query, Request, Response, UploadFile
 
 from polstd.web.auth import (
     admin,
@@ -16,7 +16,7 @@ from polstd.web.auth import (
     uploaded,
     writer,
 )
-from polstd.web.requests import BudgetBody, SuggestBody, WatchBody
+from polstd.web.requests import BudgetBody, SetBody, SuggestBody, WatchBody
 
 router = APIRouter(dependencies=[Depends(reader)])
 
@@ -73,22 +73,11 @@ def one_set(request: Request, name: str, values: str | None = None) -> dict[str,
 
 
 @router.post("/sets", status_code=201, summary="Create a set (= polstd set create)")
-def create_set(
-    request: Request,
-    body: Annotated[
-        dict[str, Any],
-        Body(
-            examples=[
-                {"name": "mine", "scenario": "fpm", "band": 1, "weak": "HD 1", "polarized": ["HD 2", "HD 3"]}
-            ]
-        ),
-    ],
-    user=Depends(writer),
-) -> dict[str, Any]:
-    """``{"name", "scenario", "band", "weak", "polarized": [two names], "description"?, "force"?}``."""
+def create_set(request: Request, body: SetBody, user=Depends(writer)) -> dict[str, Any]:
+    """→ ``{"name", "warnings"}``."""
     from polstd.services.set_management import create_set_from
 
-    return create_set_from(uow(request), body, by=user.name)
+    return create_set_from(uow(request), body.model_dump(exclude_none=True), by=user.name)
 
 
 @router.delete("/sets/{name}", status_code=204, summary="Delete a set (admin)")

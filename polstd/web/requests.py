@@ -91,6 +91,20 @@ class SuggestBody(_Body):
     per_pair: int | None = Field(None, ge=0, le=MAX_LIST, description="confirmed triplets per polarized pair")
 
 
+class SetBody(_Body):
+    """A new calibrator set (``polstd set create``)."""
+
+    name: str = Field(min_length=1, max_length=128, description="the set's name")
+    scenario: Literal["fpm", "nd"] = Field(description="the observing scenario its members are chosen for")
+    band: int | str = Field(description="the CGI band")
+    weak: str = Field(min_length=1, max_length=128, description="the weakly polarized star")
+    polarized: Annotated[
+        list[Annotated[str, Field(min_length=1, max_length=128)]], Field(min_length=2, max_length=2)
+    ] = Field(description="the two polarized stars")
+    description: str | None = Field(None, max_length=1000, description="what the set is for")
+    force: bool = Field(False, description="create it despite the selection warnings")
+
+
 class WatchBody(_Body):
     """Watch a set (its saved budgets run again when an ingest moves a member's fit) or stop."""
 

@@ -201,3 +201,10 @@ def test_an_explicit_database_in_a_missing_folder_is_refused_and_a_new_one_is_an
     first = cli("sets")
     assert first.exit_code == 0 and f"created a new catalog at {new}" in first.stderr
     assert "created" not in cli("sets").stderr  # the second command opens it
+
+
+def test_a_catalogue_number_that_is_not_finite_is_kept_as_written():
+    from polstd.catalog.identifiers import survey_identifier
+
+    assert survey_identifier("HD", "inf") == ("HD inf", None)  # an OverflowError traceback before
+    assert survey_identifier("HD", "79837.0") == ("HD 79837", None)

@@ -216,3 +216,34 @@ def test_a_night_jobs_error_names_the_uploaded_files(service, tmp_path):
         "again.csv: night 2026-12-01 was ingested before"
     )
     assert "polstd-job-" not in job["error"]
+
+
+def test_the_budget_form_takes_what_the_cli_takes(service):
+    client, _, _ = service
+    token = _signed_in(client)
+    for target, expected in (("abc", 422), ("30,60", 303), ("all", 303), ("nan", 422)):
+        answer = client.post(
+            "/sets/fpm/budget",
+            data={"csrf": token, "band": "1", "realizations": "500", "target_pa": target},
+            follow_redirects=False,
+        )
+        assert answer.status_code == expected, (target, answer.text[:300])
+    client.cookies.clear()
+    anonymous = client.post("/sets/fpm/budget", data={"csrf": _page_csrf_of(client), "band": "1"})
+    assert anonymous.status_code == 401
+
+
+def _page_csrf_of(client) -> str:
+    return client.get("/login").text.split('name="csrf" value="')[1].split('"')[0]
+
+
+def test_a_set_body_is_a_documented_model(service):
+    client, _, tokens = service
+    olga = bearer(tokens["olga"])
+    one = {"name": "x", "scenario": "fpm", "band": 1, "weak": "TYC 3963-164-1", "polarized": ["Glass C"]}
+    answer = client.post("/api/v1/sets", json=one, headers=olga)
+    assert answer.status_code == 422 and answer.json()["field"] == "polarized"
+    schema = client.get("/api/openapi.json").json()["components"]["schemas"]
+    for model in ("BudgetBody", "SuggestBody", "SetBody", "WatchBody"):
+        fields = schema[model]["properties"]
+        assert all(f.get("description") for f in fields.values()), model  # every field documented
