@@ -9,6 +9,7 @@ from rich.table import Table
 from rich.text import Text
 
 from polstd.json_text import strict_json
+from polstd.services.star_details import KIND_NOTE
 from polstd_cli.resolve import ResolveOption, finish_ingest
 from polstd_cli.support import (
     PolstdGroup,
@@ -113,9 +114,11 @@ def star_command(
         if details[k] is not None
     }
     console.print(", ".join(f"{k} {v}" for k, v in photometry.items()) or "no photometry")
-    table = Table(title="Measurements (percent, degrees)")
-    for column in ("source", "filter", "λ [nm]", "p", "PA", "q", "u", "model q", "model u", "epoch"):
-        table.add_column(column)
+    # no box: the values of eleven columns fit in 120 characters without wrapping
+    table = Table(title="Measurements (percent, degrees)", caption=KIND_NOTE, box=None, header_style="bold")
+    table.add_column("source", overflow="fold", min_width=14)  # the values never wrap: the source's name does
+    for column in ("kind", "filter", "λ [nm]", "p", "PA", "q", "u", "model q", "model u", "epoch (UTC)"):
+        table.add_column(column, no_wrap=True)
     for m in details["measurements"]:
 
         def fmt(x, d=3):
@@ -123,6 +126,7 @@ def star_command(
 
         table.add_row(
             m["source"],
+            m["kind_label"],
             m["filter"],
             fmt(m["wavelength_nm"], 0),
             f"{fmt(m['p'])}±{fmt(m['p_err'])}",
@@ -131,7 +135,7 @@ def star_command(
             fmt(m["u"]),
             fmt(m.get("model_q")),
             fmt(m.get("model_u")),
-            m["epoch"] or "",
+            (m["epoch"] or "").replace("T", " ")[:16],  # to the minute
         )
     console.print(table)
     fit = details["fit"]

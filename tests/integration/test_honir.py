@@ -285,3 +285,15 @@ def test_reduced_input_and_constants_commands(cli, tmp_path):
     assert [(r["version"], r["band"]) for r in rows] == [("2026b", "V"), ("2026b", "R"), ("2026b", "I")]
     bad = cli("honir", "constants", "set", "--version", "x", "--band", "V", "--efficiency", "0")
     assert bad.exit_code == 1 and "efficiency" in bad.stderr
+
+
+def test_a_stars_measurement_listing_says_which_rows_are_sets_and_which_combined(cli, tmp_path):
+    from honir_generator import glass_c_night
+
+    assert cli("ingest", "honir", str(glass_c_night(tmp_path))).exit_code == 0
+    shown = json.loads(cli("star", "Glass C", "--json").stdout)["measurements"]
+    labels = {m["kind_label"] for m in shown}
+    assert {"combined", "set 1", "set 3"} <= labels
+    assert all(m["set"] is not None for m in shown if m["kind"] == "set")
+    table = cli("star", "Glass C").stdout
+    assert "kind" in table and "combined" in table and "set 2" in table and "fit uses the combined" in table
