@@ -9,7 +9,7 @@ from rich.table import Table
 from rich.text import Text
 
 from polstd.json_text import strict_json
-from polstd.services.star_details import KIND_NOTE
+from polstd.polarimetry.fit_inputs import KIND_NOTE
 from polstd_cli.resolve import ResolveOption, finish_ingest
 from polstd_cli.support import (
     PolstdGroup,

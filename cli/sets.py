@@ -187,7 +187,10 @@ def set_suggest(
     ctx: typer.Context,
     scenario: Annotated[str, typer.Option(help="fpm | nd")],
     band: Annotated[int, typer.Option(help="CGI band")],
-    selection: Annotated[str | None, typer.Option("--select", help="saved selection [all stars]")] = None,
+    selection: Annotated[
+        str | None,
+        typer.Option("--select", help="a saved selection, or the built-in cvz, faint, bright [all stars]"),
+    ] = None,
     start: Annotated[str | None, typer.Option(help="first date [2026-10-30]")] = None,
     end: Annotated[str | None, typer.Option(help="last date [18 months later]")] = None,
     top: Annotated[int, typer.Option(help="suggestions to show")] = 10,

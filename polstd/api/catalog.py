@@ -84,13 +84,31 @@ class Catalog:
 
         return StarView(star_details(self._uow(), name, spectra_dir))
 
-    def select(self, sample: str = "all", cls: str = "all", criteria: str | None = None):
+    def select(
+        self, sample: str = "all", cls: str = "all", criteria: str | None = None, unknown: str = "drop"
+    ):
         """The candidates that pass the selection cuts (a QTable with units and a SkyCoord column ``coord``;
-        ``meta["funnel"]`` says how many stars each cut kept).  ``sample``: all | faint | bright; ``cls``:
-        all | polarized | weak; ``criteria``: a TOML file of cuts."""
+        ``meta["funnel"]`` says how many stars each cut kept, and how many it could not decide).
+
+        Parameters
+        ----------
+        sample
+            all | faint | bright.
+        cls
+            all | polarized | weak.
+        criteria
+            A TOML file of cuts.
+        unknown
+            drop | keep the stars a cut cannot decide (without Gaia data, every Gaia cut).
+
+        Returns
+        -------
+        astropy.table.QTable
+            The candidates.
+        """
         from polstd.services.candidate_selection import run_selection, selection_json
 
-        return candidates_table(selection_json(run_selection(self._uow(), sample, cls, criteria)))
+        return candidates_table(selection_json(run_selection(self._uow(), sample, cls, criteria, unknown)))
 
     def ingest_measurements(
         self, path: str, *, source: str | None = None, reference: str | None = None, p_unit: str | None = None

@@ -9,9 +9,14 @@ the current Band 1 prediction when there is one, else the measured p
 (``p_from = "measured"`` in a class cut uses the measured p alone).
 
 Each cut sees the stars that passed the previous cuts and sorts them into
-pass, fail and *unknown* (a value it needs is missing).  Unknown stars do not
+pass, fail and *unknown* (a value it needs is missing).  By default unknown stars do not
 go on to the next cut — they are never silently kept — and the funnel reports
-how many there were at each step, so they are never silently dropped either.
+how many there were at each step, so they are never silently dropped either.  With ``unknown="keep"``
+they go on, and each candidate names the cuts it was unknown at (a fresh catalog has no Gaia data: every
+Gaia cut is unknown there, and a planner still wants the candidates).
+
+The paper's samples are built-in selections (:data:`BUILTIN_SELECTIONS`): ``cvz`` (the four cuts above),
+``faint`` and ``bright`` (with their sample cut), usable wherever a saved selection's name is.
 """
 
 from __future__ import annotations
@@ -254,17 +259,44 @@ def criteria(sample: str = "all", pol_class: str = "all", toml_path: str | Path 
     return cuts
 
 
-def apply_cuts(stars: StarColumns, cuts: list[Cut]) -> tuple[np.ndarray, list[FunnelStep]]:
-    """The boolean mask of the candidates and the funnel."""
+#: What to do with a star a cut cannot decide (a value it needs is missing).
+UNKNOWN_POLICIES = ("drop", "keep")
+#: The paper's samples as selections anyone can name (sample, class), built from the catalog when used.
+BUILTIN_SELECTIONS = {"cvz": ("all", "all"), "faint": ("faint", "all"), "bright": ("bright", "all")}
+
+
+def apply_cuts(
+    stars: StarColumns, cuts: list[Cut], unknown: str = "drop"
+) -> tuple[np.ndarray, list[FunnelStep], np.ndarray]:
+    """The boolean mask of the candidates, the funnel, and (stars × cuts) where each cut could not decide.
+
+    Parameters
+    ----------
+    stars
+        The catalog's columns.
+    cuts
+        The cuts, in order.
+    unknown
+        ``drop`` (a star a cut cannot decide goes no further) or ``keep`` (it goes on).
+
+    Returns
+    -------
+    tuple
+        The candidates' mask, the funnel (one step per cut), and the undecided matrix.
+    """
+    if unknown not in UNKNOWN_POLICIES:
+        raise InputError(f"choose keep or drop, got {unknown!r}", field="unknown")
     remaining = np.ones(len(stars), dtype=bool)
-    funnel = []
-    for cut in cuts:
+    funnel, undecided = [], np.zeros((len(stars), len(cuts)), dtype=bool)
+    for k, cut in enumerate(cuts):
         function = CUTS[cut.name][0]
-        passes, unknown = function(stars, {**DEFAULT_OPTIONS.get(cut.name, {}), **cut.options})
+        passes, cannot = function(stars, {**DEFAULT_OPTIONS.get(cut.name, {}), **cut.options})
         considered = int(remaining.sum())
-        unknown_here = remaining & unknown
-        remaining = remaining & passes & ~unknown
+        undecided[:, k] = remaining & cannot
+        remaining = remaining & ((passes & ~cannot) | (cannot if unknown == "keep" else False))
         funnel.append(
-            FunnelStep(cut.name, cut.description, considered, int(remaining.sum()), int(unknown_here.sum()))
+            FunnelStep(
+                cut.name, cut.description, considered, int(remaining.sum()), int(undecided[:, k].sum())
+            )
         )
-    return remaining, funnel
+    return remaining, funnel, undecided

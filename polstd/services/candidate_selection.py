@@ -9,6 +9,7 @@ import numpy as np
 
 from polstd.catalog.gaia import NEIGHBOUR_RADIUS_ARCSEC
 from polstd.catalog.selection import (
+    BUILTIN_SELECTIONS,
     NEIGHBOUR_DELTA_G,
     Cut,
     FunnelStep,
@@ -18,7 +19,7 @@ from polstd.catalog.selection import (
 )
 from polstd.criteria import brightness_sample, polarization_class
 from polstd.db.records import SelectionInputs
-from polstd.errors import ConflictError, InputError
+from polstd.errors import ConflictError, InputError, NotFoundError
 from polstd.garbage_collection import cyclic_gc_paused
 from polstd.polarimetry.variability import object_type_varies
 
@@ -32,6 +33,7 @@ class SelectionResult:
     candidates: list[dict[str, Any]]
     sample: str
     pol_class: str
+    unknown: str = "drop"
 
 
 def _columns(inputs) -> StarColumns:
@@ -117,16 +119,21 @@ def selection_inputs(uow) -> SelectionInputs:
 
 
 def run_selection(
-    uow, sample: str = "all", pol_class: str = "all", criteria_file: str | None = None
+    uow,
+    sample: str = "all",
+    pol_class: str = "all",
+    criteria_file: str | None = None,
+    unknown: str = "drop",
 ) -> SelectionResult:
-    """Apply the cuts to every star of the catalog."""
+    """Apply the cuts to every star of the catalog (``unknown``: keep or drop the stars a cut cannot
+    decide; a kept candidate lists those cuts in ``unknown_at``)."""
     cuts = criteria(sample, pol_class, criteria_file)
     with cyclic_gc_paused():  # a whole catalog's rows, read and kept until the columns are built
         with uow:
             inputs = selection_inputs(uow)
         columns = _columns(inputs)
     stars = inputs.stars
-    mask, funnel = apply_cuts(columns, cuts)
+    mask, funnel, undecided = apply_cuts(columns, cuts, unknown)
     candidates = []
     for i in np.flatnonzero(mask):
         s = stars[i]
@@ -148,15 +155,52 @@ def run_selection(
                 "independent_measurements": int(columns.independent_measurements[i]),
                 "class": polarization_class(None if np.isnan(p) else float(p)),
                 "sample": brightness_sample(s.gaia_g),
+                "unknown_at": [cut.name for cut, cannot in zip(cuts, undecided[i], strict=True) if cannot],
             }
         )
-    return SelectionResult(cuts, funnel, candidates, sample, pol_class)
+    return SelectionResult(cuts, funnel, candidates, sample, pol_class, unknown)
+
+
+def selection_star_ids(uow, name: str) -> tuple[list[int], str]:
+    """The stars of a selection by name: a saved one, else a built-in sample (:data:`BUILTIN_SELECTIONS`:
+    cvz, faint, bright) computed from the catalog as it is, keeping the stars a cut cannot decide (a catalog
+    without Gaia data would otherwise have none). Returns the ids and where they come from.
+
+    Parameters
+    ----------
+    uow
+        The unit of work.
+    name
+        The selection's name.
+
+    Returns
+    -------
+    tuple
+        The star ids, and a description of the selection for provenance.
+    """
+    with uow:
+        saved = uow.selections.exists(name)
+        if saved:
+            return uow.selections.star_ids(name), f"saved selection {name!r}"
+    if name not in BUILTIN_SELECTIONS:
+        known = ", ".join(BUILTIN_SELECTIONS)
+        raise NotFoundError(
+            f"no saved selection called {name!r} (save one with 'polstd select --save NAME'; built in: {known})"
+        )
+    sample, pol_class = BUILTIN_SELECTIONS[name]
+    result = run_selection(uow, sample, pol_class, unknown="keep")
+    undecided = sum(1 for c in result.candidates if c["unknown_at"])
+    return [c["star_id"] for c in result.candidates], (
+        f"built-in selection {name!r} (Mizuki et al. 2026's cuts, sample {sample}; {len(result.candidates)} "
+        f"stars, {undecided} of them kept where a cut lacked a value)"
+    )
 
 
 def selection_json(result: SelectionResult) -> dict[str, Any]:
     """``{"funnel": [{"cut", "remaining", "unknown", ...}], "candidates": [...]}``."""
     return {
         "funnel": [asdict(step) for step in result.funnel],
+        "unknown": result.unknown,
         "candidates": result.candidates,
         "criteria": [{"name": c.name, **c.options} for c in result.cuts],
     }

@@ -24,6 +24,7 @@ from polstd.errors import InputError
 from polstd.io.atomic import write_text, write_with
 from polstd.io.latex import escape, latex_table
 from polstd.polarimetry.passbands import cgi_band
+from polstd.services.candidate_selection import selection_star_ids
 from polstd.services.set_values import values_in_band
 from polstd.times import iso_utc
 
@@ -487,8 +488,9 @@ def export_catalog(
             import pyarrow  # noqa: F401
         except ImportError:
             raise InputError("parquet export needs pyarrow: pip install 'polstd[parquet]'") from None
+    ids, _ = selection_star_ids(uow, selection) if selection else (None, "")
     with uow:
-        ids = uow.selections.star_ids(selection) if selection else uow.stars.all_ids()
+        ids = uow.stars.all_ids() if ids is None else ids
         stars = uow.stars.by_ids(ids)
         fits = uow.fits.current(ids)
         predictions = uow.fits.band_values(ids, ("1", "2", "3", "4"))

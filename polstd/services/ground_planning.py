@@ -9,6 +9,7 @@ from polstd.observing.ground import GroundConstraints, ground_visibility, site
 from polstd.observing.honir_plan import PlanCandidate, candidate, schedule_night
 from polstd.observing.periods import date_range
 from polstd.observing.targets import SkyTarget
+from polstd.services.candidate_selection import selection_star_ids
 from polstd.times import parse_date
 
 
@@ -28,8 +29,9 @@ def visibility_from_site(
 
 def plan_candidates(uow, selection: str | None) -> list[PlanCandidate]:
     """Every star of a saved selection (or the catalog) with what it has been measured in."""
+    ids, _ = selection_star_ids(uow, selection) if selection else (None, "")
     with uow:
-        ids = uow.selections.star_ids(selection) if selection else uow.stars.all_ids()
+        ids = uow.stars.all_ids() if ids is None else ids
         stars = uow.stars.by_ids(ids)
         measurements = uow.measurements.of_stars(ids, kinds=("single", "combined"), with_names=False)
         predictions = uow.fits.band_values(ids, ("1",))

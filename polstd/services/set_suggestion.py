@@ -35,6 +35,7 @@ from polstd.polarimetry.passbands import cgi_band
 from polstd.polarimetry.variability import object_type_varies
 from polstd.progress import StageProgress
 from polstd.services.budget_runs import check_budget_size
+from polstd.services.candidate_selection import selection_star_ids
 
 if TYPE_CHECKING:
     from polstd.db.records import StarRecord
@@ -48,10 +49,12 @@ class Candidate(NamedTuple):
     fit_id: int
 
 
-def candidate_pool(uow, scenario: str, band: str, selection: str | None) -> list[Candidate]:
-    """Every candidate in the scenario's sample with a class in the band."""
+def candidate_pool(uow, scenario: str, band: str, selection: str | None) -> tuple[list[Candidate], str]:
+    """Every candidate in the scenario's sample with a class in the band, and where the pool comes from (a
+    saved selection, a built-in one, or every star)."""
+    ids, origin = selection_star_ids(uow, selection) if selection else (None, "every star of the catalog")
     with uow:
-        ids = uow.selections.star_ids(selection) if selection else uow.stars.all_ids()
+        ids = uow.stars.all_ids() if ids is None else ids
         stars = uow.stars.by_ids(ids)
         values = uow.fits.band_values(ids, (band,))
         flags = uow.fits.current_flags()
@@ -77,7 +80,7 @@ def candidate_pool(uow, scenario: str, band: str, selection: str | None) -> list
                 len(filters.get(star.id, ())),
             )
             pool.append(Candidate(member, star, value.fit_id))
-    return pool
+    return pool, origin
 
 
 def with_member_values(uow, lines: list[dict[str, Any]], candidates: list[Candidate]) -> list[dict[str, Any]]:
@@ -229,7 +232,7 @@ def run_suggestion(
     realizations, seed = request.realizations, request.seed
     start, end = request.start, request.end
     clock = time.perf_counter()
-    candidates = candidate_pool(uow, scenario, band, selection)
+    candidates, origin = candidate_pool(uow, scenario, band, selection)
     weak, polarized = _roles(candidates, scenario, band)
     stars = {c.member.name: c.star for c in candidates}
     first, last = date_range(start, end)
@@ -262,6 +265,7 @@ def run_suggestion(
     return {
         "model": "common date",
         "scenario": scenario,
+        "selection": origin,
         "band": int(band),
         "start": first.isoformat(),
         "end": last.isoformat(),
@@ -408,7 +412,7 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
     clock = time.perf_counter()
     with uow:
         convention = uow.plans.current_convention()
-    candidates = candidate_pool(uow, request.scenario, band, request.selection)
+    candidates, origin = candidate_pool(uow, request.scenario, band, request.selection)
     weak, polarized = _roles(candidates, request.scenario, band)
     check_triplet_count(len(weak), len(polarized), request.max_triplets)
     stars = {c.member.name: c.star for c in candidates}
@@ -433,6 +437,7 @@ def _plan_suggestion(uow, request: SuggestionRequest, band: str, progress, execu
     return {
         "model": "plan",
         "scenario": request.scenario,
+        "selection": origin,
         "band": int(band),
         "start": sky.first.isoformat(),
         "end": sky.last.isoformat(),

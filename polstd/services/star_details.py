@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from polstd.polarimetry.band_designs import DesignFactory
+from polstd.polarimetry.fit_inputs import kind_label
 from polstd.polarimetry.serkowski import band_average_serkowski, k_of_lambda
 from polstd.polarimetry.spectra import estimate_teff
 from polstd.polarimetry.star_fits import FitMeasurement, make_design_factory
@@ -42,31 +43,6 @@ def _measurement_entry(m) -> dict[str, Any]:
         "reference": m.original_reference,
         "flags": m.flags,
     }
-
-
-#: How a star's measurement listings name each kind of row (a HONIR night stores its sets and their combined
-#: value: only the combined value enters the fit, so the listing says which row is which).
-KIND_LABELS = {"single": "single", "combined": "combined", "set": "set {n}"}
-#: The listings' note on the kinds.
-KIND_NOTE = "a HONIR night's sets are combined per band: the fit uses the combined and single rows"
-
-
-def kind_label(kind: str, set_number: int | None) -> str:
-    """The kind of a measurement row as the listings show it (``set 2``, ``combined``, ``single``).
-
-    Parameters
-    ----------
-    kind
-        The row's kind (``single``, ``set``, ``combined``).
-    set_number
-        The HONIR set number of a ``set`` row.
-
-    Returns
-    -------
-    str
-        The label.
-    """
-    return KIND_LABELS.get(kind, kind).format(n=set_number if set_number is not None else "?")
 
 
 def star_details(

@@ -40,6 +40,9 @@ class SelectionRepository(Repository):
             )
         return selection_id
 
+    def exists(self, name: str) -> bool:
+        return self.session.scalars(select(Selection.id).where(Selection.name == name)).first() is not None
+
     def star_ids(self, name: str) -> list[int]:
         """The stars of a saved selection; NotFoundError when there is none of that name."""
         selection_id = self.session.scalars(select(Selection.id).where(Selection.name == name)).one_or_none()
