@@ -46,6 +46,8 @@ def render_report(report: dict[str, Any]) -> None:
 
     console = stdout_console()
     config = report["config"]
+    for line in headline(report):
+        console.print(line, soft_wrap=True)  # never hard-wrapped: it names a command to copy
     table = Table(
         title=f"LPF error budget — set {report['set']}, CGI Band {report['band']}",
         caption="LPF in percentage points (pp); each term run alone, all other errors off",
@@ -85,6 +87,35 @@ def render_report(report: dict[str, Any]) -> None:
         f"target: p = {config['target_p_pct']:g} %, PA = {config['target_pa_deg']:g}° (the paper does not "
         f"state its target)",
     )
+
+
+def geometry_line(config: dict[str, Any]) -> str:
+    """Which geometry the run used, in a planner's words (the first line of a budget's output)."""
+    geometry = config.get("geometry") or {"kind": "common"}
+    if geometry["kind"] == "member":
+        dates = ", ".join(
+            f"{c['star']} {d}" for c, d in zip(config["calibrators"], geometry["member_dates"], strict=False)
+        )
+        return f"geometry: each member on its own date, at the roll that puts it on its axis ({dates})"
+    if geometry["kind"] == "given":
+        return "geometry: the member rolls given (dates, rolls or a saved plan)"
+    return "geometry: one common nominal roll for every member (--geometry member: each on its own date)"
+
+
+def headline(report: dict[str, Any]) -> list[str]:
+    """The first lines of a budget: its geometry and, when the RMSE cannot be trusted as a summary, what to
+    quote instead and what to do next."""
+    lines = [geometry_line(report["config"])]
+    total = report["total"]
+    if total.get("heavy_tailed") or not total.get("converged", True):
+        lines.append(
+            f"headline: the RMSE ({_fmt(total['rmse_pp'])} ± {_fmt(total['rmse_se_pp'])} pp) is dominated by rare, "
+            f"nearly singular calibrations and is {'not converged' if not total.get('converged', True) else 'heavy-tailed'}: "
+            f"quote the median {total['median_pp']:+.2f} pp and the 16-84 % interval "
+            f"[{total['p16_pp']:+.2f}, {total['p84_pp']:+.2f}] pp; 'polstd plan {report['set']} --band "
+            f"{report['band']}' chooses dates and rolls that avoid them"
+        )
+    return lines
 
 
 def _reconstruction_text(report: dict[str, Any]) -> str:
@@ -312,6 +343,13 @@ def run_command(
         float | None, typer.Option(help="enclosed-flux fraction instead of the Airy model")
     ] = None,
     nominal_roll: Annotated[float | None, typer.Option(help="nominal roll φ0, deg [chosen]")] = None,
+    geometry: Annotated[
+        str,
+        typer.Option(
+            help="auto | common (one nominal roll for every member) | member (each on the date whose roll puts it "
+            "on its axis); auto: common when that roll meets the paper's rule, else member"
+        ),
+    ] = "auto",
     roll_offsets: Annotated[str, typer.Option(help="roll offsets about φ0, deg")] = "-15,15",
     mueller: Annotated[str, typer.Option(help="model | identity | FILE.json")] = "model",
     weak_as_measured: Annotated[
@@ -374,6 +412,7 @@ def run_command(
         dither=dither,
         f_enc=f_enc,
         nominal_roll_deg=nominal_roll,
+        geometry=geometry,
         roll_offsets_deg=parse_roll_offsets(roll_offsets),
         mueller=mueller,
         weak_as_measured=weak_as_measured,

@@ -85,6 +85,10 @@ class BudgetRequest:
     reconstruction: str = "full"
     #: A saved plan whose member rolls to use (a name, or ``latest`` for this set and band).
     plan: str | None = None
+    #: auto | common | member (:data:`polstd.budget.geometry.GEOMETRIES`): one nominal roll for every member,
+    #: or each member on the date whose nominal roll best puts it on its axis; auto: common when that roll
+    #: meets the paper's rule, else per member. Dates, rolls or a plan given decide instead.
+    geometry: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -106,6 +110,9 @@ class PreparedBudget:
     #: The instrument convention of the catalog (version, sign, axis offset), and the saved plan used.
     convention: dict[str, Any] | None = None
     plan: dict[str, Any] | None = None
+    #: How the rolls were decided: ``{"kind": "common" | "member" | "given", ...}`` (see
+    #: :func:`polstd.services.budget_runs.prepare_budget`).
+    geometry: dict[str, Any] | None = None
 
     @property
     def engine_inputs(self) -> BudgetInputs:

@@ -61,6 +61,101 @@ def axis_alignment_cost(polarized_pa_deg: ArrayLike, nominal_roll_deg: ArrayLike
     return np.minimum(dq1**2 + du2**2, du1**2 + dq2**2)
 
 
+#: One common roll meets the paper's rule ("the polarized calibrators' instrument-frame PAs aligned with Q and
+#: U") when each polarized calibrator's 2θ' is within this angle of its axis: a quarter of the way to the other
+#: axis (cos 22.5° = 92 % of its polarization on its axis). fpm's common roll leaves them 17° off, nd's 31°.
+COMMON_ROLL_MAX_MISALIGNMENT_DEG = 22.5
+#: The budget's geometries: ``auto`` (common when one roll meets the rule, else per member), ``common`` (one
+#: nominal roll for all), ``member`` (each member on the date whose nominal roll best meets the rule).
+GEOMETRIES = ("auto", "common", "member")
+
+
+def axis_misalignments_deg(polarized_pa_deg: ArrayLike, rolls_deg: ArrayLike) -> tuple[float, float]:
+    """How far (degrees, in 2θ') each polarized calibrator is from its axis, one on Q and the other on U
+    under the better assignment, each observed at its own nominal roll (or both at one).
+
+    Parameters
+    ----------
+    polarized_pa_deg
+        The two polarized calibrators' PAs (deg).
+    rolls_deg
+        Their nominal rolls (deg): one for both, or one each.
+
+    Returns
+    -------
+    tuple of float
+        The two misalignments, in the calibrators' order.
+    """
+    pa = np.asarray(polarized_pa_deg, dtype=float)
+    psi = 2.0 * (pa - np.broadcast_to(np.asarray(rolls_deg, dtype=float), pa.shape))
+    q_first = np.abs([angle_difference_deg(psi[0], 0.0), angle_difference_deg(psi[1], 90.0)])
+    u_first = np.abs([angle_difference_deg(psi[0], 90.0), angle_difference_deg(psi[1], 0.0)])
+    best = q_first if np.sum(q_first**2) <= np.sum(u_first**2) else u_first
+    return float(best[0]), float(best[1])
+
+
+def common_roll_misalignments(polarized_pa_deg: ArrayLike, step_deg: float = 0.01) -> tuple[float, float]:
+    """The two polarized calibrators' misalignments (deg, in 2θ') at the common nominal roll that best meets
+    the paper's rule (the least sum of squares, as :func:`choose_nominal_roll`'s).
+
+    Parameters
+    ----------
+    polarized_pa_deg
+        The two polarized calibrators' PAs (deg).
+    step_deg
+        The roll grid's step.
+
+    Returns
+    -------
+    tuple of float
+        The misalignments.
+    """
+    grid = np.arange(0.0, 180.0, step_deg)
+    roll = float(grid[int(np.argmin(axis_alignment_cost(polarized_pa_deg, grid)))])
+    return axis_misalignments_deg(polarized_pa_deg, roll)
+
+
+def member_dates_on_axes(
+    pa_deg: ArrayLike, polarized: ArrayLike, nominal_by_member: list[np.ndarray]
+) -> tuple[list[int], tuple[float, float]]:
+    """The paper's rule per member: each polarized calibrator observed on the date whose nominal roll puts
+    its 2θ' closest to its axis (one on Q, the other on U: the assignment with the smaller sum of squares;
+    the earliest of tied dates), the weak star on its visible date nearest the first polarized member's.
+
+    Parameters
+    ----------
+    pa_deg
+        The three calibrators' PAs (deg), in the set's order.
+    polarized
+        Which of them are polarized (two).
+    nominal_by_member
+        Each calibrator's nominal roll (deg) on each of its visible dates, in date order.
+
+    Returns
+    -------
+    tuple
+        The index of each calibrator's chosen date in its own dates, and the two polarized calibrators'
+        misalignments (deg, in 2θ').
+    """
+    pa = np.asarray(pa_deg, dtype=float)
+    which = [k for k, p in enumerate(np.asarray(polarized, dtype=bool)) if p]
+    if len(which) != 2:
+        raise GeometryError("a calibrator set needs exactly two polarized stars")
+    best: tuple[float, list[int], tuple[float, float]] | None = None
+    for axes in ((0.0, 90.0), (90.0, 0.0)):
+        chosen, misses = [], []
+        for k, axis in zip(which, axes, strict=True):
+            miss = np.abs(angle_difference_deg(2.0 * (pa[k] - nominal_by_member[k]), axis))
+            chosen.append(int(np.argmin(miss)))
+            misses.append(float(miss[chosen[-1]]))
+        total = misses[0] ** 2 + misses[1] ** 2
+        if best is None or total < best[0]:
+            best = (total, chosen, (misses[0], misses[1]))
+    assert best is not None
+    picks = dict(zip(which, best[1], strict=True))
+    return [picks.get(k, -1) for k in range(len(pa))], best[2]
+
+
 @dataclass(frozen=True)
 class RollChoice:
     """The rolls at which the calibration is simulated.

@@ -77,7 +77,10 @@ def budget_config(prepared: PreparedBudget) -> dict[str, Any]:
         "member_rolls_deg": None
         if inputs.member_rolls_deg is None
         else [list(r) for r in inputs.member_rolls_deg],
-        "member_dates": list(request.member_dates) if request.member_dates else None,
+        "member_dates": list(request.member_dates)
+        if request.member_dates
+        else (prepared.geometry or {}).get("member_dates"),
+        "geometry": prepared.geometry,
         "axis_offset_deg": request.axis_offset_deg,
         "roll_offsets_deg": list(request.roll_offsets_deg),
         "rolls_deg": list(prepared.rolls.rolls_deg),
@@ -133,7 +136,11 @@ def _results(result: BudgetResult) -> dict[str, Any]:
             {"term": t.key, "star": t.star, "input": t.input_value, **_stats_dict(t.stats)}
             for t in result.terms
         ],
-        "total": _stats_dict(result.total),
+        "total": {
+            **_stats_dict(result.total),
+            "heavy_tailed": bool(result.total.heavy_tailed),
+            "converged": bool(result.total.converged),
+        },
         "quadrature_sum_pp": _finite(result.quadrature_sum_pp),
         "diagnostics": {
             "condition_number_x": [_finite(c) for c in d.condition_x],

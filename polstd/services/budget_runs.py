@@ -8,17 +8,28 @@ degrees at this interface; results in percentage points.
 
 from __future__ import annotations
 
+import datetime as dt
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from polstd.budget.configuration import BudgetRequest, PreparedBudget, configure_budget
 from polstd.budget.engine import ProgressCallback, total_realizations
+from polstd.budget.geometry import (
+    COMMON_ROLL_MAX_MISALIGNMENT_DEG,
+    GEOMETRIES,
+    common_roll_misalignments,
+    member_dates_on_axes,
+)
 from polstd.budget.inputs import BudgetLimits, validate_realizations
 from polstd.budget.report import run_prepared_budget
 from polstd.budget.targets import TargetGrid, parse_target_p, parse_target_pa
 from polstd.errors import InputError
+from polstd.observing.rolls import member_calendars, member_rolls_on_dates
 from polstd.polarimetry.passbands import cgi_band
 from polstd.services.set_values import values_in_band
+from polstd.services.visibility_queries import stars_for
 from polstd.times import iso_utc
 
 
@@ -73,11 +84,17 @@ def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = No
             f"each member at its nominal roll (Sun position angle + {request.axis_offset_deg:g}°) on "
             f"{', '.join(request.member_dates)}, plus the offsets"
         )
+    geometry: dict[str, Any] = {"kind": "given"} if member_rolls is not None else {"kind": "common"}
+    if member_rolls is None and request.nominal_roll_deg is None and request.member_rolls_deg is None:
+        chosen = member_geometry(uow, request, set_values)
+        if chosen is not None:
+            member_rolls, criterion, geometry = chosen
     prepared = configure_budget(
         request, set_values, member_rolls=member_rolls, member_rolls_criterion=criterion, limits=limits
     )
     return replace(
         prepared,
+        geometry=geometry,
         convention=convention.summary(),
         plan=None
         if plan is None
@@ -88,6 +105,80 @@ def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = No
             "convention_version": plan.convention_version,
         },
     )
+
+
+def member_geometry(uow, request: BudgetRequest, set_values) -> tuple[tuple, str, dict[str, Any]] | None:
+    """The paper's rule per member, when the request leaves the rolls to polstd: one common nominal roll
+    (None returned) when it puts each polarized calibrator within
+    :data:`~polstd.budget.geometry.COMMON_ROLL_MAX_MISALIGNMENT_DEG` of its axis in 2θ' (``auto``) or when
+    ``geometry`` is ``common``; else each member observed on the date of the CGI period whose nominal roll
+    best meets the rule (the members are separate visits anyway), at that roll plus the offsets.
+
+    Parameters
+    ----------
+    uow
+        The unit of work (the members' positions).
+    request
+        The budget asked for.
+    set_values
+        The set's values in the band.
+
+    Returns
+    -------
+    tuple or None
+        The member rolls, how they were chosen, and the geometry record; None for the common roll.
+    """
+    if request.geometry not in GEOMETRIES:
+        raise InputError(f"choose one of {', '.join(GEOMETRIES)}, got {request.geometry!r}", field="geometry")
+    calibrators = set_values.calibrators
+    pa = np.array([c.pa_deg for c in calibrators])
+    polarized = np.array([c.role == "polarized" for c in calibrators])
+    common_misses = common_roll_misalignments(pa[polarized])
+    if request.geometry == "common" or (
+        request.geometry == "auto" and max(common_misses) <= COMMON_ROLL_MAX_MISALIGNMENT_DEG
+    ):
+        return None
+    with uow:
+        positioned = all(m.star_id is not None for m in uow.sets.get(set_values.name).members)
+    if not positioned:  # reference values (zellem22): no star to put on a date
+        if request.geometry == "member":
+            raise InputError(
+                f"set {set_values.name} has reference values, not stars with positions: its members have no "
+                f"dates to be observed on (--geometry common)",
+                field="geometry",
+            )
+        return None
+    targets = stars_for(uow, set_name=set_values.name)
+    calendars = member_calendars(targets[:3], axis_offset_deg=request.axis_offset_deg)
+    picks, misses = member_dates_on_axes(pa, polarized, [c.nominal_deg for c in calendars])
+    first = int(np.flatnonzero(polarized)[0])
+    first_polarized = calendars[first].dates[picks[first]]
+    dates: list[str | dt.date] = [
+        c.dates[i] if i >= 0 else min(c.dates, key=lambda d: abs((d - first_polarized).days))
+        for c, i in zip(calendars, picks, strict=True)
+    ]
+    rolls = member_rolls_on_dates(targets, dates, request.roll_offsets_deg, request.axis_offset_deg)
+    named = [c.name for c, p in zip(calibrators, polarized, strict=True) if p]
+    reason = (
+        "asked for (--geometry member)"
+        if request.geometry == "member"
+        else f"one common roll leaves {named[int(np.argmax(common_misses))]} {max(common_misses):.0f}° from its axis "
+        f"in 2θ', beyond {COMMON_ROLL_MAX_MISALIGNMENT_DEG:g}°"
+    )
+    on_dates = ", ".join(f"{c.name} {d}" for c, d in zip(calibrators, dates, strict=True))
+    criterion = (
+        f"each member on its own date at its nominal roll there plus the offsets — the paper's rule per member "
+        f"({reason}): {on_dates}; the polarized ones {misses[0]:.1f}° and {misses[1]:.1f}° from their axes"
+    )
+    record = {
+        "kind": "member",
+        "member_dates": [str(d) for d in dates],
+        "misalignment_2theta_deg": {name: round(m, 2) for name, m in zip(named, misses, strict=True)},
+        "common_misalignment_2theta_deg": {
+            name: round(m, 2) for name, m in zip(named, common_misses, strict=True)
+        },
+    }
+    return rolls, criterion, record
 
 
 def check_budget_size(request: BudgetRequest, limits: BudgetLimits | None = None) -> None:

@@ -47,6 +47,9 @@ class BudgetBody(_Body):
     dither: bool | None = Field(None, description="3×3 dither [the set's]")
     f_enc: float | None = Field(None, gt=0, le=1, description="aperture enclosed-flux fraction")
     nominal_roll_deg: float | None = Field(None, description="nominal roll, deg [chosen]")
+    geometry: Literal["auto", "common", "member"] | None = Field(
+        None, description="one common roll, or each member on its own date [auto: per member when needed]"
+    )
     roll_offsets_deg: Annotated[list[float], Field(min_length=1, max_length=16)] | None = Field(
         None, description="roll offsets about the nominal roll, deg [±13]"
     )

@@ -162,7 +162,9 @@ def test_visibility_roll_plan_and_budget_on_dates(cli, tmp_path):
     roll = json.loads(cli("roll", "nd", "--start", "2026-11-01", "--end", "2027-10-31", "--json").stdout)
     best = roll["best_separate_days"]
     assert best["condition_number"] < 0.7 * roll["condition_number_shared_roll"]
-    before = json.loads(cli("budget", "nd", "--band", "1", "-n", "20000", "--json").stdout)
+    before = json.loads(  # one shared roll for every member (the default chooses per member now)
+        cli("budget", "nd", "--band", "1", "-n", "20000", "--geometry", "common", "--json").stdout
+    )
     after = json.loads(
         cli("budget", "nd", "--band", "1", "-n", "20000", "--json", "--dates", ",".join(best["dates"])).stdout
     )
