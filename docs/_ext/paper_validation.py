@@ -131,16 +131,13 @@ PAPER = {
 
 NOTES = {
     "N": (
-        "**ND is ill-conditioned, and a literal implementation shows it.** Its polarized stars are 14.4° "
-        "apart in PA, so their Stokes vectors are nearly parallel (cond(X) ≈ 190). With 0.33 % channel noise "
-        "the noisy calibration matrix is sometimes nearly singular and its inverse explodes: 10-13 % of the "
-        "realizations are off by more than 5 pp, every line carries the ≈ 0.7-0.8 pp offset of the weak star "
-        "(note W), and the total RMSE does not converge (its Monte Carlo standard error is 20-30 % of it: the "
-        "error of a ratio whose denominator comes near zero has no finite variance). The bulk of the "
-        "distribution (median ≈ 1.2 pp, 16-84 % half-width ≈ 2.5-2.8 pp) is not far from the paper's totals; "
-        "the paper's 1.74/1.92 pp cannot be the RMSE of this model with these inputs unless outliers were "
-        "clipped or a robust statistic used. polstd reports the RMSE, warns, and prints the median and "
-        "interval beside it."
+        "**ND's members are observed on dates of their own.** Its polarized stars are 14.4° apart in PA: one "
+        "common roll cannot put them on the Q and U axes (it leaves them 31° off in 2θ′, beyond the 22.5° "
+        "of polstd's rule), so polstd's default follows the paper's rule per member and observes each on the "
+        "date whose nominal roll puts it on its axis (the rolls line). In one common roll "
+        "(`polstd budget nd --geometry common`) their Stokes vectors are nearly parallel, the noisy "
+        "calibration matrix is sometimes nearly singular and the RMSE does not converge (the tests check "
+        "both: `tests/integration/test_budget_geometry.py`). The paper does not say which geometry it used."
     ),
     "W": (
         "**The weak-star offset.** The weak star is treated as unpolarized in the reconstruction while its "
@@ -253,10 +250,15 @@ def column_table(set_name: str, band: int, report: dict) -> str:
     )
     out.append(f"| fraction with \\|Δp\\| > 5 pp | | | | {100 * total['fraction_beyond_5pp']:.2f} % | | |")
     config = report["config"]
-    out.append(
-        f"| rolls; cond(X) | | | | {', '.join(f'{r:.1f}°' for r in config['rolls_deg'])}; "
-        f"{report['diagnostics']['condition_number_x'][0]:.0f} | | |"
-    )
+    rolls = ", ".join(f"{r:.1f}°" for r in config["rolls_deg"])
+    if config["member_rolls_deg"]:  # each member on its own date (the default geometry's rule per member)
+        rolls = "; ".join(
+            f"{c['star']} {d}: " + ", ".join(f"{r:.1f}°" for r in member)
+            for c, d, member in zip(
+                config["calibrators"], config["member_dates"], config["member_rolls_deg"], strict=False
+            )
+        )
+    out.append(f"| rolls; cond(X) | | | | {rolls}; {report['diagnostics']['condition_number_x'][0]:.0f} | | |")
     return "\n".join(out)
 
 
