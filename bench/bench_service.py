@@ -97,7 +97,7 @@ def page_paths(stars: int, rng: random.Random) -> tuple[str, str]:
         return kind, f"/?search={quote(f'bench {rng.randrange(stars)}')}"
     if choice < 0.7:
         return kind, f"/?sort={rng.choice(['-p_pct', 'gaia_g', 'dec_deg'])}&page={rng.randint(1, 20)}"
-    return kind, f"/?cls={rng.choice(['polarized', 'weak'])}&page={rng.randint(1, 5)}"
+    return kind, f"/?class={rng.choice(['polarized', 'weak'])}&page={rng.randint(1, 5)}"
 
 
 def client_loop(

@@ -10,6 +10,7 @@ from __future__ import annotations
 import bisect
 import itertools
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,11 +51,33 @@ def _entry(star, value, band: str) -> dict[str, Any]:
     }
 
 
+def natural_key(text: str) -> tuple:
+    """A name's natural sort key: its runs of digits compared as numbers (HD 10002 before HD 100029; as
+    strings, HD 100029 came between HD 10002 and HD 10009), the rest case-folded.
+
+    Parameters
+    ----------
+    text
+        A name.
+
+    Returns
+    -------
+    tuple
+        The key.
+    """
+    return tuple(
+        (0, int(part), "") if part.isdigit() else (1, 0, part.casefold()) for part in _RUNS.findall(text)
+    )
+
+
+_RUNS = re.compile(r"\d+|\D+")
+
+
 def _sort_key(key: str):
     def value(entry):
         v = entry[key]
         missing = v is None or (isinstance(v, float) and math.isnan(v))
-        return (missing, v.casefold() if isinstance(v, str) else (0 if missing else v))
+        return (missing, natural_key(v) if isinstance(v, str) else (0 if missing else v))
 
     return value
 

@@ -69,7 +69,7 @@ def catalog_page(
     request: Request,
     search: str = "",
     selection: str = "",
-    cls: str = "",
+    cls: Annotated[str, Query(alias="class")] = "",  # the API's name for the filter
     sample: str = "",
     band: str = "1",
     sort: str = "name",
@@ -90,7 +90,7 @@ def catalog_page(
         limit=PAGE_SIZE,
         offset=(page - 1) * PAGE_SIZE,
     )
-    query = {"search": search, "selection": selection, "cls": cls, "sample": sample, "band": band}
+    query = {"search": search, "selection": selection, "class": cls, "sample": sample, "band": band}
 
     def link(**changes) -> str:
         return "/?" + urlencode({**query, "sort": sort, "page": page, **changes})

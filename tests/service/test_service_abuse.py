@@ -247,3 +247,13 @@ def test_a_set_body_is_a_documented_model(service):
     for model in ("BudgetBody", "SuggestBody", "SetBody", "WatchBody"):
         fields = schema[model]["properties"]
         assert all(f.get("description") for f in fields.values()), model  # every field documented
+
+
+def test_the_catalog_page_filters_by_class_as_the_api_does(service):
+    client, _, _ = service
+    page = client.get("/", params={"class": "weak"}).text
+    api = client.get("/api/v1/stars", params={"class": "weak"}).json()
+    listed = [s["name"] for s in api["stars"]]
+    assert listed and all(name in page for name in listed)
+    assert "Glass C" not in page  # polarized: filtered out, not ignored
+    assert '<select name="class">' in page

@@ -39,3 +39,18 @@ def test_the_search_at_the_edges_of_the_identifiers():
     assert snapshot.matching_ids({""}) == {1, 2, 3, 4, 5, 6}
     assert snapshot.matching_ids({"2\x00"}) == set()
     assert snapshot_of([]).matching_ids({"hd"}) == set()
+
+
+def test_names_sort_naturally():
+    from polstd.services.star_listing import natural_key
+
+    names = ["HD 10009", "HD 100029", "HD 10002", "BD+62 2210", "HD 9", "hd 10", "CD-75 527"]
+    assert sorted(names, key=natural_key) == [
+        "BD+62 2210",
+        "CD-75 527",
+        "HD 9",
+        "hd 10",
+        "HD 10002",
+        "HD 10009",
+        "HD 100029",
+    ]
