@@ -96,7 +96,10 @@ def geometry_line(config: dict[str, Any]) -> str:
         dates = ", ".join(
             f"{c['star']} {d}" for c, d in zip(config["calibrators"], geometry["member_dates"], strict=False)
         )
-        return f"geometry: each member on its own date, at the roll that puts it on its axis ({dates})"
+        return (
+            f"geometry: each member on its own date, at the roll that puts it on its axis under the "
+            f"{geometry.get('sign', 'minus')} roll sign ({dates})"
+        )
     if geometry["kind"] == "given":
         return "geometry: the member rolls given (dates, rolls or a saved plan)"
     return "geometry: one common nominal roll for every member (--geometry member: each on its own date)"

@@ -150,7 +150,10 @@ def member_geometry(uow, request: BudgetRequest, set_values) -> tuple[tuple, str
         return None
     targets = stars_for(uow, set_name=set_values.name)
     calendars = member_calendars(targets[:3], axis_offset_deg=request.axis_offset_deg)
-    picks, misses = member_dates_on_axes(pa, polarized, [c.nominal_deg for c in calendars])
+    # The rule is met for the run's roll sign: θ' = θ − φ (minus) or θ + φ (plus, whose rolls are negated). The
+    # dates that put the members on their axes under one sign put them off under the other.
+    sign = -1.0 if request.sign == "plus" else 1.0
+    picks, misses = member_dates_on_axes(pa, polarized, [sign * c.nominal_deg for c in calendars])
     first = int(np.flatnonzero(polarized)[0])
     first_polarized = calendars[first].dates[picks[first]]
     dates: list[str | dt.date] = [
@@ -168,10 +171,12 @@ def member_geometry(uow, request: BudgetRequest, set_values) -> tuple[tuple, str
     on_dates = ", ".join(f"{c.name} {d}" for c, d in zip(calibrators, dates, strict=True))
     criterion = (
         f"each member on its own date at its nominal roll there plus the offsets — the paper's rule per member "
-        f"({reason}): {on_dates}; the polarized ones {misses[0]:.1f}° and {misses[1]:.1f}° from their axes"
+        f"({reason}): {on_dates}; the polarized ones {misses[0]:.1f}° and {misses[1]:.1f}° from their axes under "
+        f"the {request.sign} roll sign"
     )
     record = {
         "kind": "member",
+        "sign": request.sign,
         "member_dates": [str(d) for d in dates],
         "misalignment_2theta_deg": {name: round(m, 2) for name, m in zip(named, misses, strict=True)},
         "common_misalignment_2theta_deg": {

@@ -55,6 +55,16 @@ def test_the_first_line_names_the_geometry_and_an_unstable_rmse_says_what_to_quo
     assert "'polstd plan nd --band 1'" in lines[1]  # a command to copy, on one line
     first = cli("budget", "nd", "--band", "1", *FAST).stdout.splitlines()[0]
     assert first.startswith(
-        "geometry: each member on its own date, at the roll that puts it on its axis (HD 175634"
+        "geometry: each member on its own date, at the roll that puts it on its axis under the minus roll sign "
+        "(HD 175634"
     )
     assert cli("budget", "fpm", "--band", "1", "--geometry", "sideways").exit_code == 1
+
+
+def test_the_members_dates_follow_the_roll_sign(cli):
+    # θ' = θ − φ or θ + φ: the dates that put the members on their axes under one sign put them off under
+    # the other, so each sign gets its own (and each converges).
+    minus, plus = (_budget(cli, "nd", "--band", "1", "--sign", sign) for sign in ("minus", "plus"))
+    assert minus["config"]["geometry"]["member_dates"] != plus["config"]["geometry"]["member_dates"]
+    assert plus["config"]["geometry"]["sign"] == "plus" and plus["total"]["converged"]
+    assert max(plus["config"]["geometry"]["misalignment_2theta_deg"].values()) < 1.0
