@@ -258,7 +258,9 @@ def column_table(set_name: str, band: int, report: dict) -> str:
                 config["calibrators"], config["member_dates"], config["member_rolls_deg"], strict=False
             )
         )
-    out.append(f"| rolls; cond(X) | | | | {rolls}; {report['diagnostics']['condition_number_x'][0]:.0f} | | |")
+    out.append(
+        f"| rolls; cond(X) | | | | {rolls}; {report['diagnostics']['condition_number_x'][0]:.0f} | | |"
+    )
     return "\n".join(out)
 
 
