@@ -42,11 +42,11 @@ def _fmt(x: float | None, digits: int = 2) -> str:
 
 def render_report(report: dict[str, Any]) -> None:
     """The paper-style budget table with the inputs used, on stdout."""
-    from polstd.budget.report import term_label
+    from polstd.budget.report import budget_headline, term_label
 
     console = stdout_console()
     config = report["config"]
-    for line in headline(report):
+    for line in budget_headline(report):
         console.print(line, soft_wrap=True)  # never hard-wrapped: it names a command to copy
     table = Table(
         title=f"LPF error budget — set {report['set']}, CGI Band {report['band']}",
@@ -87,38 +87,6 @@ def render_report(report: dict[str, Any]) -> None:
         f"target: p = {config['target_p_pct']:g} %, PA = {config['target_pa_deg']:g}° (the paper does not "
         f"state its target)",
     )
-
-
-def geometry_line(config: dict[str, Any]) -> str:
-    """Which geometry the run used, in a planner's words (the first line of a budget's output)."""
-    geometry = config.get("geometry") or {"kind": "common"}
-    if geometry["kind"] == "member":
-        dates = ", ".join(
-            f"{c['star']} {d}" for c, d in zip(config["calibrators"], geometry["member_dates"], strict=False)
-        )
-        return (
-            f"geometry: each member on its own date, at the roll that puts it on its axis under the "
-            f"{geometry.get('sign', 'minus')} roll sign ({dates})"
-        )
-    if geometry["kind"] == "given":
-        return "geometry: the member rolls given (dates, rolls or a saved plan)"
-    return "geometry: one common nominal roll for every member (--geometry member: each on its own date)"
-
-
-def headline(report: dict[str, Any]) -> list[str]:
-    """The first lines of a budget: its geometry and, when the RMSE cannot be trusted as a summary, what to
-    quote instead and what to do next."""
-    lines = [geometry_line(report["config"])]
-    total = report["total"]
-    if total.get("heavy_tailed") or not total.get("converged", True):
-        lines.append(
-            f"headline: the RMSE ({_fmt(total['rmse_pp'])} ± {_fmt(total['rmse_se_pp'])} pp) is dominated by rare, "
-            f"nearly singular calibrations and is {'not converged' if not total.get('converged', True) else 'heavy-tailed'}: "
-            f"quote the median {total['median_pp']:+.2f} pp and the 16-84 % interval "
-            f"[{total['p16_pp']:+.2f}, {total['p84_pp']:+.2f}] pp; 'polstd plan {report['set']} --band "
-            f"{report['band']}' chooses dates and rolls that avoid them"
-        )
-    return lines
 
 
 def _reconstruction_text(report: dict[str, Any]) -> str:

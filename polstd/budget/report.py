@@ -41,6 +41,64 @@ def term_label(term: dict[str, Any]) -> str:
     return f"{label}: {term['star']}" if term.get("star") else label
 
 
+def _pp(x: float | None, digits: int = 2) -> str:
+    return "—" if x is None else f"{x:.{digits}f}"
+
+
+def geometry_line(config: dict[str, Any]) -> str:
+    """Which geometry the run used, in a planner's words (the first line of a budget's output).
+
+    Parameters
+    ----------
+    config
+        A budget JSON's ``config``.
+
+    Returns
+    -------
+    str
+        The line.
+    """
+    geometry = config.get("geometry") or {"kind": "common"}
+    if geometry["kind"] == "member":
+        dates = ", ".join(
+            f"{c['star']} {d}" for c, d in zip(config["calibrators"], geometry["member_dates"], strict=False)
+        )
+        return (
+            f"geometry: each member on its own date, at the roll that puts it on its axis under the "
+            f"{geometry.get('sign', 'minus')} roll sign ({dates})"
+        )
+    if geometry["kind"] == "given":
+        return "geometry: the member rolls given (dates, rolls or a saved plan)"
+    return "geometry: one common nominal roll for every member (--geometry member: each on its own date)"
+
+
+def budget_headline(report: dict[str, Any]) -> list[str]:
+    """The first lines of a budget (the CLI's and the job page's): its geometry and, when the RMSE cannot be
+    trusted as a summary, what to quote instead and what to do next.
+
+    Parameters
+    ----------
+    report
+        A single-target budget JSON.
+
+    Returns
+    -------
+    list of str
+        The lines.
+    """
+    lines = [geometry_line(report["config"])]
+    total = report["total"]
+    if total.get("heavy_tailed") or not total.get("converged", True):
+        lines.append(
+            f"headline: the RMSE ({_pp(total['rmse_pp'])} ± {_pp(total['rmse_se_pp'])} pp) is dominated by rare, "
+            f"nearly singular calibrations and is {'not converged' if not total.get('converged', True) else 'heavy-tailed'}: "
+            f"quote the median {total['median_pp']:+.2f} pp and the 16-84 % interval "
+            f"[{total['p16_pp']:+.2f}, {total['p84_pp']:+.2f}] pp; 'polstd plan {report['set']} --band "
+            f"{report['band']}' chooses dates and rolls that avoid them"
+        )
+    return lines
+
+
 def code_version() -> str:
     """polstd's version (with the commit for a development build)."""
     from polstd import __version__

@@ -33,12 +33,16 @@ def _templates(request: Request) -> Jinja2Templates:
     app = request.app
     if not hasattr(app.state, "templates"):
         from polstd.budget.calibrator_values import cited_origin
+        from polstd.budget.report import budget_headline, geometry_line, term_label
         from polstd.web.app import HERE
 
         templates = Jinja2Templates(directory=HERE / "templates")
         templates.env.filters["pp"] = lambda x, d=2: "—" if x is None else f"{x:.{d}f}"
         templates.env.filters["urlname"] = lambda name: quote(str(name), safe="")
         templates.env.filters["cited_origin"] = cited_origin
+        templates.env.filters["term_label"] = term_label  # the CLI's labels, from one home
+        templates.env.filters["budget_headline"] = budget_headline
+        templates.env.filters["geometry_line"] = geometry_line
         app.state.templates = templates
     return app.state.templates
 

@@ -257,3 +257,19 @@ def test_the_catalog_page_filters_by_class_as_the_api_does(service):
     assert listed and all(name in page for name in listed)
     assert "Glass C" not in page  # polarized: filtered out, not ignored
     assert '<select name="class">' in page
+
+
+def test_a_budget_job_page_shows_what_the_cli_shows(service):
+    client, _, tokens = service
+    olga = bearer(tokens["olga"])
+    body = {"set": "nd", "band": 1, "realizations": 20000, "geometry": "common"}
+    job = wait_for(client, client.post("/api/v1/budgets", json=body, headers=olga).json()["job"])
+    page = client.get(f"/jobs/{job['id']}").text
+    assert "Calibrator LPF: HD 175634" in page and "calibrator_lpf" not in page  # the table's labels
+    assert "Median [16 %, 84 %]" in page and " ± " in page  # the Monte Carlo errors and the interval
+    assert 'id="warnings"' in page and "has not converged" in page and "heavy-tailed" in page
+    assert "geometry: one common nominal roll" in page and "quote the median" in page
+    grid = {"set": "fpm", "band": 1, "realizations": 500, "target_pa_deg": "all"}
+    grid_job = wait_for(client, client.post("/api/v1/budgets", json=grid, headers=olga).json()["job"])
+    grid_page = client.get(f"/jobs/{grid_job['id']}").text
+    assert 'id="grid-terms"' in grid_page and "Flat field" in grid_page
