@@ -200,6 +200,18 @@ class DefaultCommandGroup(PolstdGroup):
 
     default_command = "run"
 
+    def format_help(self, ctx, formatter) -> None:
+        """The group's help, then its main command's options (``polstd budget --help`` showed none)."""
+        super().format_help(ctx, formatter)
+        command = self.commands.get(self.default_command)
+        if command is None:
+            return
+        formatter.write_paragraph()
+        formatter.write_text(
+            f"{ctx.command_path} ARGS... is '{ctx.command_path} {self.default_command} ARGS...', whose options are:"
+        )
+        command.format_options(type(ctx)(command, info_name=self.default_command, parent=ctx), formatter)
+
     def parse_args(self, ctx, args):
         if args and args[0] not in self.commands and args[0] != "--help":
             args = [self.default_command, *args]

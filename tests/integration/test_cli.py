@@ -231,3 +231,14 @@ def test_db_option_overrides_the_environment(cli, tmp_path):
     other = f"sqlite:///{tmp_path / 'other.sqlite'}"
     assert cli("--db", other, "sets").exit_code == 0
     assert (tmp_path / "other.sqlite").exists()
+
+
+@pytest.mark.parametrize("group, option", [("budget", "--target-pa"), ("resolve", "--all")])
+def test_a_groups_help_shows_its_main_commands_options(cli, group, option):
+    shown = cli(group, "--help")
+    assert (
+        shown.exit_code == 0
+        and f"{group} ARGS... is '" in shown.stdout
+        and f"{group} run ARGS...'" in shown.stdout
+    )
+    assert option in shown.stdout
