@@ -478,7 +478,8 @@ def list_command(
         write_listing([r.to_dict() for r in runs], SAVED_RUN_COLUMNS, chosen)
         return
     table = Table(
-        title="Saved budget runs", caption="stale: a member's value has moved by more than 1σ since"
+        title="Saved budget runs",
+        caption="stale: a member's value has moved by more than 1σ since the run was saved",
     )
     for column in (
         "id",

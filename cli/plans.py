@@ -218,7 +218,8 @@ def render_plan(plan: dict[str, Any]) -> None:
         f"convention {plan['convention'].get('version')}; plan ({plan['summary_sign']}): mean {summary['mean_rmse_pp']:.2f} pp, worst "
         f"{summary['worst_rmse_pp']:.2f} pp at target PA {summary['worst_target_pa_deg']:g}°"
     )
-    console.print(
+    console.print(  # a command to copy: never wrapped
         f"run it: polstd budget {plan['set']} --band {plan['band']} --member-rolls '{plan['member_rolls']}' "
-        "--target-pa all"
+        "--target-pa all",
+        soft_wrap=True,
     )

@@ -84,6 +84,8 @@ def test_plan_table_and_bad_objective(planned):
         and "default geometry" in table.stdout
         and "run it: polstd budget fpm" in table.stdout
     )
+    run_it = next(line for line in table.stdout.splitlines() if line.startswith("run it: "))
+    assert run_it.endswith("--target-pa all") and run_it.count("'") == 2  # one line: copied whole, it runs
     bad = cli("plan", "fpm", "--band", "1", "--objective", "median")
     assert bad.exit_code == 1 and "--objective: choose mean, worst or pa=DEG" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
