@@ -66,6 +66,10 @@ def ingest_catalog_command(
     finish_ingest(ctx, report, resolve=resolve, as_json=as_json, render=_render_catalog_ingest)
 
 
+#: The unreadable catalogue numbers an ingest lists on the terminal (all are in its --json).
+LISTED_SUSPECTS = 20
+
+
 def _render_catalog_ingest(report) -> None:
     statuses = report.refit_statuses
     console = stdout_console()
@@ -81,11 +85,17 @@ def _render_catalog_ingest(report) -> None:
     if report.rejected:
         console.print(f"{len(report.rejected):,} rejected rows written to {report.rejected_file}")
     if report.suspect_identifiers:
+        shown = report.suspect_identifiers[:LISTED_SUSPECTS]
         console.print(
             f"{len(report.suspect_identifiers):,} catalogue numbers could not be read without guessing "
-            f"(not stored; their rows are flagged 'suspect_identifier'):"
+            f"(not stored; their rows are flagged 'suspect_identifier')"
+            + (
+                f"; the first {len(shown)} (all with --json):"
+                if len(shown) < len(report.suspect_identifiers)
+                else ":"
+            )
         )
-        for s in report.suspect_identifiers[:20]:
+        for s in shown:
             console.print(f"  {s['where']}: {s['column']} {s['value']}: {s['reason']}")
     if report.conflicts:
         table = Table(title=f"{len(report.conflicts)} conflicting listings (stored, flagged 'conflict')")

@@ -365,3 +365,23 @@ def test_heiles_from_vizier_goes_through_the_heiles_reader(ready_engine, monkeyp
         assert set(uow.stars.get("HD 79837").identifiers) == {"HD 79837", "HIP 43908", "CPD-85 183"}
         doubled = uow.measurements.of_stars([uow.stars.get("CPD-85 17").id])
         assert all("double" in m.flags for m in next(iter(doubled.values())))
+
+
+def test_a_heiles_ingest_says_how_many_numbers_it_lists_of_those_it_could_not_read(cli, tmp_path):
+    header = (
+        "Dec (J2000),---,RA (J2000),HD,HIP,BD,CD,CPD,Pol,e_Pol,PA,e_PA,PAgal,GLON,GLAT,E(B-V),DPA,IdCat,Vmag,"
+        "Dist,SpType,PolRefs,DistCat,WDSC"
+    )
+    rows = [  # six digits after the point: a CPD number has five, so none of them can be read
+        f"-60:{k:02d}:00,.,10:{k:02d}:00,-999.9,-999.9,-999.9,-999.9,-60.{100001 + k},1.0,0.1,30,2,0,0,0,0,0,1,8.0,"
+        f"100,G0V,1000000000,10,No"
+        for k in range(25)
+    ]
+    path = tmp_path / "heiles_like.csv"
+    path.write_text("\n".join([header, *rows]) + "\n")
+    result = cli("ingest", "catalog", "heiles2000", str(path))
+    assert result.exit_code == 0, result.output
+    text = " ".join(result.stdout.split())  # as read, whatever the terminal's width
+    assert "25 catalogue numbers could not be read without guessing" in text
+    assert "the first 20 (all with --json):" in text
+    assert text.count("digits after the point") == 20
