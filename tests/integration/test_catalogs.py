@@ -372,8 +372,8 @@ def test_a_heiles_ingest_says_how_many_numbers_it_lists_of_those_it_could_not_re
         "Dec (J2000),---,RA (J2000),HD,HIP,BD,CD,CPD,Pol,e_Pol,PA,e_PA,PAgal,GLON,GLAT,E(B-V),DPA,IdCat,Vmag,"
         "Dist,SpType,PolRefs,DistCat,WDSC"
     )
-    rows = [  # six digits after the point: a CPD number has five, so none of them can be read
-        f"-60:{k:02d}:00,.,10:{k:02d}:00,-999.9,-999.9,-999.9,-999.9,-60.{100001 + k},1.0,0.1,30,2,0,0,0,0,0,1,8.0,"
+    rows = [  # six digits after the point (the last one odd: not a dropped zero): a CPD number has five
+        f"-60:{k:02d}:00,.,10:{k:02d}:00,-999.9,-999.9,-999.9,-999.9,-60.{100001 + 2 * k},1.0,0.1,30,2,0,0,0,0,0,1,8.0,"
         f"100,G0V,1000000000,10,No"
         for k in range(25)
     ]
