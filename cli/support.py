@@ -73,6 +73,8 @@ PARAMETER_FLAGS = {
     "pol_class": "--class",
     "fmt": "--format",
     "polarized": "--polarized",
+    "weak": "--weak",
+    "force": "--force",
     "save": "--save",
     "db_url": "--db",
     "map": "--map",

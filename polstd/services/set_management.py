@@ -83,16 +83,18 @@ def create_in(
     if len({s.id for s in stars}) != 3:
         raise InputError("the three members must be different stars", field="polarized")
     values = uow.fits.band_values([s.id for s in stars], (top_hat.name,))
-    hard, soft = [], []
+    hard, soft, blamed = [], [], []
     for star, role in zip(stars, ROLES, strict=True):
         refused, forgivable = _member_problems(
             star, role, values[star.id].get(top_hat.name), scenario, top_hat.name
         )
         hard += refused
         soft += forgivable
+        blamed += [role] * len(refused)
     if hard or (soft and not force):
         problems = hard + [s + (" (--force keeps it)" if not force else "") for s in soft]
-        raise InputError("; ".join(problems), field="polarized" if hard else "force")
+        # the option of the first member refused (a polarized star given as the weak one is --weak's fault)
+        raise InputError("; ".join(problems), field=blamed[0] if hard else "force")
     uow.sets.add(
         name=name,
         scenario=scenario,

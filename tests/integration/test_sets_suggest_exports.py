@@ -369,3 +369,12 @@ def test_python_api_suggestion_is_the_cli_suggestion(cli):
     assert table["weak_date"][0].scale == "utc" and table.meta["model"] == "plan"
     assert list(table["weak"]) == [line["weak"] for line in api["suggestions"]]
     assert len(result.to_table(every_confirmed=True)) == 4
+
+
+def test_a_set_whose_weak_member_is_polarized_blames_weak(cli):
+    result = cli(
+        "set", "create", "mine", "--scenario", "nd", "--band", "1",
+        "--weak", "HD 98143", "--polarized", "CD-75 527", "--polarized", "HD 175634",
+    )  # fmt: skip
+    assert result.exit_code == 1
+    assert result.stderr.startswith("error: --weak: HD 98143 is polarized in Band 1"), result.stderr
