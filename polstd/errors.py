@@ -6,6 +6,28 @@ message on one line and exits non-zero, without a traceback.  Every other
 exception is a bug and is allowed to show its traceback.
 """
 
+import re
+
+#: A use case's advice names the command line's option ("give --allow-uncalibrated"); a service client sets
+#: the request's field of the same name.
+_ADVISED_OPTION = re.compile(r"\b(give|or|with) --([a-z][a-z0-9-]*)")
+
+
+def as_request_fields(message: str) -> str:
+    """A message as a service client reads it: the options it advises named as the request's fields.
+
+    Parameters
+    ----------
+    message
+        The use case's one-line message.
+
+    Returns
+    -------
+    str
+        The message with ``give --x-y`` as ``give the field "x_y"``.
+    """
+    return _ADVISED_OPTION.sub(lambda m: f'{m.group(1)} the field "{m.group(2).replace("-", "_")}"', message)
+
 
 class PolstdError(Exception):
     """Base class of the errors whose message is shown to the user as is."""

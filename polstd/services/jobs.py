@@ -19,7 +19,7 @@ from polstd.budget.configuration import BudgetRequest
 from polstd.budget.inputs import BudgetLimits
 from polstd.budget.triplets import DEFAULT_MAX_TRIPLETS
 from polstd.db.records import JobRecord
-from polstd.errors import InputError, NotFoundError, PermissionDeniedError, PolstdError
+from polstd.errors import InputError, NotFoundError, PermissionDeniedError, PolstdError, as_request_fields
 from polstd.honir.night_files import TABLE_SUFFIXES
 from polstd.names import upload_name
 from polstd.times import iso_utc
@@ -506,8 +506,8 @@ def execute_job(uow, job_id: int, executor=None, *, keep_alive_s: float = KEEP_A
             result = RUNNERS[job.kind](uow, job, executor)
     except JobCancelled:
         state, error = "cancelled", "cancelled while running"
-    except PolstdError as exc:
-        state, error = "failed", str(exc)
+    except PolstdError as exc:  # read by a service client: the options it advises named as its fields
+        state, error = "failed", as_request_fields(str(exc))
     except Exception as exc:  # a bug: the job says what it was, the runner goes on
         state, error = "failed", f"internal error: {type(exc).__name__}: {exc}"
     with uow.writes():

@@ -14,7 +14,14 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-from polstd.errors import DatabaseStateError, InputError, NotFoundError, PermissionDeniedError, PolstdError
+from polstd.errors import (
+    DatabaseStateError,
+    InputError,
+    NotFoundError,
+    PermissionDeniedError,
+    PolstdError,
+    as_request_fields,
+)
 from polstd.web.auth import CSRF_COOKIE, CatalogCache, LoginLimiter
 
 HERE = Path(__file__).parent
@@ -35,7 +42,7 @@ def _status(exc: PolstdError) -> int:
 
 def _error_response(request: Request, status: int, message: str, field: str | None = None):
     if request.url.path.startswith("/api/") or "text/html" not in request.headers.get("accept", ""):
-        return JSONResponse({"error": message, "field": field}, status_code=status)
+        return JSONResponse({"error": as_request_fields(message), "field": field}, status_code=status)
     from polstd.web.pages import error_page
 
     return error_page(request, status, message)

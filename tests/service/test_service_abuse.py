@@ -216,6 +216,7 @@ def test_a_night_jobs_error_names_the_uploaded_files(service, tmp_path):
         "again.csv: night 2026-12-01 was ingested before"
     )
     assert "polstd-job-" not in job["error"]
+    assert 'give the field "replace"' in job["error"] and "--replace" not in job["error"]  # the API's name
 
 
 def test_the_budget_form_takes_what_the_cli_takes(service):

@@ -15,3 +15,13 @@ def test_sockets_to_the_outside_are_refused():
 def test_astropy_does_not_download():
     assert iers.conf.auto_download is False
     assert iers.conf.auto_max_age is None
+
+
+def test_an_api_message_names_the_requests_fields_not_the_cli_options():
+    from polstd.errors import as_request_fields
+
+    assert as_request_fields("re-ingest, or give --allow-uncalibrated") == (
+        're-ingest, or give the field "allow_uncalibrated"'
+    )
+    quoted = "save one with 'polstd select --save NAME'"  # a command to run stays as it is
+    assert as_request_fields(quoted) == quoted
