@@ -100,11 +100,37 @@ def reference_calibrator(member: MemberRecord) -> Calibrator:
     return Calibrator(member.name, member.role, p, p_err, pa, pa_err)
 
 
-def _missing(member: MemberRecord, set_name: str, band: str, mode: ValueMode) -> InputError:
+#: What a band needs besides the calibrators' values (the built-in optical-model matrix covers Bands 1, 4).
+MUELLER_NOTE = (
+    "and the instrument's Mueller matrix for the band (--mueller FILE; the built-in model: Bands 1, 4)"
+)
+
+
+def _bands_with_values(calibrator_set, fits, mode: ValueMode) -> list[str]:
+    return [
+        b
+        for b in ("1", "2", "3", "4")
+        if all(
+            _member_value(m, fits.get(m.star_id, []) if m.star_id is not None else [], b, mode) is not None
+            for m in calibrator_set.members
+        )
+    ]
+
+
+def _missing(
+    member: MemberRecord, set_name: str, band: str, mode: ValueMode, *, has: list[str], measured: bool
+) -> InputError:
+    """Which member lacks a value, which bands the set has values in, and what the band needs."""
+    bands = (
+        f"set {set_name} has {mode} values in Band{'s' if len(has) != 1 else ''} {', '.join(has)}; "
+        if has
+        else ""
+    )
     if mode.kind == "published":
         return InputError(
-            f"calibrator {member.star_name} of set {set_name} has no published value in Band {band}; "
-            f"use the current values",
+            f"calibrator {member.star_name} of set {set_name} has no published value in Band {band} ({bands}"
+            f"Band {band} needs current values: Serkowski fits of the members' measurements, "
+            f"{MUELLER_NOTE})",
             field="values",
         )
     if mode.kind == "fit":
@@ -112,9 +138,15 @@ def _missing(member: MemberRecord, set_name: str, band: str, mode: ValueMode) ->
             f"calibrator {member.star_name} of set {set_name} has no fit in Band {band} for {mode}",
             field="values",
         )
+    first = (
+        f"fit it first ('polstd fit {member.star_name}')"
+        if measured
+        else f"it has no measurements to fit: ingest its polarimetry (a HONIR night, 'polstd ingest measurements'), "
+        f"then 'polstd fit {member.star_name}'"
+    )
     return InputError(
-        f"calibrator {member.star_name} of set {set_name} has no prediction in Band {band}; fit it "
-        f"first ('polstd fit') or choose another band",
+        f"calibrator {member.star_name} of set {set_name} has no prediction in Band {band} ({bands}{first}, "
+        f"{MUELLER_NOTE}; or choose another band)",
         field="band",
     )
 
@@ -135,7 +167,9 @@ def values_in_band(
     for m in calibrator_set.members:
         value = _member_value(m, fits.get(m.star_id, []) if m.star_id is not None else [], band, mode)
         if value is None:
-            raise _missing(m, calibrator_set.name, band, mode)
+            measured = m.star_id is not None and bool(uow.measurements.filters_of([m.star_id]))
+            has = _bands_with_values(calibrator_set, fits, mode)
+            raise _missing(m, calibrator_set.name, band, mode, has=has, measured=measured)
         members.append(value)
     return SetValues(
         calibrator_set.name,

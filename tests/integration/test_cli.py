@@ -242,3 +242,12 @@ def test_a_groups_help_shows_its_main_commands_options(cli, group, option):
         and f"{group} run ARGS...'" in shown.stdout
     )
     assert option in shown.stdout
+
+
+def test_a_band_without_values_says_which_bands_have_them_and_what_it_needs(cli):
+    published = cli("budget", "fpm", "--band", "2", "-n", "1000")
+    assert published.exit_code == 1
+    assert "set fpm has published values in Bands 1, 4" in published.stderr
+    assert "Band 2 needs current values" in published.stderr and "--mueller FILE" in published.stderr
+    current = cli("budget", "fpm", "--band", "3", "-n", "1000", "--values", "current")
+    assert current.exit_code == 1 and "has no measurements to fit: ingest its polarimetry" in current.stderr
