@@ -22,7 +22,7 @@ tab = cat.select(sample="all", cls="polarized")  # QTable with units and a SkyCo
 print(f"{len(tab)} polarized candidates; funnel: {[step['remaining'] for step in tab.meta['funnel']]}")
 res = cat.budget("fpm", band=1, n=100_000, seed=2026)  # the same numbers as `polstd budget fpm --band 1`
 print(res.to_table()["label", "rmse_pp", "bias_pp"])
-fig, ax = plt.subplots(figsize=(7, 4))
+fig, ax = plt.subplots(figsize=(9, 5), layout="constrained")  # room for the term labels and legend
 res.plot(ax=ax)
 vis = cat.visibility("fpm", observatory="roman", start=Time("2026-10-30", scale="utc"))
 print(vis.windows)

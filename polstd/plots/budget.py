@@ -43,6 +43,9 @@ def budget_figure(report: dict[str, Any], ax=None):
     for y, row, value in zip(positions, rows, values, strict=True):
         if _unconverged(row):
             axes.text(value, y, "  not converged", va="center", fontsize="small", color="tab:red")
+    # room on the right for the error bars and the "not converged" labels, inside the frame
+    reach = float(np.max(values + errors)) if len(values) else 1.0
+    axes.set_xlim(right=reach * (12.0 if log else 1.6))
     if report.get("quadrature_sum_pp") is not None:
         axes.axvline(
             report["quadrature_sum_pp"],
@@ -50,7 +53,8 @@ def budget_figure(report: dict[str, Any], ax=None):
             linestyle="--",
             label=f"quadrature sum of terms {report['quadrature_sum_pp']:.2f} pp",
         )
-    axes.legend(loc="lower right", fontsize="small")
+    # beside the axes, not over the bars (the total's is the lowest, where a legend inside would sit)
+    axes.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     axes.set_yticks(positions, labels)
     axes.set_xlabel(
         "LPF RMSE [percentage points]" + (" (log scale: heavy-tailed or wide-ranging lines)" if log else "")

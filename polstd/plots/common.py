@@ -59,3 +59,70 @@ def place_legend(axes, n_series: int, **kwargs) -> None:
         )
     else:
         axes.legend(fontsize="small", **kwargs)
+
+
+def layout_problems(figure) -> list[str]:
+    """What a reader would see wrong in a figure as drawn at its size: anything drawn beyond the figure's
+    edge (clipped when saved), a text inside an axes that crosses its frame, a legend over a bar or a text.
+
+    Parameters
+    ----------
+    figure
+        A matplotlib figure (drawn here).
+
+    Returns
+    -------
+    list of str
+        One line per problem; empty when the figure reads cleanly.
+    """
+    if not hasattr(figure.canvas, "get_renderer"):  # a figure made without a canvas that renders
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        FigureCanvasAgg(figure)
+    figure.canvas.draw()
+    renderer = figure.canvas.get_renderer()
+    problems = []
+    drawn, edge = figure.get_tightbbox(renderer), figure.bbox_inches
+    if (
+        drawn.x0 < edge.x0 - 0.01
+        or drawn.y0 < edge.y0 - 0.01
+        or drawn.x1 > edge.x1 + 0.01
+        or drawn.y1 > edge.y1 + 0.01
+    ):
+        problems.append(f"drawn beyond the figure's edge: {drawn.bounds} outside {edge.bounds} (inches)")
+    for axes in figure.axes:
+        frame = axes.get_window_extent(renderer)
+        texts = [t for t in axes.texts if t.get_visible() and t.get_text().strip()]
+        for text in texts:
+            box = text.get_window_extent(renderer)
+            inside = frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+            if box.overlaps(frame) and not inside:
+                problems.append(f"text {text.get_text().strip()!r} crosses the frame of {axes.get_title()!r}")
+        title = axes.title
+        if title.get_text().strip():
+            labels = [
+                t for t in (*axes.get_xticklabels(), *axes.get_yticklabels(), *texts) if t.get_text().strip()
+            ]
+            heading = title.get_window_extent(renderer)
+            hit = [
+                t.get_text()
+                for t in labels
+                if t.get_visible() and _overlap(heading, t.get_window_extent(renderer))
+            ]
+            if hit:
+                problems.append(f"the title {title.get_text()!r} runs into {', '.join(map(repr, hit))}")
+        legend = axes.get_legend()
+        if legend is None:
+            continue
+        box = legend.get_window_extent(renderer)
+        bars = [bar for container in axes.containers for bar in getattr(container, "patches", ())]
+        covered = [b for b in bars if b.get_visible() and _overlap(box, b.get_window_extent(renderer))]
+        covered += [t for t in texts if _overlap(box, t.get_window_extent(renderer))]
+        if covered:
+            problems.append(f"the legend of {axes.get_title()!r} covers {len(covered)} bar(s) or text(s)")
+    return problems
+
+
+def _overlap(a, b) -> bool:
+    """Whether two boxes share an area (touching edges do not)."""
+    return min(a.x1, b.x1) - max(a.x0, b.x0) > 0.5 and min(a.y1, b.y1) - max(a.y0, b.y0) > 0.5

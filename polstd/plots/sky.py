@@ -50,6 +50,11 @@ def _zone_edges(min_abs_deg: float, frame: str):
         yield _to_frame(edge.ra.deg, edge.dec.deg, frame)
 
 
+def _band_of(stars: list[dict[str, Any]]) -> str:
+    """The band the entries' classes are predicted in (they say it; a map of no star has none: "—")."""
+    return str(stars[0].get("band", "—")) if stars else "—"
+
+
 def candidates_sky_figure(
     stars: list[dict[str, Any]], frame: str = "icrs", ax=None, min_abs_ecl_lat_deg: float | None = None
 ):
@@ -90,8 +95,13 @@ def candidates_sky_figure(
     ax.set_xticklabels([f"{int(t)}°" for t in (150, 120, 90, 60, 30, 0, 330, 300, 270, 240, 210)], fontsize=7)
     ax.grid(True, lw=0.3)
     ax.set_title(
-        f"Candidates ({'ICRS RA, Dec' if frame == 'icrs' else 'Galactic l, b'}); Band prediction class",
+        f"Candidates ({'ICRS RA, Dec' if frame == 'icrs' else 'Galactic l, b'}); class by the Band "
+        f"{_band_of(stars)} prediction",
         fontsize=9,
+        pad=14,  # clear of the +75° latitude label at the top of the map
     )
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.06), ncols=3, fontsize=7, frameon=False)
+    if figure.get_layout_engine() is not None:  # polstd's own figure: the layout makes room below the map
+        figure.legend(loc="outside lower center", ncols=3, fontsize=7, frameon=False)
+    else:  # the caller's axes: inside, at the bottom of the map
+        ax.legend(loc="lower center", ncols=3, fontsize=7, frameon=False)
     return figure

@@ -57,8 +57,9 @@ def _draw_bands(axis, predictions: dict[str, Any], key: str, first_panel: bool) 
                 f"B{band.name}",
                 (band.center_nm, value),
                 textcoords="offset points",
-                xytext=(0, 8),
-                ha="center",
+                xytext=(7, 0),  # beside the diamond, clear of its error bar
+                ha="left",
+                va="center",
                 fontsize="small",
                 color="tab:orange",
             )

@@ -76,9 +76,9 @@ def ground_hours_figure(data: dict[str, Any], ax=None, *, observed_nights: Seque
             axes.axvspan(
                 dt.date.fromisoformat(start), dt.date.fromisoformat(end), color="tab:green", alpha=0.05
             )
-    # Hours are ≥ 0: room below zero for the strip of observed nights, and a readable axis when a star is never
-    # up at night (all zeros).
-    axes.set_ylim(-0.6, max(axes.get_ylim()[1], 1.0))
+    # Hours are ≥ 0: the axis starts at 0 (room below it only for the strip of observed nights), and reaches
+    # 1 h when a star is never up at night (all zeros).
+    axes.set_ylim(-0.6 if observed_nights else 0.0, max(axes.get_ylim()[1], 1.0))
     axes.set_ylabel("hours observable per night")
     axes.set_xlabel("night (local date at its start)")
     axes.set_title(
