@@ -9,15 +9,14 @@ import polstd
 from polstd.db import UnitOfWork
 from polstd.plots import candidates_sky_figure
 from polstd.plots.common import layout_problems
+from polstd.services.night_ingest import ingest_night
 from polstd.services.star_listing import catalog_snapshot
 
 
 @pytest.fixture
 def catalog(ready_sqlite_url, tmp_path):
+    """A ready catalog with a HONIR night of Glass C (so that its figure has measurements and a fit)."""
     with polstd.Catalog(ready_sqlite_url) as cat:
-        cat.ingest_measurements  # the API: a night ingested from the CLI's use case below
-        from polstd.services.night_ingest import ingest_night
-
         ingest_night(UnitOfWork(cat._engine), glass_c_night(tmp_path))
         yield cat
 
