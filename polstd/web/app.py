@@ -277,8 +277,8 @@ def build_app(settings) -> FastAPI:
 
     @app.get("/api/docs", response_class=HTMLResponse, include_in_schema=False)
     def api_docs(request: Request):
-        from polstd.web.pages import render
+        from polstd.web.pages import render, request_fields
 
-        return render(request, "api_docs.html", {"schema": app.openapi()})
+        return render(request, "api_docs.html", {"schema": app.openapi(), "request_fields": request_fields})
 
     return app

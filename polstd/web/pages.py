@@ -41,10 +41,40 @@ def _templates(request: Request) -> Jinja2Templates:
         templates.env.filters["urlname"] = lambda name: quote(str(name), safe="")
         templates.env.filters["cited_origin"] = cited_origin
         templates.env.filters["term_label"] = term_label  # the CLI's labels, from one home
+        templates.env.filters["inline_code"] = inline_code
         templates.env.filters["budget_headline"] = budget_headline
         templates.env.filters["geometry_line"] = geometry_line
         app.state.templates = templates
     return app.state.templates
+
+
+def inline_code(text: str | None):
+    """A docstring's reST ``code`` as HTML <code> (the rest escaped): the API docs page showed the backticks."""
+    from markupsafe import Markup, escape
+
+    parts = str(text or "").split("``")
+    return Markup(
+        "".join(f"<code>{escape(p)}</code>" if i % 2 else str(escape(p)) for i, p in enumerate(parts))
+    )
+
+
+def request_fields(schema: dict[str, Any], operation: dict[str, Any]) -> list[dict[str, Any]]:
+    """The fields of an operation's JSON body (its pydantic model in the schema's components), each with its
+    type and description, for the API docs page."""
+    content = (operation.get("requestBody") or {}).get("content", {}).get("application/json", {})
+    ref = (content.get("schema") or {}).get("$ref", "")
+    model = schema.get("components", {}).get("schemas", {}).get(ref.rsplit("/", 1)[-1], {})
+    required = set(model.get("required", ()))
+    return [
+        {
+            "name": name,
+            "type": field.get("type")
+            or " | ".join(str(a.get("type", a.get("const", "…"))) for a in field.get("anyOf", [])),
+            "required": name in required,
+            "description": field.get("description", ""),
+        }
+        for name, field in model.get("properties", {}).items()
+    ]
 
 
 def render(request: Request, template: str, context: dict[str, Any], status_code: int = 200) -> HTMLResponse:

@@ -274,3 +274,12 @@ def test_a_budget_job_page_shows_what_the_cli_shows(service):
     grid_job = wait_for(client, client.post("/api/v1/budgets", json=grid, headers=olga).json()["job"])
     grid_page = client.get(f"/jobs/{grid_job['id']}").text
     assert 'id="grid-terms"' in grid_page and "Flat field" in grid_page
+
+
+def test_the_api_docs_page_renders_code_and_lists_the_body_fields(service):
+    client, _, _ = service
+    page = client.get("/api/docs").text
+    assert "``" not in page and "<code>" in page
+    assert "<code>realizations</code>" in page and "N per run" in page  # BudgetBody's field and description
+    star = client.get("/stars/Glass%20C").text
+    assert 'id="visibility-computing"' in star and "Computing the visibility" in star
