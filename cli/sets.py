@@ -79,33 +79,62 @@ def sets_command(
     render_sets(summaries, chosen == "json")
 
 
+def _band_groups(s) -> list[list[str]]:
+    """The bands with values, consecutive bands whose members' values are the same merged (a reference set's
+    four identical bands are one pair of columns: eight did not fit the terminal)."""
+    groups: list[list[str]] = []
+    for band, members in s.values_by_band.items():
+        if members is None:
+            continue
+        values = [m.calibrator for m in members]
+        if (
+            groups
+            and [m.calibrator for m in s.values_by_band[groups[-1][0]]] == values
+            and int(band) == int(groups[-1][-1]) + 1
+        ):
+            groups[-1].append(band)
+        else:
+            groups.append([band])
+    return groups
+
+
 def _set_table(s) -> Table:
-    bands = [b for b, v in s.values_by_band.items() if v is not None]
+    """A set's members and values per band: every value whole on one line (no box, no spaces inside a
+    value; the flags and origin columns only when they say something per member, else in the caption)."""
+    bands = _band_groups(s)
+    origins = {v.origin for group in bands for v in s.values_by_band[group[0]]}
+    flagged = any(s.flags.get(name) for name in s.member_names)
+    caption = (
+        "calibrator noise default "
+        f"{s.calibrator_noise_pct if s.calibrator_noise_pct is not None else 0.33} %; "
+        f"dither {'on' if s.dither else 'off'}"
+    ) + (f"; values from {origins.pop()}" if len(origins) == 1 else "")
     table = Table(
         title=f"{s.name} ({s.scenario}{', built-in' if s.builtin else ''}; values: {s.mode}) — "
         f"{s.description or ''}",
-        caption=(
-            "calibrator noise default "
-            f"{s.calibrator_noise_pct if s.calibrator_noise_pct is not None else 0.33} %; "
-            f"dither {'on' if s.dither else 'off'}"
-        ),
+        caption=caption,
+        box=None,
+        header_style="bold",
     )
-    for column in ("role", "calibrator", "flags"):
-        table.add_column(column)
-    for band in bands:
-        table.add_column(f"p B{band} [%]", justify="right")
-        table.add_column(f"PA B{band} [°]", justify="right")
-    table.add_column("from")
+    for column in ("role", "calibrator", *(("flags",) if flagged else ())):
+        table.add_column(column, no_wrap=True)
+    for group in bands:
+        label = group[0] if len(group) == 1 else f"{group[0]}-{group[-1]}"  # the same values in these bands
+        table.add_column(f"p B{label} [%]", justify="right", no_wrap=True)
+        table.add_column(f"PA B{label} [°]", justify="right", no_wrap=True)
+    if len(origins) > 1:
+        table.add_column("from", overflow="fold")
     for i, (name, role) in enumerate(zip(s.member_names, s.roles, strict=True)):
         cells, origin = [], ""
-        for band in bands:
-            v = s.values_by_band[band][i]
+        for group in bands:
+            v = s.values_by_band[group[0]][i]
             cells += [
-                f"{v.calibrator.p_pct:.3f} ± {v.calibrator.p_err_pct:.3f}",
-                f"{v.calibrator.pa_deg:.1f} ± {v.calibrator.pa_err_deg:.1f}",
+                f"{v.calibrator.p_pct:.3f}±{v.calibrator.p_err_pct:.3f}",
+                f"{v.calibrator.pa_deg:.1f}±{v.calibrator.pa_err_deg:.1f}",
             ]
             origin = v.origin
-        table.add_row(role, (name), ", ".join(s.flags.get(name, [])), *cells, (origin))
+        flags = [", ".join(s.flags.get(name, []))] if flagged else []
+        table.add_row(role, name, *flags, *cells, *([origin] if len(origins) > 1 else []))
     return table
 
 

@@ -251,3 +251,10 @@ def test_a_band_without_values_says_which_bands_have_them_and_what_it_needs(cli)
     assert "Band 2 needs current values" in published.stderr and "--mueller FILE" in published.stderr
     current = cli("budget", "fpm", "--band", "3", "-n", "1000", "--values", "current")
     assert current.exit_code == 1 and "has no measurements to fit: ingest its polarimetry" in current.stderr
+
+
+def test_sets_never_truncate_their_values(cli):
+    shown = cli("sets").stdout
+    assert "…" not in shown  # no value, name or role cut short
+    assert "Zellem22 polarized 1" in shown and "2.700±0.100" in shown and "p B1-4 [%]" in shown
+    assert "8.083±0.054" in shown and "131.2±0.7" in shown
