@@ -330,21 +330,17 @@ def _print_suggestions(result: dict, scenario: str, band: int) -> None:
     console = stdout_console()
     console.print(_suggestion_header(result))
     plan = result["model"] == "plan"
-    table = Table(title=f"Suggested {scenario} sets for Band {band} (LPF in pp)")
-    dates = "dates (weak, polarized)" if plan else "common dates"
-    for column in (
-        "#",
-        "weak",
-        "polarized",
-        "MC total rms",
-        "screening",
-        "bias",
-        "|Δp|>5pp",
-        "dominant term",
-    ):
-        table.add_column(column)
-    for column in ("cond(X)", "flagged", dates):
-        table.add_column(column)
+    # no box, one line per member where a cell lists members: every name and date whole in 120 columns
+    table = Table(
+        title=f"Suggested {scenario} sets for Band {band} (LPF in pp)", box=None, header_style="bold"
+    )
+    dates = "dates" if plan else "common dates"
+    for column in ("#", "weak", "polarized", "MC rms", "bias", "|Δp|>5pp"):
+        table.add_column(column, no_wrap=True)
+    table.add_column("dominant term", overflow="fold", min_width=13)
+    table.add_column("cond(X)", no_wrap=True)
+    table.add_column("flagged", overflow="fold", min_width=7)
+    table.add_column(dates, no_wrap=True)
     rows = [
         ("1 (tied)" if line.get("tied") else str(line.get("rank", i)), line)
         for i, line in enumerate(result["suggestions"], start=1)
@@ -355,15 +351,15 @@ def _print_suggestions(result: dict, scenario: str, band: int) -> None:
         table.add_row(
             label,
             line["weak"],
-            " + ".join(line["polarized"]),
-            f"{line['total_rmse_pp']:.2f} ± {line['total_rmse_se_pp']:.2f}",
-            "—" if line["screening_rmse_pp"] is None else f"{line['screening_rmse_pp']:.2f}",
+            "\n".join(line["polarized"]),
+            f"{line['total_rmse_pp']:.2f}±{line['total_rmse_se_pp']:.2f}",
             f"{line['bias_pp']:+.2f}",
             f"{100 * line['fraction_beyond_5pp']:.1f} %",
             f"{line['dominant_term']} {line['dominant_rmse_pp']:.2f}",
             f"{line['condition_number']:.0f}",
             ", ".join(line.get("flagged", [])) or "—",
-            ", ".join(line.get("dates", [])) if plan else " → ".join(line["common_visibility"]) or "—",
+            "\n".join(line.get("dates", [])) if plan else " → ".join(line["common_visibility"]) or "—",
+            end_section=True,
         )
     console.print(table)
     if result["suggestions"] and result["suggestions"][0].get("members"):

@@ -378,3 +378,14 @@ def test_a_set_whose_weak_member_is_polarized_blames_weak(cli):
     )  # fmt: skip
     assert result.exit_code == 1
     assert result.stderr.startswith("error: --weak: HD 98143 is polarized in Band 1"), result.stderr
+
+
+def test_the_suggestion_table_shows_every_date_whole(cli):
+    shown = cli("set", "suggest", "--scenario", "fpm", "--band", "1", "-n", "2000")
+    assert shown.exit_code == 0, shown.output
+    report = json.loads(
+        cli("set", "suggest", "--scenario", "fpm", "--band", "1", "-n", "2000", "--json").stdout
+    )
+    for date in report["suggestions"][0]["dates"]:
+        assert date in shown.stdout  # each member's date, never cut to "2026-12…"
+    assert "…" not in shown.stdout
