@@ -29,7 +29,9 @@ def budget_figure(report: dict[str, Any], ax=None):
     heavy-tailed or the lines span more than a factor 30; "not converged" written on unstable RMSEs."""
     rows = [*report["terms"], {**report["total"], "term": "total"}]
     labels = [term_label(t) for t in report["terms"]] + ["Total (joint)"]
-    figure, (axes,) = figure_and_axes(ax, figsize=(8.5, 0.36 * len(rows) + 1.8))
+    figure, (axes,) = figure_and_axes(
+        ax, figsize=(10.5, 0.36 * len(rows) + 1.8)
+    )  # room for the legend beside
     positions = np.arange(len(rows))[::-1]
     values = np.array([r["rmse_pp"] or 0.0 for r in rows])
     errors = np.array([r.get("rmse_se_pp") or 0.0 for r in rows])

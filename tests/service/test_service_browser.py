@@ -136,7 +136,7 @@ def test_search_star_page_sign_in_and_a_budget_watched_to_its_end(server, tmp_pa
         page.click("#run-budget button")
         page.wait_for_selector("#state[data-final=true]", timeout=120_000)
         assert page.inner_text("#state") == "done"
-        assert "total" in page.inner_text("#budget") and "saved as run" in page.inner_text("h2")
+        assert "Total LPF rms" in page.inner_text("#budget") and "saved as run" in page.inner_text("h2")
         assert _image_drawn(page, "#budget-figure")
         _shoot(page, "job")
         page.goto(server + "/jobs")
