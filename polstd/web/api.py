@@ -20,6 +20,9 @@ from polstd.web.requests import BudgetBody, SetBody, SuggestBody, WatchBody
 
 router = APIRouter(dependencies=[Depends(reader)])
 
+#: The most stars one page of ``GET /stars`` lists, and the most names a repeated query parameter takes.
+MAX_PAGE, MAX_LISTED = 1_000, 500
+
 
 @router.get("/stars", summary="Search the catalog")
 def stars(
@@ -30,8 +33,8 @@ def stars(
     sample: str | None = None,
     band: str = "1",
     sort: str = "name",
-    limit: int = 50,
-    offset: int = 0,
+    limit: Annotated[int, Query(ge=1, le=MAX_PAGE, description=f"stars per page (at most {MAX_PAGE})")] = 50,
+    offset: Annotated[int, Query(ge=0, description="stars skipped")] = 0,
 ) -> dict[str, Any]:
     """``{"total", "stars": [...]}``: search by any name, filter by saved selection, class (polarized, weak,
     intermediate in ``band``) and sample (faint, bright); ``sort`` by a column (``-`` first: descending)."""
@@ -231,7 +234,10 @@ def night(request: Request, night: str) -> dict[str, Any]:
 @router.get("/visibility", summary="When Roman or HONIR can observe (= polstd visibility ... --json)")
 def visibility(
     request: Request,
-    star: Annotated[list[str] | None, Query(description="star names (repeat the parameter)")] = None,
+    star: Annotated[
+        list[str] | None,
+        Query(max_length=MAX_LISTED, description=f"star names (repeat the parameter; at most {MAX_LISTED})"),
+    ] = None,
     set_name: Annotated[str | None, Query(alias="set")] = None,
     selection: str | None = None,
     observatory: str = "roman",
@@ -280,7 +286,10 @@ def _exported(write, suffix: str) -> bytes:
 def export_corgidrp(
     request: Request,
     band: str = "1",
-    set_names: Annotated[list[str] | None, Query(alias="set")] = None,
+    set_names: Annotated[
+        list[str] | None,
+        Query(alias="set", max_length=MAX_LISTED, description="the sets (repeat the parameter)"),
+    ] = None,
     values: str | None = None,
     allow_uncalibrated: bool = False,
 ) -> Response:

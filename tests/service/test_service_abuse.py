@@ -283,3 +283,12 @@ def test_the_api_docs_page_renders_code_and_lists_the_body_fields(service):
     assert "<code>realizations</code>" in page and "N per run" in page  # BudgetBody's field and description
     star = client.get("/stars/Glass%20C").text
     assert 'id="visibility-computing"' in star and "Computing the visibility" in star
+
+
+def test_query_lists_and_pages_are_bounded(service):
+    client, _, _ = service
+    assert client.get("/api/v1/stars", params={"limit": 10**9}).status_code == 422
+    assert client.get("/api/v1/stars", params={"offset": -1}).status_code == 422
+    many = client.get("/api/v1/visibility", params=[("star", "Glass C")] * 501)
+    assert many.status_code == 422 and many.json()["field"] == "star"
+    assert client.get("/api/v1/visibility", params=[("star", "Glass C")]).status_code == 200
