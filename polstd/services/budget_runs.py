@@ -53,6 +53,12 @@ def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = No
             f"give one of member dates, member rolls or a plan, not {' and '.join(given)}",
             field="member_rolls_deg",
         )
+    if request.plan is not None and request.axis_offset_deg != 0.0:  # it was ignored: refused instead
+        raise InputError(
+            "a saved plan's rolls were chosen with its own axis offset (its convention); an axis offset applies "
+            "when polstd chooses the rolls: give the plan or the offset, not both",
+            field="axis_offset_deg",
+        )
     with uow:
         calibrator_set = uow.sets.get(request.set_name)
         set_values = values_in_band(uow, calibrator_set, band.name, request.values)

@@ -151,3 +151,10 @@ def test_roll_keeps_cond_as_a_diagnostic(cli):
         other.exit_code == 1
         and "'polstd plan fpm --band 1 --objective mean' minimizes the budget" in other.stderr
     )
+
+
+def test_an_axis_offset_with_a_saved_plan_is_refused_not_ignored(planned):
+    cli, _ = planned
+    refused = cli("budget", "fpm", "--band", "1", "--plan", "fpm-b1", "--axis-offset", "150", "-n", "1000")
+    assert refused.exit_code == 1 and refused.stderr.startswith("error: --axis-offset: a saved plan's rolls")
+    assert cli("budget", "fpm", "--band", "1", "--plan", "fpm-b1", "-n", "1000").exit_code == 0
