@@ -326,6 +326,12 @@ def run_command(
     weak_as_measured: Annotated[
         bool, typer.Option(help="reconstruct the weak star with its measured p")
     ] = False,
+    weak_draw: Annotated[
+        str,
+        typer.Option(
+            help="the weak star's catalog errors: qu (isotropic σp in q, u) | paper (p ~ N(p, σp), θ ~ N(θ, σθ))"
+        ),
+    ] = "qu",
     target_detector_per_roll: Annotated[
         bool,
         typer.Option(
@@ -387,6 +393,7 @@ def run_command(
         roll_offsets_deg=parse_roll_offsets(roll_offsets),
         mueller=mueller,
         weak_as_measured=weak_as_measured,
+        weak_draw=weak_draw,
         target_detector_per_roll=target_detector_per_roll,
         member_dates=_member_dates(date, dates),
         axis_offset_deg=axis_offset,

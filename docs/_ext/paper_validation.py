@@ -286,7 +286,8 @@ def generate(n: int = 100_000, seed: int = 2026) -> str:
             f"30°, each set's defaults (dither, calibrator noise), published values.\n"
         ]
         for set_name, band, title in COLUMNS:
-            report = cat.budget(set_name, band=band, n=n, seed=seed).to_dict()
+            # the paper draws every calibrator, the weak one included, as p ~ N(p, σp) and θ ~ N(θ, σθ)
+            report = cat.budget(set_name, band=band, n=n, seed=seed, weak_draw="paper").to_dict()
             parts.append(f"### {title}\n\n{column_table(set_name, band, report)}\n")
     parts.append("### Notes\n")
     parts += [f"**{key}.** {text}\n" for key, text in NOTES.items()]

@@ -73,6 +73,8 @@ class BudgetRequest:
     roll_offsets_deg: tuple[float, ...] = DEFAULT_ROLL_OFFSETS_DEG
     mueller: str = "model"
     weak_as_measured: bool = False
+    #: qu | paper: how the weak star's catalog errors are drawn (BudgetInputs.weak_draw).
+    weak_draw: str = "qu"
     target_detector_per_roll: bool = True
     member_dates: tuple[str, ...] | None = None
     member_rolls_deg: tuple[tuple[float, ...], ...] | None = None
@@ -287,6 +289,7 @@ def configure_budget(
         noise_target_pct=noise_target,
         noise_cal_pct=(noise_cal,) * 3,
         weak_as_measured=request.weak_as_measured,
+        weak_draw=request.weak_draw,
         reconstruction=request.reconstruction,
         target_detector_per_roll=request.target_detector_per_roll,
         member_rolls_deg=None

@@ -164,14 +164,15 @@ def qu_perturbed(p, pa_deg, radial, tangential) -> tuple[np.ndarray, np.ndarray]
 
 
 def _calibrator_values(
-    cals, switches: ErrorSwitches, n: int, rng: np.random.Generator
+    cals, switches: ErrorSwitches, n: int, rng: np.random.Generator, weak_draw: str = "qu"
 ) -> tuple[np.ndarray, np.ndarray]:
     """Simulated p (fraction) and θ (deg) of the calibrators, (3, n) each.
 
     The polarized stars are drawn as in the paper, p ~ N(p, σp) and θ ~ N(θ, σθ).  The weak star is drawn
     in (q, u): its LPF term displaces it along its polarization by N(0, σp), its PA term across it by
     N(0, σp) — an isotropic error in (q, u), which a p and a θ drawn separately are not near p = 0 (where
-    its PA error, capped at 90°, means nothing).  The random numbers are the same in either case.
+    its PA error, capped at 90°, means nothing); with ``weak_draw="paper"`` it is drawn as the polarized
+    stars are.  The random numbers are the same in either case.
     """
     z_p = _standard_normals(switches.calibrator_lpf, n, rng)
     z_t = _standard_normals(switches.calibrator_pa, n, rng)
@@ -179,7 +180,7 @@ def _calibrator_values(
     theta = np.empty((3, n))
     for k, c in enumerate(cals):
         sigma_p = c.p_err_pct / 100.0
-        if c.role == "weak":
+        if c.role == "weak" and weak_draw == "qu":
             p[k], theta[k] = qu_perturbed(c.p_pct / 100.0, c.pa_deg, sigma_p * z_p[k], sigma_p * z_t[k])
         else:
             p[k] = c.p_pct / 100.0 + sigma_p * z_p[k]
@@ -227,7 +228,7 @@ def draw_errors(
     n_rolls = len(inputs.rolls_deg)
     draws = ErrorDraws(n=n)
     if any(switches.calibrator_lpf) or any(switches.calibrator_pa):
-        draws.p_sim, draws.theta_sim_deg = _calibrator_values(cals, switches, n, rng)
+        draws.p_sim, draws.theta_sim_deg = _calibrator_values(cals, switches, n, rng, inputs.weak_draw)
     draws.f_cal = _detector(inputs, switches, (n_rolls, 4, n), rng)
     draws.f_target = _target_detector(inputs, switches, n_rolls, n, rng)
     if any(switches.calibrator_noise):

@@ -105,6 +105,10 @@ class BudgetInputs:
     noise_cal_pct: tuple[float, float, float] = (0.33, 0.33, 0.33)
     weak_as_measured: bool = False
     target_detector_per_roll: bool = True
+    #: How the weak star's catalog errors are drawn (:data:`WEAK_DRAWS`): ``qu`` (an isotropic error of σp in
+    #: (q, u): its PA error means nothing near p = 0) or ``paper`` (p ~ N(p, σp), θ ~ N(θ, σθ), as the paper
+    #: draws every calibrator).
+    weak_draw: str = "qu"
     #: How M is estimated: ``full`` (the 3x3 solve) or ``corgidrp`` (six elements, M01 = M02 = 0).
     reconstruction: str = "full"
     member_rolls_deg: tuple[tuple[float, ...], ...] | None = None
@@ -143,6 +147,10 @@ class BudgetInputs:
     def pa_deg(self) -> np.ndarray:
         """Nominal calibrator position angles (degrees)."""
         return np.array([c.pa_deg for c in self.calibrators])
+
+
+#: The ways the weak star's catalog errors can be drawn (BudgetInputs.weak_draw).
+WEAK_DRAWS = ("qu", "paper")
 
 
 def _check_non_negative(name: str, value) -> None:
@@ -197,6 +205,8 @@ def _validate_rolls(inputs: BudgetInputs) -> None:
 
 def validate_inputs(inputs: BudgetInputs) -> None:
     """InputError, naming the parameter, for anything the model cannot use."""
+    if inputs.weak_draw not in WEAK_DRAWS:
+        raise InputError(f"choose qu or paper, got {inputs.weak_draw!r}", field="weak_draw")
     _validate_calibrators(inputs.calibrators)
     for name in ("flat_pct", "cti_pct", "noise_target_pct", "target_p_pct"):
         _check_non_negative(name, getattr(inputs, name))

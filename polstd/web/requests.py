@@ -55,6 +55,9 @@ class BudgetBody(_Body):
     )
     mueller: Literal["model", "identity"] | None = Field(None, description="the instrument's Mueller matrix")
     weak_as_measured: bool | None = Field(None, description="use the weak star's measured p, not 0")
+    weak_draw: Literal["qu", "paper"] | None = Field(
+        None, description="the weak star's catalog errors: isotropic in (q, u), or p and θ as the paper [qu]"
+    )
     target_detector_per_roll: bool | None = Field(None, description="the target's detector response per roll")
     member_dates: Annotated[list[str], Field(min_length=3, max_length=4)] | None = Field(
         None, description="each member's date, YYYY-MM-DD (three calibrators[, target])"

@@ -196,3 +196,21 @@ def test_different_rolls_per_member_can_condition_a_close_pair():
     shared = condition_number(calibration_matrix(p, pa, 0.0))
     rotated = condition_number(calibration_matrix(p, pa, np.array([0.0, 0.0, -30.6])))
     assert rotated < 0.6 * shared
+
+
+def test_the_weak_stars_catalog_errors_are_drawn_as_asked():
+    # qu: an isotropic σp in (q, u), its PA error unused; paper: p ~ N(p, σp), θ ~ N(θ, σθ) as for every star.
+
+    from helpers import fpm_calibrators
+
+    from polstd.budget.engine import ErrorSwitches, _calibrator_values
+
+    cals = fpm_calibrators()
+    switches = ErrorSwitches(calibrator_pa=(True, False, False))
+    rng = np.random.default_rng(5)
+    _, theta_qu = _calibrator_values(cals, switches, 200_000, rng, "qu")
+    p_paper, theta_paper = _calibrator_values(cals, switches, 200_000, np.random.default_rng(5), "paper")
+    weak = cals[0]
+    assert np.std(theta_paper[0]) == pytest.approx(weak.pa_err_deg, rel=0.01)  # 6.5°: the paper's draw
+    assert np.all(p_paper[0] == pytest.approx(weak.p_pct / 100))  # its PA term leaves p alone
+    assert np.std(theta_qu[0]) > 3 * weak.pa_err_deg  # σp = 0.021 % across p = 0.098 %: a wide PA spread
