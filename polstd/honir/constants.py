@@ -8,7 +8,7 @@ from typing import Any
 
 from polstd.errors import InputError
 from polstd.honir.night_files import REDUCED_CONSTANTS
-from polstd.honir.reduction import HONIR_BANDS, InstrumentConstants
+from polstd.honir.reduction import HONIR_BANDS
 from polstd.io.text_tables import parse_float, read_table
 
 CONSTANT_COLUMNS = ["version", "band", "efficiency", "q_inst", "u_inst", "pa_zero_deg"]
@@ -30,11 +30,6 @@ class ConstantsRow:
     u_inst: float
     pa_zero_deg: float
     note: str | None = None
-
-    def instrument_constants(self) -> InstrumentConstants:
-        return InstrumentConstants(
-            self.version, self.band, self.efficiency, self.q_inst, self.u_inst, self.pa_zero_deg
-        )
 
 
 def validate_constants(

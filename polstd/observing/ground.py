@@ -95,14 +95,6 @@ class ObservabilityGrid:
     cos_moon_separation: np.ndarray
     observable: np.ndarray
 
-    @property
-    def altitude_deg(self) -> np.ndarray:
-        return np.rad2deg(np.arcsin(np.clip(self.sin_altitude, -1, 1)))
-
-    @property
-    def moon_separation_deg(self) -> np.ndarray:
-        return np.rad2deg(np.arccos(np.clip(self.cos_moon_separation, -1, 1)))
-
 
 def _altitude(lat, dec, hour_angle):
     return np.rad2deg(

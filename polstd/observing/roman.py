@@ -137,15 +137,3 @@ def roman_windows(
     for i, begin in start.items():
         windows[i].append((begin, float(jd[-1])))
     return RomanWindows(jd, angle, visible, windows)
-
-
-def roll_ranges(
-    ra_deg,
-    dec_deg,
-    suns: np.ndarray,
-    axis_offset_deg: float = 0.0,
-    half_range_deg: float = ROLL_HALF_RANGE_DEG,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Nominal roll and the allowed [min, max] (stars, dates), degrees."""
-    nominal = nominal_roll_deg(ra_deg, dec_deg, suns, axis_offset_deg)
-    return nominal, nominal - half_range_deg, nominal + half_range_deg

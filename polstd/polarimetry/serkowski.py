@@ -92,6 +92,26 @@ K_BOUNDS = (0.01, 10.0)
 DISTINCT_WAVELENGTH_NM = 20.0
 #: λmax counts as constrained when its (inflated) error is below this fraction of it.
 MAX_RELATIVE_LAMBDA_ERROR = 0.5
+#: A fit's covariance is inflated by sqrt(χ²_ν) when χ²_ν exceeds this (the data scatter more than their
+#: errors say); at or below it the errors are kept (a fit never claims more precision than its errors give).
+INFLATE_ABOVE_CHI2_RED = 1.0
+
+
+def covariance_inflation(chi2_red: float | None) -> float:
+    """The factor a fit's errors are multiplied by: sqrt(χ²_ν) above :data:`INFLATE_ABOVE_CHI2_RED`, else 1
+    (also when χ²_ν is undefined: no degree of freedom).
+
+    Parameters
+    ----------
+    chi2_red
+        The fit's reduced χ², or None.
+
+    Returns
+    -------
+    float
+        The factor (≥ 1).
+    """
+    return float(np.sqrt(chi2_red)) if chi2_red is not None and chi2_red > INFLATE_ABOVE_CHI2_RED else 1.0
 
 
 def validate_k_mode(k_mode: str) -> str:
@@ -564,7 +584,7 @@ def fit_result(
     params, cov, chi2 = fitted
     dof = 2 * n - (2 + int(free_lambda) + int(free_k)) + len(priors)
     chi2_red = chi2 / dof if dof > 0 else None
-    inflation = float(np.sqrt(chi2_red)) if chi2_red is not None and chi2_red > 1 else 1.0
+    inflation = covariance_inflation(chi2_red)
     return SerkowskiResult(
         status,
         reason,
@@ -657,8 +677,8 @@ def unconstrained_reason(fit: SerkowskiResult) -> str | None:
         return f"λmax not constrained ({fit.lambda_max_nm:.0f} nm at its bound)"
     if not (fit.lambda_max_err_nm < MAX_RELATIVE_LAMBDA_ERROR * fit.lambda_max_nm):
         return (
-            f"λmax not constrained ({fit.lambda_max_nm:.0f} nm σλmax {fit.lambda_max_err_nm:.0f} nm ≥ 50 % "
-            f"of λmax)"
+            f"λmax not constrained ({fit.lambda_max_nm:.0f} nm σλmax {fit.lambda_max_err_nm:.0f} nm ≥ "
+            f"{100 * MAX_RELATIVE_LAMBDA_ERROR:g} % of λmax)"
         )
     return None
 

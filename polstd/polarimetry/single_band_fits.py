@@ -24,6 +24,7 @@ from polstd.polarimetry.serkowski import (
     BandDesign,
     InterstellarPrior,
     SerkowskiResult,
+    covariance_inflation,
     k_of_lambda,
     k_prescription,
     padded_designs,
@@ -135,7 +136,7 @@ def fit_one_band_stars(
     results = []
     for i, reason in enumerate(_weak_reasons(stars, log_nodes, weights, k_mode)):
         chi2_red = float(chi2[i] / dof[i]) if dof[i] > 0 else None
-        inflation = float(np.sqrt(chi2_red)) if chi2_red is not None and chi2_red > 1 else 1.0
+        inflation = covariance_inflation(chi2_red)
         n = int(counts[i])
         results.append(
             SerkowskiResult(

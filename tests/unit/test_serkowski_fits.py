@@ -156,3 +156,32 @@ def test_one_band_prior_fits_in_closed_form_equal_the_iterated_solution(factory,
     assert params == pytest.approx([q_max, u_max, lam, k], rel=1e-6, abs=1e-9)
     assert cov == pytest.approx(model.covariance(model.jacobian(iterated.x), lam), rel=1e-5, abs=1e-12)
     assert chi2 == pytest.approx(model.data_chi2(iterated.x), rel=1e-6, abs=1e-12)
+
+
+def test_the_inflation_rule_at_its_threshold():
+    # χ²_ν > 1 inflates by sqrt(χ²_ν); at or below 1 nothing: this fails when the threshold or the factor moves.
+    from polstd.polarimetry.serkowski import INFLATE_ABOVE_CHI2_RED, covariance_inflation
+
+    assert INFLATE_ABOVE_CHI2_RED == 1.0
+    assert (
+        covariance_inflation(1.0) == 1.0
+        and covariance_inflation(0.3) == 1.0
+        and covariance_inflation(None) == 1.0
+    )
+    assert covariance_inflation(1.21) == pytest.approx(1.1) and covariance_inflation(1.5) == pytest.approx(
+        1.5**0.5
+    )
+
+
+@pytest.mark.parametrize("relative, constrained", [(0.49, True), (0.5, False), (0.51, False)])
+def test_lambda_max_is_constrained_below_half_its_value(relative, constrained):
+    from types import SimpleNamespace
+
+    from polstd.polarimetry.serkowski import MAX_RELATIVE_LAMBDA_ERROR, unconstrained_reason
+
+    assert MAX_RELATIVE_LAMBDA_ERROR == 0.5
+    fit = SimpleNamespace(lambda_max_nm=600.0, lambda_max_err_nm=relative * 600.0)
+    reason = unconstrained_reason(fit)
+    assert (reason is None) == constrained
+    if not constrained:
+        assert "≥ 50 % of λmax" in reason  # the message says the rule's own number

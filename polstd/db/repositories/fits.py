@@ -119,18 +119,6 @@ class FitRepository(Repository):
             out.update({f.id: f for f in self._fits(fits_table.c.id.in_(chunk))})
         return out
 
-    def newest_published(self, star_ids) -> dict[int, FitRecord]:
-        """Each star's newest published prediction."""
-        out = {}
-        for chunk in chunks([int(i) for i in star_ids]):
-            for f in self._fits(
-                fits_table.c.star_id.in_(chunk),
-                fits_table.c.method == "published",
-                order=(fits_table.c.created_at, fits_table.c.id),
-            ):
-                out[f.star_id] = f
-        return out
-
     def band_values(self, star_ids, bands) -> dict[int, dict[str, BandValue]]:
         """What each star's set values are now, per band: the current fit's prediction when it has one for
         the band, else the newest published prediction.  ``star_ids=None`` reads the whole table (no IN lists);

@@ -79,12 +79,3 @@ class PlanRepository(Repository):
                 select(InstrumentConvention).order_by(InstrumentConvention.id.desc())
             )
         ]
-
-    def add_convention(self, **values: Any) -> None:
-        """Store a new convention version (it becomes current)."""
-        if self.session.scalar(
-            select(InstrumentConvention.id).where(InstrumentConvention.version == values["version"])
-        ):
-            raise InputError(f"convention version {values['version']!r} exists", field="version")
-        self.session.add(InstrumentConvention(**values))
-        self.session.flush()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import datetime as dt
 from typing import Any
 
 from sqlalchemy import bindparam, case, delete, insert, select, update
@@ -319,15 +318,3 @@ class MeasurementRepository(Repository):
             ).where(table.c.kind.in_(FIT_KINDS))
         ).all()
         return [SelectionMeasurement(*r) for r in rows]
-
-    def latest_epoch(self, star_ids) -> dict[int, dt.datetime | None]:
-        """The newest epoch of each star's measurements (None where no epoch is known)."""
-        out: dict[int, dt.datetime | None] = {int(i): None for i in star_ids}
-        for chunk in chunks(list(out)):
-            for star_id, epoch in self.session.execute(
-                select(Measurement.star_id, Measurement.epoch).where(Measurement.star_id.in_(chunk))
-            ):
-                newest = out[star_id]
-                if epoch is not None and (newest is None or epoch > newest):
-                    out[star_id] = epoch
-        return out
