@@ -15,6 +15,7 @@ from rich.text import Text
 from polstd.errors import InputError
 from polstd.json_text import strict_json
 from polstd_cli.support import (
+    DETECTOR_RESPONSE_HELP,
     DefaultCommandGroup,
     FormatOption,
     SchedulerOption,
@@ -326,6 +327,7 @@ def run_command(
     weak_as_measured: Annotated[
         bool, typer.Option(help="reconstruct the weak star with its measured p")
     ] = False,
+    detector_response: Annotated[str, typer.Option(help=DETECTOR_RESPONSE_HELP)] = "shared",
     weak_draw: Annotated[
         str,
         typer.Option(
@@ -394,6 +396,7 @@ def run_command(
         mueller=mueller,
         weak_as_measured=weak_as_measured,
         weak_draw=weak_draw,
+        detector_response=detector_response,
         target_detector_per_roll=target_detector_per_roll,
         member_dates=_member_dates(date, dates),
         axis_offset_deg=axis_offset,

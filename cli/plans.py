@@ -8,7 +8,14 @@ import typer
 from rich.table import Table
 
 from polstd.json_text import strict_json
-from polstd_cli.support import SchedulerOption, WorkersOption, catalog_uow, execution, stdout_console
+from polstd_cli.support import (
+    DETECTOR_RESPONSE_HELP,
+    SchedulerOption,
+    WorkersOption,
+    catalog_uow,
+    execution,
+    stdout_console,
+)
 from polstd_cli.visibility import EndOption, StartOption, plan_app
 
 
@@ -50,6 +57,7 @@ def plan_command(
     reconstruction: Annotated[
         str, typer.Option(help="how M is estimated: full (3x3) | corgidrp (six elements, M01 = M02 = 0)")
     ] = "full",
+    detector_response: Annotated[str, typer.Option(help=DETECTOR_RESPONSE_HELP)] = "shared",
     save: Annotated[str | None, typer.Option(help="store the plan under this name")] = None,
     workers: WorkersOption = None,
     scheduler: SchedulerOption = None,
@@ -74,6 +82,7 @@ def plan_command(
         axis_offset_deg=axis_offset,
         values=values,
         reconstruction=reconstruction,
+        detector_response=detector_response,
     )
     with catalog_uow(ctx) as uow, execution(workers, scheduler) as executor:
         if save:

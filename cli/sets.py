@@ -10,6 +10,7 @@ from rich.text import Text
 
 from polstd.json_text import strict_json
 from polstd_cli.support import (
+    DETECTOR_RESPONSE_HELP,
     FormatOption,
     PolstdGroup,
     SchedulerOption,
@@ -238,6 +239,7 @@ def set_suggest(
             help="at most this many confirmed triplets share a pair of polarized stars (0: no limit)"
         ),
     ] = 5,
+    detector_response: Annotated[str, typer.Option(help=DETECTOR_RESPONSE_HELP)] = "shared",
     common_date: Annotated[
         bool,
         typer.Option(
@@ -268,6 +270,7 @@ def set_suggest(
         "seed": seed,
         "common_date": common_date,
         "max_triplets": max_triplets,
+        "detector_response": detector_response,
     }
     if not common_date:
         options.update(objective=objective, sign=sign, target_p_pct=target_p, target_pa_deg=target_pa)

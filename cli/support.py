@@ -21,6 +21,12 @@ if TYPE_CHECKING:
 USER_ERROR_EXIT = 1
 
 #: Library parameter names (as in polstd's errors) and the flags that set them.
+#: The help of --detector-response (budget, plan, suggest).
+DETECTOR_RESPONSE_HELP = (
+    "the calibrators' detector response (flat field, CTI): shared at each roll (the paper's common region) | "
+    "per-visit (drawn for each calibrator's visit)"
+)
+
 PARAMETER_FLAGS = {
     "n": "-n",
     "flat_pct": "--flat",
@@ -53,6 +59,9 @@ PARAMETER_FLAGS = {
     "scheduler": "--scheduler",
     "processes": "--processes",
     "max_realizations": "--max-realizations",
+    "detector_response": "--detector-response",
+    "weak_draw": "--weak-draw",
+    "geometry": "--geometry",
     "max_target_points": "--max-target-points",
     "max_queued_jobs": "--max-queued-jobs",
     "port": "--port",

@@ -289,18 +289,40 @@ def generate(n: int = 100_000, seed: int = 2026) -> str:
             # the paper draws every calibrator, the weak one included, as p ~ N(p, σp) and θ ~ N(θ, σθ)
             report = cat.budget(set_name, band=band, n=n, seed=seed, weak_draw="paper").to_dict()
             parts.append(f"### {title}\n\n{column_table(set_name, band, report)}\n")
+        parts.append(detector_response_table(cat, seed))
     parts.append("### Notes\n")
     parts += [f"**{key}.** {text}\n" for key, text in NOTES.items()]
     return "\n".join(parts)
 
 
-def write(app) -> None:
-    """Sphinx ``builder-inited`` hook: write ``_generated/paper_tables.md``."""
-    target = Path(app.srcdir) / "_generated" / "paper_tables.md"
-    target.parent.mkdir(exist_ok=True)
-    target.write_text(generate())
-
-
-def setup(app):
-    app.connect("builder-inited", write)
-    return {"parallel_read_safe": True, "parallel_write_safe": True}
+def detector_response_table(cat, seed: int, n: int = 20_000) -> str:
+    """The budget's sensitivity to the detector-response model (computed here, at every build)."""
+    rows = [
+        "### The detector response between visits",
+        "",
+        "The paper's budget shares one detector response (flat field 0.5 %, CTI 1 % per channel) at each roll "
+        "among the three calibrators (they are imaged on the same region). Drawn for each calibrator's visit "
+        f"instead (`--detector-response per-visit`), with the same inputs (N = {n:,}, seed {seed}):",
+        "",
+        "| set | band | shared: total rms [pp] | > 5 pp | per visit: total rms [pp] | > 5 pp |",
+        "|---|---|---|---|---|---|",
+    ]
+    for set_name in ("fpm", "nd"):
+        for band in (1, 4):
+            shared, each = (
+                cat.budget(set_name, band=band, n=n, seed=seed, detector_response=model).to_dict()["total"]
+                for model in ("shared", "per-visit")
+            )
+            rows.append(
+                f"| {set_name} | {band} | {shared['rmse_pp']:.2f} | {100 * shared['fraction_beyond_5pp']:.1f} % | "
+                f"{each['rmse_pp']:.3g} | {100 * each['fraction_beyond_5pp']:.1f} % |"
+            )
+    rows += [
+        "",
+        "A response that differs between the calibrators' visits by the flat-field and CTI errors does not "
+        "cancel in the calibration: the budget is then dominated by it, whatever the geometry (`polstd plan "
+        "--detector-response per-visit` optimizes under it). polstd keeps the shared response as its default "
+        "(the paper's assumption); the numbers above are what the assumption is worth.",
+        "",
+    ]
+    return "\n".join(rows)

@@ -75,6 +75,8 @@ class BudgetRequest:
     weak_as_measured: bool = False
     #: qu | paper: how the weak star's catalog errors are drawn (BudgetInputs.weak_draw).
     weak_draw: str = "qu"
+    #: shared | per-visit: the calibrators' detector response (BudgetInputs.detector_response).
+    detector_response: str = "shared"
     target_detector_per_roll: bool = True
     member_dates: tuple[str, ...] | None = None
     member_rolls_deg: tuple[tuple[float, ...], ...] | None = None
@@ -290,6 +292,7 @@ def configure_budget(
         noise_cal_pct=(noise_cal,) * 3,
         weak_as_measured=request.weak_as_measured,
         weak_draw=request.weak_draw,
+        detector_response=request.detector_response,
         reconstruction=request.reconstruction,
         target_detector_per_roll=request.target_detector_per_roll,
         member_rolls_deg=None

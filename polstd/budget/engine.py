@@ -125,7 +125,8 @@ class ErrorDraws:
         Simulated calibrator p (fraction) and θ (deg), shape (3, n), rows of
         switched-off calibrators hold the nominal value.
     f_cal
-        Calibrator detector response, shape (R, 4, n).
+        Calibrator detector response, shape (3, R, 4, n): one draw broadcast to the three calibrators when
+        the response is shared, a draw each when it is per visit.
     f_target
         Target detector response, shape (R, 4, n).
     eps_cal
@@ -201,6 +202,17 @@ def _detector(
     return f
 
 
+def _calibrator_detector(
+    inputs: BudgetInputs, switches: ErrorSwitches, n_rolls: int, n: int, rng: np.random.Generator
+) -> np.ndarray | None:
+    """f of the three calibrators, (3, R, 4, n): shared (one draw, the same random numbers as before the
+    per-visit model existed) or per visit."""
+    if inputs.detector_response == "per-visit":
+        return _detector(inputs, switches, (3, n_rolls, 4, n), rng)
+    shared = _detector(inputs, switches, (n_rolls, 4, n), rng)
+    return None if shared is None else np.broadcast_to(shared, (3, n_rolls, 4, n))
+
+
 def _target_detector(
     inputs: BudgetInputs, switches: ErrorSwitches, n_rolls: int, n: int, rng: np.random.Generator
 ) -> np.ndarray | None:
@@ -229,7 +241,7 @@ def draw_errors(
     draws = ErrorDraws(n=n)
     if any(switches.calibrator_lpf) or any(switches.calibrator_pa):
         draws.p_sim, draws.theta_sim_deg = _calibrator_values(cals, switches, n, rng, inputs.weak_draw)
-    draws.f_cal = _detector(inputs, switches, (n_rolls, 4, n), rng)
+    draws.f_cal = _calibrator_detector(inputs, switches, n_rolls, n, rng)
     draws.f_target = _target_detector(inputs, switches, n_rolls, n, rng)
     if any(switches.calibrator_noise):
         draws.eps_cal = _calibrator_noise(inputs, switches, n_rolls, n, rng)
@@ -289,7 +301,7 @@ def lpf_errors(inputs: BudgetInputs, draws: ErrorDraws, targets: np.ndarray) -> 
                     am,
                     p * np.cos(two),
                     p * np.sin(two),
-                    None if draws.f_cal is None else draws.f_cal[r],
+                    None if draws.f_cal is None else draws.f_cal[k, r],
                     None if draws.eps_cal is None else draws.eps_cal[k, r],
                 )
             )

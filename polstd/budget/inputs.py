@@ -109,6 +109,10 @@ class BudgetInputs:
     #: (q, u): its PA error means nothing near p = 0) or ``paper`` (p ~ N(p, σp), θ ~ N(θ, σθ), as the paper
     #: draws every calibrator).
     weak_draw: str = "qu"
+    #: The calibrators' detector response (flat field and CTI) at a roll (:data:`DETECTOR_RESPONSES`): ``shared``
+    #: by the three (the paper's common-region assumption: the same pixels, a response stable between the
+    #: visits) or ``per-visit`` (drawn for each calibrator: visits months apart, a response that drifts).
+    detector_response: str = "shared"
     #: How M is estimated: ``full`` (the 3x3 solve) or ``corgidrp`` (six elements, M01 = M02 = 0).
     reconstruction: str = "full"
     member_rolls_deg: tuple[tuple[float, ...], ...] | None = None
@@ -151,6 +155,8 @@ class BudgetInputs:
 
 #: The ways the weak star's catalog errors can be drawn (BudgetInputs.weak_draw).
 WEAK_DRAWS = ("qu", "paper")
+#: The calibrators' detector-response models (BudgetInputs.detector_response).
+DETECTOR_RESPONSES = ("shared", "per-visit")
 
 
 def _check_non_negative(name: str, value) -> None:
@@ -207,6 +213,10 @@ def validate_inputs(inputs: BudgetInputs) -> None:
     """InputError, naming the parameter, for anything the model cannot use."""
     if inputs.weak_draw not in WEAK_DRAWS:
         raise InputError(f"choose qu or paper, got {inputs.weak_draw!r}", field="weak_draw")
+    if inputs.detector_response not in DETECTOR_RESPONSES:
+        raise InputError(
+            f"choose shared or per-visit, got {inputs.detector_response!r}", field="detector_response"
+        )
     _validate_calibrators(inputs.calibrators)
     for name in ("flat_pct", "cti_pct", "noise_target_pct", "target_p_pct"):
         _check_non_negative(name, getattr(inputs, name))

@@ -12,8 +12,9 @@ so that
 * a calibrator's p or θ error, Δy_k = M' Δs_k, moves the estimate by −K_k Δs_k, whatever the instrument;
 * the weak star, reconstructed as unpolarized while its true (q, u) is w, moves it by −K_w (0, w'_r) with w'_r
   its instrument-frame (q, u) at roll r: the deterministic offset and its random error are both linear in w;
-* the detector response f is shared by the calibrators at one roll: Σ_k K_k c_k = c_t (the channel intensities
-  add up as the Stokes vectors do), so its error is the target's channels times (δf_target − δf_cal),
+* the detector response f, when shared by the calibrators at one roll: Σ_k K_k c_k = c_t (the channel
+  intensities add up as the Stokes vectors do), so its error is the target's channels times (δf_target − δf_cal);
+  drawn per visit, each calibrator's enters as its photometric noise does,
   independent of the calibrators;
 * photometric noise: calibrator k's enters weighted by K_k, the target's directly.
 
@@ -47,6 +48,7 @@ class ScreeningModel:
     noise_target_pct: float = 1.0
     noise_cal_pct: tuple[float, float, float] = (0.33, 0.33, 0.33)
     target_detector_per_roll: bool = True
+    detector_response: str = "shared"
 
     @classmethod
     def of(cls, inputs, targets: np.ndarray, target_rolls_deg) -> ScreeningModel:
@@ -60,6 +62,7 @@ class ScreeningModel:
             inputs.noise_target_pct,
             tuple(float(x) for x in inputs.noise_cal_pct),  # type: ignore[arg-type]
             inputs.target_detector_per_roll,
+            inputs.detector_response,
         )
 
     @property
@@ -127,17 +130,20 @@ def _noise_terms(model: ScreeningModel, lin: Linearization) -> dict[tuple[str, i
     response = model.channel_response
     v = np.stack([sum(lin.g[i] * response[i, j] for i in range(3)) for j in range(4)])  # (4, T, R, n)
     terms: dict[tuple[str, int | None], np.ndarray] = {}
+    per_member = []  # each calibrator's channels' weight, squared: its noise's, and its own detector's
     for m in range(3):
         channels = np.stack([am[j, 0] + am[j, 1] * lin.q[m] + am[j, 2] * lin.u[m] for j in range(4)])[:, None]
         weighted = lin.k[m][None] * v * channels / n_rolls
-        terms[("calibrator_noise", m)] = (
-            np.sum(weighted**2, axis=(0, 2)) * (model.noise_cal_pct[m] / 100.0) ** 2
-        )
+        per_member.append(np.sum(weighted**2, axis=(0, 2)))
+        terms[("calibrator_noise", m)] = per_member[-1] * (model.noise_cal_pct[m] / 100.0) ** 2
     _, tq, tu = _target_stokes(model)
     target = v * np.stack([am[j, 0] + am[j, 1] * tq + am[j, 2] * tu for j in range(4)]) / n_rolls
     per_roll = np.sum(target**2, axis=(0, 2))
     shared = per_roll if model.target_detector_per_roll else np.sum(np.sum(target, axis=2) ** 2, axis=0)
-    detector = per_roll + shared  # the calibrators' F (redrawn at each roll) and the target's
+    # the calibrators' F (redrawn at each roll): shared, it moves their channels as it moves the target's; per
+    # visit, each calibrator's as its noise does
+    calibrators = per_roll if model.detector_response == "shared" else sum(per_member)
+    detector = calibrators + shared
     terms[("flat_field", None)] = detector * (model.flat_pct / 100.0) ** 2
     terms[("cti", None)] = detector * (model.cti_pct / 100.0) ** 2
     terms[("target_noise", None)] = per_roll * (model.noise_target_pct / 100.0) ** 2

@@ -37,7 +37,7 @@ def lpf_error_loop(inputs: BudgetInputs, draws: ErrorDraws) -> np.ndarray:
                 p = c.p_pct / 100.0 if draws.p_sim is None else draws.p_sim[k, i]
                 theta = c.pa_deg if draws.theta_sim_deg is None else draws.theta_sim_deg[k, i]
                 channels = ANALYZER @ mueller @ stokes_vector(p, theta, rolls[k])
-                f = np.ones(4) if draws.f_cal is None else draws.f_cal[r, :, i]
+                f = np.ones(4) if draws.f_cal is None else draws.f_cal[k, r, :, i]
                 eps = np.zeros(4) if draws.eps_cal is None else draws.eps_cal[k, r, :, i] * channels
                 y[:, k] = CHANNELS_TO_STOKES @ (np.diag(f) @ channels + eps)
             channels = ANALYZER @ mueller @ stokes_vector(p_true, inputs.target_pa_deg, inputs.target_roll(r))

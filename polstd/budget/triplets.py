@@ -58,14 +58,17 @@ class PoolMember:
         return Calibrator(self.name, role, self.p_pct, self.p_err_pct, self.pa_deg, self.pa_err_deg)
 
 
-def default_template(band: str) -> BudgetInputs:
-    """The defaults of ``polstd budget`` (noise 0.33 % / 1 %, flat 0.5 %, CTI 1 %, target 20 % at 30°)."""
+def default_template(band: str, detector_response: str = "shared") -> BudgetInputs:
+    """The defaults of ``polstd budget`` (noise 0.33 % / 1 %, flat 0.5 %, CTI 1 %, target 20 % at 30°), with the
+    calibrators' ``detector_response`` model."""
     placeholder = (
         Calibrator("w", "weak", 0.1, 0.01, 0.0, 1.0),
         Calibrator("a", "polarized", 3.0, 0.1, 0.0, 1.0),
         Calibrator("b", "polarized", 3.0, 0.1, 45.0, 1.0),
     )
-    return BudgetInputs(placeholder, resolve_mueller("model", band).matrix, (0.0, 30.0))
+    return BudgetInputs(
+        placeholder, resolve_mueller("model", band).matrix, (0.0, 30.0), detector_response=detector_response
+    )
 
 
 #: The most triplets a suggestion screens unless told otherwise (``max_triplets``): about ten minutes of

@@ -45,6 +45,8 @@ class PlanRequest:
     values: str | None = None
     mueller: str = "model"
     reconstruction: str = "full"
+    #: shared | per-visit (BudgetInputs.detector_response): the plan optimizes under it.
+    detector_response: str = "shared"
 
 
 #: The most realizations of a plan's screening (each candidate date is screened with them).
@@ -76,6 +78,7 @@ def plan_set(uow, request: PlanRequest, progress=None, executor=None) -> SetPlan
             values=request.values,
             mueller=request.mueller,
             reconstruction=request.reconstruction,
+            detector_response=request.detector_response,
         ),
     )
     targets = stars_for(uow, set_name=request.set_name)

@@ -154,6 +154,8 @@ class SuggestionRequest:
     #: objective only): the weak stars of the best pair are often all tied, and the alternatives worth
     #: showing are other pairs.
     per_pair: int = DEFAULT_PER_PAIR
+    #: shared | per-visit: the calibrators' detector response the ranking is made under.
+    detector_response: str = "shared"
     #: A check of the ranking (0: none; the plan objective only): the confirmed triplets' Monte Carlo again on
     #: independent draws with this many realizations, and the rank correlations of the screening and of the
     #: confirmation with it (``rank_correlation``).
@@ -244,7 +246,7 @@ def run_suggestion(
         times.jd,
         sun_vectors(times),
     )
-    template = default_template(band)
+    template = default_template(band, request.detector_response)
     ranked = rank_triplets(
         weak,
         polarized,
@@ -336,7 +338,7 @@ def _plan_pool(weak, polarized, sky: DailySky, *, request: SuggestionRequest, ba
         polarized,
         sky.visible,
         sky.nominal_deg,
-        template=default_template(band),
+        template=default_template(band, request.detector_response),
         grid=TargetGrid(parse_target_p(request.target_p_pct), parse_target_pa(request.target_pa_deg)),
         objective=PlanObjective.parse(request.objective),
         signs=signs_for(request.sign or convention.sign),

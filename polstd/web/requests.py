@@ -55,6 +55,9 @@ class BudgetBody(_Body):
     )
     mueller: Literal["model", "identity"] | None = Field(None, description="the instrument's Mueller matrix")
     weak_as_measured: bool | None = Field(None, description="use the weak star's measured p, not 0")
+    detector_response: Literal["shared", "per-visit"] | None = Field(
+        None, description="the calibrators' detector response: shared at each roll or per visit [shared]"
+    )
     weak_draw: Literal["qu", "paper"] | None = Field(
         None, description="the weak star's catalog errors: isotropic in (q, u), or p and θ as the paper [qu]"
     )
@@ -95,6 +98,9 @@ class SuggestBody(_Body):
     target_p_pct: Targets | None = Field(None, description="target LPF(s), %")
     target_pa_deg: Targets | None = Field(None, description="target PA(s), deg, or 'all'")
     per_pair: int | None = Field(None, ge=0, le=MAX_LIST, description="confirmed triplets per polarized pair")
+    detector_response: Literal["shared", "per-visit"] | None = Field(
+        None, description="the calibrators' detector response the ranking is made under [shared]"
+    )
 
 
 class SetBody(_Body):

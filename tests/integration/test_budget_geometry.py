@@ -68,3 +68,21 @@ def test_the_members_dates_follow_the_roll_sign(cli):
     assert minus["config"]["geometry"]["member_dates"] != plus["config"]["geometry"]["member_dates"]
     assert plus["config"]["geometry"]["sign"] == "plus" and plus["total"]["converged"]
     assert max(plus["config"]["geometry"]["misalignment_2theta_deg"].values()) < 1.0
+
+
+def test_a_detector_response_drawn_per_visit_does_not_cancel(cli):
+    shared = _budget(cli, "fpm", "--band", "1")
+    per_visit = _budget(cli, "fpm", "--band", "1", "--detector-response", "per-visit")
+    assert (
+        shared["config"]["detector_response"] == "shared"
+        and per_visit["config"]["detector_response"] == "per-visit"
+    )
+    assert shared["total"]["fraction_beyond_5pp"] < 0.02 < 0.30 < per_visit["total"]["fraction_beyond_5pp"]
+    assert cli("budget", "fpm", "--band", "1", "--detector-response", "weekly").exit_code == 1
+
+
+def test_suggestions_are_ranked_under_the_detector_model_given(cli):
+    args = ("set", "suggest", "--scenario", "fpm", "--band", "1", "-n", "2000", "--json")
+    shared = json.loads(cli(*args).stdout)["suggestions"][0]["total_rmse_pp"]
+    per_visit = json.loads(cli(*args, "--detector-response", "per-visit").stdout)["suggestions"][0]
+    assert per_visit["total_rmse_pp"] > 10 * shared  # the confirmation's Monte Carlo draws it per visit

@@ -80,7 +80,7 @@ def test_target_detector_fixed_uses_one_response_for_both_rolls():
     inputs = inputs_for(FPM, target_detector_per_roll=False)
     draws = draw_errors(inputs, ErrorSwitches(flat_field=True), 4, np.random.default_rng(1))
     assert np.array_equal(draws.f_target[0], draws.f_target[1])
-    assert not np.array_equal(draws.f_cal[0], draws.f_cal[1])  # calibrators draw anew at each roll
+    assert not np.array_equal(draws.f_cal[:, 0], draws.f_cal[:, 1])  # calibrators draw anew at each roll
 
 
 def test_same_seed_same_numbers_and_streams_are_independent_of_other_terms():
@@ -214,3 +214,16 @@ def test_the_weak_stars_catalog_errors_are_drawn_as_asked():
     assert np.std(theta_paper[0]) == pytest.approx(weak.pa_err_deg, rel=0.01)  # 6.5°: the paper's draw
     assert np.all(p_paper[0] == pytest.approx(weak.p_pct / 100))  # its PA term leaves p alone
     assert np.std(theta_qu[0]) > 3 * weak.pa_err_deg  # σp = 0.021 % across p = 0.098 %: a wide PA spread
+
+
+def test_the_calibrators_detector_response_is_shared_or_per_visit():
+    shared = inputs_for(FPM)
+    per_visit = replace(shared, detector_response="per-visit")
+    one = draw_errors(shared, ErrorSwitches(flat_field=True), 50, np.random.default_rng(2))
+    each = draw_errors(per_visit, ErrorSwitches(flat_field=True), 50, np.random.default_rng(2))
+    assert np.array_equal(one.f_cal[0], one.f_cal[1]) and np.array_equal(one.f_cal[1], one.f_cal[2])
+    assert not np.array_equal(each.f_cal[0], each.f_cal[1])  # a draw for each calibrator's visit
+    draws = draw_errors(per_visit, ErrorSwitches.all_on(), 300, np.random.default_rng(3))
+    assert np.allclose(lpf_error(per_visit, draws), lpf_error_loop(per_visit, draws), rtol=1e-9, atol=1e-12)
+    with pytest.raises(InputError):
+        replace(shared, detector_response="sometimes")

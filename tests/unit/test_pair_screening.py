@@ -19,7 +19,7 @@ from polstd.polarimetry.mueller import resolve_mueller
 OFFSETS = np.array([-15.0, 15.0])
 
 
-def random_triplet(rng, *, p_weak_pct, per_roll):
+def random_triplet(rng, *, p_weak_pct, per_roll, detector_response="shared"):
     calibrators = (
         Calibrator("w", "weak", p_weak_pct, 0.05, rng.uniform(0, 180), 5.0),
         Calibrator("a", "polarized", rng.uniform(2, 6), 0.2, rng.uniform(0, 180), 1.0),
@@ -34,6 +34,7 @@ def random_triplet(rng, *, p_weak_pct, per_roll):
         target_pa_deg=rng.uniform(0, 180),
         member_rolls_deg=rolls,
         target_detector_per_roll=per_roll,
+        detector_response=detector_response,
     )
     return inputs, nominal
 
@@ -57,11 +58,16 @@ def closed_form(inputs, nominal, *, linearize_at_weak: bool):
     return terms, p_weak, cal[0].p_err_pct / 100.0, beta
 
 
-@pytest.mark.parametrize("per_roll", [True, False])
-def test_every_term_equals_the_engines_forward_differences(per_roll):
+@pytest.mark.parametrize(
+    "per_roll, detector_response",
+    [(True, "shared"), (False, "shared"), (True, "per-visit"), (False, "per-visit")],
+)
+def test_every_term_equals_the_engines_forward_differences(per_roll, detector_response):
     rng = np.random.default_rng(11)
     for _ in range(6):
-        inputs, nominal = random_triplet(rng, p_weak_pct=rng.uniform(0.0, 0.5), per_roll=per_roll)
+        inputs, nominal = random_triplet(
+            rng, p_weak_pct=rng.uniform(0.0, 0.5), per_roll=per_roll, detector_response=detector_response
+        )
         numeric = screen(inputs, 1)
         terms, p_weak, sigma, beta = closed_form(inputs, nominal, linearize_at_weak=True)
         breakdown = triplet_breakdown(terms, p_weak, sigma, beta, exact=True)
