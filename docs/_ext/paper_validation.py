@@ -290,8 +290,9 @@ def generate(n: int = 100_000, seed: int = 2026) -> str:
             report = cat.budget(set_name, band=band, n=n, seed=seed, weak_draw="paper").to_dict()
             parts.append(f"### {title}\n\n{column_table(set_name, band, report)}\n")
         parts.append(detector_response_table(cat, seed))
+        notes = {**NOTES, **computed_notes(cat, seed)}
     parts.append("### Notes\n")
-    parts += [f"**{key}.** {text}\n" for key, text in NOTES.items()]
+    parts += [f"**{key}.** {text}\n" for key, text in notes.items()]
     return "\n".join(parts)
 
 
@@ -326,3 +327,117 @@ def detector_response_table(cat, seed: int, n: int = 20_000) -> str:
         "",
     ]
     return "\n".join(rows)
+
+
+#: The targets searched for the one that best reproduces the paper's calibrator lines (the paper states none).
+TARGET_P_GRID = (5.0, 10.0, 15.0, 20.0, 25.0)
+TARGET_PA_GRID = tuple(2.5 * k for k in range(72))
+#: The six calibrator lines (LPF and PA of each member): rows 0-5 of :data:`ROWS`.
+CALIBRATOR_ROWS = range(6)
+
+
+def weak_offsets(cat, set_name: str, band: int) -> tuple[float, float]:
+    """The weak-star offset (pp) with every error off, over the 12 target PAs at 20 %: its least and greatest.
+    Deterministic (no draw at all: the engine on the nominal values), at the set's default geometry."""
+    from dataclasses import replace
+
+    from polstd.budget.configuration import BudgetRequest
+    from polstd.budget.engine import ErrorDraws, lpf_error
+    from polstd.budget.targets import DEFAULT_PA_GRID_DEG
+    from polstd.services.budget_runs import prepare_budget
+
+    inputs = prepare_budget(cat._uow(), BudgetRequest(set_name=set_name, band=band)).engine_inputs
+    offsets = [
+        100.0 * float(lpf_error(replace(inputs, target_pa_deg=pa), ErrorDraws(n=1))[0])
+        for pa in DEFAULT_PA_GRID_DEG
+    ]
+    return min(offsets), max(offsets)
+
+
+def best_target(cat, set_name: str, band: int, seed: int, n: int = 20_000) -> dict:
+    """The target (p, PA) whose six calibrator lines come closest to the paper's (least sum of squares)."""
+    report = cat.budget(
+        set_name,
+        band=band,
+        n=n,
+        seed=seed,
+        weak_draw="paper",
+        target_p_pct=",".join(f"{p:g}" for p in TARGET_P_GRID),
+        target_pa_deg=",".join(f"{pa:g}" for pa in TARGET_PA_GRID),
+    ).to_dict()
+    paper = [PAPER[(set_name, band)]["rms"][k] for k in CALIBRATOR_ROWS]
+    best = None
+    for point in report["targets"]:
+        point["config"]["calibrators"] = report["config"]["calibrators"]
+        ours = [_line(point, ROWS[k][1], ROWS[k][2])["rmse_pp"] for k in CALIBRATOR_ROWS]
+        cost = sum((a - b) ** 2 for a, b in zip(ours, paper, strict=True))
+        if best is None or cost < best["cost"]:
+            best = {
+                "cost": cost,
+                "p": point["config"]["target_p_pct"],
+                "pa": point["config"]["target_pa_deg"],
+                "ours": ours,
+            }
+    assert best is not None
+    best["paper"] = paper
+    best["within"] = sum(abs(a - b) <= 0.05 for a, b in zip(best["ours"], paper, strict=True))
+    return best
+
+
+def roll_check(cat, set_name: str, band: int, seed: int, n: int = 20_000) -> tuple[float, float, float]:
+    """The second calibrator's LPF line (pp) at the chosen common roll and at that roll + 30°, and the roll."""
+    first = cat.budget(set_name, band=band, n=n, seed=seed, geometry="common").to_dict()
+    roll = first["config"]["nominal_roll_deg"]
+    other = cat.budget(set_name, band=band, n=n, seed=seed, nominal_roll_deg=roll + 30.0).to_dict()
+    return _line(first, "calibrator_lpf", 1)["rmse_pp"], _line(other, "calibrator_lpf", 1)["rmse_pp"], roll
+
+
+def _inside(value: float, low: float, high: float) -> str:
+    return "within that range" if low <= value <= high else "outside it"
+
+
+def computed_notes(cat, seed: int) -> dict[str, str]:
+    """Notes W and R from computations run here (the paper's other explanations stay as written)."""
+    fpm_low, fpm_high = weak_offsets(cat, "fpm", 1)
+    nd_low, nd_high = weak_offsets(cat, "nd", 1)
+    same, turned, roll = roll_check(cat, "fpm", 1, seed)
+    lines = []
+    for set_name in ("fpm", "nd"):
+        best = best_target(cat, set_name, 1, seed)
+        pairs = ", ".join(f"{a:.2f}/{b:.2f}" for a, b in zip(best["ours"], best["paper"], strict=True))
+        lines.append(
+            f"{set_name} Band 1: {best['p']:g} % at {best['pa']:g}°, {best['within']} of the 6 lines within 0.05 pp "
+            f"(polstd/paper: {pairs})"
+        )
+    return {
+        "W": (
+            "**The weak-star offset.** The weak star is treated as unpolarized in the reconstruction while its "
+            "measured polarization is simulated. With every error off the instrument matrix cancels, and a common "
+            "roll rotates every Stokes vector alike, so neither changes this offset: it depends on the target and "
+            "on the members' relative rolls. Computed here with every error off, at 20 % over the 12 target PAs "
+            f"and the default geometry: {fpm_low:+.2f} to {fpm_high:+.2f} pp (FPM, Band 1; the paper: "
+            f"{PAPER[('fpm', 1)]['offset']:+.2f}, {_inside(PAPER[('fpm', 1)]['offset'], fpm_low, fpm_high)}), "
+            f"{nd_low:+.2f} to {nd_high:+.2f} pp (ND, Band 1, each member on its own date; the paper: "
+            f"{PAPER[('nd', 1)]['offset']:+.2f}, {_inside(PAPER[('nd', 1)]['offset'], nd_low, nd_high)}). The "
+            "paper states neither its target nor its rolls."
+        ),
+        "R": (
+            "**Calibrator lines and the target.** The calibrator LPF and PA lines depend little on the roll: "
+            f"TYC 3152-569-1's LPF line is {same:.3f} pp at polstd's common roll ({roll:.1f}°) and {turned:.3f} pp "
+            "30° further (the same seed). They depend on the target, which the paper does not state. Searched "
+            f"here over p = {', '.join(f'{p:g}' for p in TARGET_P_GRID)} % and PA every 2.5°, the target that best "
+            "reproduces the paper's six calibrator lines (N = 20,000): " + "; ".join(lines) + "."
+        ),
+    }
+
+
+def write(app) -> None:
+    """Sphinx ``builder-inited`` hook: write ``_generated/paper_tables.md``."""
+    target = Path(app.srcdir) / "_generated" / "paper_tables.md"
+    target.parent.mkdir(exist_ok=True)
+    target.write_text(generate())
+
+
+def setup(app):
+    app.connect("builder-inited", write)
+    return {"parallel_read_safe": True, "parallel_write_safe": True}
