@@ -92,6 +92,18 @@ def test_concurrent_saves_of_one_selection_store_it_once(ready_url):
 
 
 def test_concurrent_imports_of_one_gaia_result_store_each_neighbour_once(ready_url, tmp_path):
+    # two thousand stars: each import's write takes long enough that the three overlap
+    rows = ["star,ra,dec,filter,p,p_err,pa,pa_err,reference"]
+    rows += [
+        f"Gaia race {k},{(k * 0.173) % 360:.4f},{-60 + (k % 100) * 0.5:.3f},V,1.0,0.1,10,2,race"
+        for k in range(2000)
+    ]
+    many = tmp_path / "many.csv"
+    many.write_text("\n".join(rows) + "\n")
+    ingested = subprocess.run(
+        [*COMMAND, "--db", ready_url, "ingest", "measurements", str(many)], capture_output=True
+    )
+    assert ingested.returncode == 0, ingested.stderr
     engine = make_engine(ready_url)
     with session_scope(engine) as session:
         star_ids = session.scalars(select(Star.id).order_by(Star.id)).all()
