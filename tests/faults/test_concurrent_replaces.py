@@ -79,7 +79,30 @@ def test_concurrent_replaces_of_one_night_leave_it_stored_once(ready_url, tmp_pa
     assert _counts(ready_url) == (expected, {len(BANDS)})  # one night's rows, each counted once
 
 
-def test_concurrent_saves_of_one_selection_store_it_once(ready_url):
+def _two_thousand_stars(url: str, tmp_path) -> None:
+    """Two thousand more stars in the catalog, so that a replacer's write lasts long enough to overlap another's."""
+    rows = ["star,ra,dec,filter,p,p_err,pa,pa_err,reference"]
+    rows += [
+        f"Race star {k},{(k * 0.173) % 360:.4f},{-60 + (k % 100) * 0.5:.3f},V,1.0,0.1,10,2,race"
+        for k in range(2000)
+    ]
+    many = tmp_path / "many.csv"
+    many.write_text("\n".join(rows) + "\n")
+    ingested = subprocess.run(
+        [*COMMAND, "--db", url, "ingest", "measurements", str(many)], capture_output=True
+    )
+    assert ingested.returncode == 0, ingested.stderr
+
+
+def test_concurrent_saves_of_one_selection_store_it_once(ready_url, tmp_path):
+    _two_thousand_stars(ready_url, tmp_path)
+    assert (
+        subprocess.run(  # the name exists: every save below replaces it
+            [*COMMAND, "--db", ready_url, "select", "--unknown", "keep", "--save", "mine"],
+            capture_output=True,
+        ).returncode
+        == 0
+    )
     outcomes = _finish(
         [_start(ready_url, "select", "--sample", "faint", "--save", "mine") for _ in range(REPLACERS)]
     )
@@ -92,18 +115,9 @@ def test_concurrent_saves_of_one_selection_store_it_once(ready_url):
 
 
 def test_concurrent_imports_of_one_gaia_result_store_each_neighbour_once(ready_url, tmp_path):
-    # two thousand stars: each import's write takes long enough that the three overlap
-    rows = ["star,ra,dec,filter,p,p_err,pa,pa_err,reference"]
-    rows += [
-        f"Gaia race {k},{(k * 0.173) % 360:.4f},{-60 + (k % 100) * 0.5:.3f},V,1.0,0.1,10,2,race"
-        for k in range(2000)
-    ]
-    many = tmp_path / "many.csv"
-    many.write_text("\n".join(rows) + "\n")
-    ingested = subprocess.run(
-        [*COMMAND, "--db", ready_url, "ingest", "measurements", str(many)], capture_output=True
-    )
-    assert ingested.returncode == 0, ingested.stderr
+    _two_thousand_stars(
+        ready_url, tmp_path
+    )  # each import's write then takes long enough that the three overlap
     engine = make_engine(ready_url)
     with session_scope(engine) as session:
         star_ids = session.scalars(select(Star.id).order_by(Star.id)).all()
