@@ -13,6 +13,7 @@ from rich.table import Table
 from rich.text import Text
 
 from polstd.errors import InputError
+from polstd.formatting import format_pp
 from polstd.json_text import strict_json
 from polstd_cli.support import (
     DETECTOR_RESPONSE_HELP,
@@ -37,10 +38,6 @@ app = typer.Typer(
 )
 
 
-def _fmt(x: float | None, digits: int = 2) -> str:
-    return "—" if x is None else f"{x:.{digits}f}"
-
-
 def render_report(report: dict[str, Any]) -> None:
     """The paper-style budget table with the inputs used, on stdout."""
     from polstd.budget.report import budget_headline, term_label
@@ -61,18 +58,23 @@ def render_report(report: dict[str, Any]) -> None:
         table.add_row(
             term_label(term),
             term.get("input", ""),
-            f"{_fmt(term['rmse_pp'])} ± {_fmt(term.get('rmse_se_pp'), 3)}",
-            _fmt(term["bias_pp"]),
+            f"{format_pp(term['rmse_pp'])} ± {format_pp(term.get('rmse_se_pp'), 3)}",
+            format_pp(term["bias_pp"]),
         )
     total = report["total"]
     table.add_section()
     table.add_row(
-        "Total LPF rms (joint run)", "", f"{_fmt(total['rmse_pp'])} ± {_fmt(total['rmse_se_pp'], 3)}", ""
+        "Total LPF rms (joint run)",
+        "",
+        f"{format_pp(total['rmse_pp'])} ± {format_pp(total['rmse_se_pp'], 3)}",
+        "",
     )
     table.add_row(
-        "Total LPF offset (bias)", "", f"{total['bias_pp']:+.2f} ± {_fmt(total['bias_se_pp'], 3)}", ""
+        "Total LPF offset (bias)", "", f"{total['bias_pp']:+.2f} ± {format_pp(total['bias_se_pp'], 3)}", ""
     )
-    table.add_row("Scatter", "", f"{_fmt(total['scatter_pp'])} ± {_fmt(total['scatter_se_pp'], 3)}", "")
+    table.add_row(
+        "Scatter", "", f"{format_pp(total['scatter_pp'])} ± {format_pp(total['scatter_se_pp'], 3)}", ""
+    )
     table.add_row(
         "Median [16 %, 84 %]",
         "",
@@ -81,7 +83,7 @@ def render_report(report: dict[str, Any]) -> None:
     )
     table.add_row("Fraction with |Δp| > 5 pp", "", f"{100 * total['fraction_beyond_5pp']:.2f} %", "")
     if report.get("quadrature_sum_pp") is not None:
-        table.add_row("Quadrature sum of the terms", "", _fmt(report["quadrature_sum_pp"]), "")
+        table.add_row("Quadrature sum of the terms", "", format_pp(report["quadrature_sum_pp"]), "")
     console.print(table)
     _print_inputs(
         report,
@@ -120,7 +122,7 @@ def _print_inputs(report: dict[str, Any], target_line: str) -> None:
     )
     diagnostics = report["diagnostics"]
     snr = ", ".join(
-        f"{c['star']}: {_fmt(s_cat, 1)} (catalog p/σp), {_fmt(s_phot, 1)} (photometric)"
+        f"{c['star']}: {format_pp(s_cat, 1)} (catalog p/σp), {format_pp(s_phot, 1)} (photometric)"
         for c, s_cat, s_phot in zip(
             config["calibrators"],
             diagnostics["polarized_snr_catalog"],
@@ -153,8 +155,8 @@ def _print_inputs(report: dict[str, Any], target_line: str) -> None:
         f"Mueller matrix: {config['mueller_description']}; weak star reconstructed "
         f"{'with its measured p' if config['weak_as_measured'] else 'as unpolarized'}; "
         f"{_reconstruction_text(report)}",
-        f"cond(X) = {', '.join(_fmt(c, 1) for c in diagnostics['condition_number_x'])} per roll; "
-        f"cond(M·X) = {', '.join(_fmt(c, 1) for c in diagnostics['condition_number_mx'])}",
+        f"cond(X) = {', '.join(format_pp(c, 1) for c in diagnostics['condition_number_x'])} per roll; "
+        f"cond(M·X) = {', '.join(format_pp(c, 1) for c in diagnostics['condition_number_mx'])}",
         f"polarized S/N: {snr}",
         f"N = {report['realizations']:,} realizations per run, seed {report['seed']}, polstd {report['code_version']}",
     ]
@@ -197,16 +199,16 @@ def render_grid_report(report: dict[str, Any]) -> None:
         table.add_row(
             term_label(line),
             line.get("input", ""),
-            _fmt(line["mean_rmse_pp"]),
-            _fmt(line["worst_rmse_pp"]),
+            format_pp(line["mean_rmse_pp"]),
+            format_pp(line["worst_rmse_pp"]),
             worst_at(line),
         )
     table.add_section()
     table.add_row(
         "Total LPF rms (joint run)",
         "",
-        _fmt(summary["mean_rmse_pp"]),
-        _fmt(summary["worst_rmse_pp"]),
+        format_pp(summary["mean_rmse_pp"]),
+        format_pp(summary["worst_rmse_pp"]),
         worst_at(summary),
     )
     console.print(table)
@@ -218,7 +220,7 @@ def render_grid_report(report: dict[str, Any]) -> None:
         per_target.add_row(
             f"{point['config']['target_p_pct']:g}",
             f"{point['config']['target_pa_deg']:g}",
-            f"{_fmt(total['rmse_pp'])} ± {_fmt(total.get('rmse_se_pp'), 3)}",
+            f"{format_pp(total['rmse_pp'])} ± {format_pp(total.get('rmse_se_pp'), 3)}",
             f"{total['bias_pp']:+.2f}" if total.get("bias_pp") is not None else "—",
         )
     console.print(per_target)
@@ -513,8 +515,8 @@ def list_command(
             r.values or "current",
             f"{r.realizations:,}",
             str(r.seed),
-            _fmt(r.total_rmse_pp),
-            _fmt(r.total_bias_pp),
+            format_pp(r.total_rmse_pp),
+            format_pp(r.total_bias_pp),
             "STALE" if r.stale else "",
         )
     stdout_console().print(table)

@@ -7,6 +7,7 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
+from polstd.formatting import format_pp
 from polstd.json_text import strict_json
 from polstd_cli.support import (
     DETECTOR_RESPONSE_HELP,
@@ -17,10 +18,6 @@ from polstd_cli.support import (
     stdout_console,
 )
 from polstd_cli.visibility import EndOption, StartOption, plan_app
-
-
-def _pp(x: float | None) -> str:
-    return "—" if x is None else f"{x:.2f}"
 
 
 @plan_app.command("run")
@@ -134,7 +131,7 @@ def list_command(
             p["set"],
             p["band"],
             p["objective"],
-            _pp(p["objective_pp"]),
+            format_pp(p["objective_pp"]),
             p["convention_version"],
             p["code_version"],
         )
@@ -215,11 +212,11 @@ def render_plan(plan: dict[str, Any]) -> None:
         change = f"{100 * (after - before) / before:+.0f} %" if before else "—"
         budgets.add_row(
             f"{sign}: {plan['convention'][sign]}",
-            _pp(before),
-            _pp(after),
+            format_pp(before),
+            format_pp(after),
             change,
-            _pp(plan["after"][sign]["floor_pp"]),
-            _pp(plan["after"][sign]["ratio_to_floor"]),
+            format_pp(plan["after"][sign]["floor_pp"]),
+            format_pp(plan["after"][sign]["ratio_to_floor"]),
         )
     console.print(budgets)
     summary = plan["summary"]

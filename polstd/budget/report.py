@@ -24,6 +24,7 @@ from polstd.budget.engine import (
     run_budget_grid,
 )
 from polstd.budget.psf import DitherPattern
+from polstd.formatting import format_pp
 
 TERM_LABELS = {
     "calibrator_lpf": "Calibrator LPF",
@@ -39,10 +40,6 @@ def term_label(term: dict[str, Any]) -> str:
     """Human label of a budget term dict (``term`` and ``star`` keys)."""
     label = TERM_LABELS.get(term["term"], term["term"])
     return f"{label}: {term['star']}" if term.get("star") else label
-
-
-def _pp(x: float | None, digits: int = 2) -> str:
-    return "—" if x is None else f"{x:.{digits}f}"
 
 
 def geometry_line(config: dict[str, Any]) -> str:
@@ -90,7 +87,7 @@ def budget_headline(report: dict[str, Any]) -> list[str]:
     total = report["total"]
     if total.get("heavy_tailed") or not total.get("converged", True):
         lines.append(
-            f"headline: the RMSE ({_pp(total['rmse_pp'])} ± {_pp(total['rmse_se_pp'])} pp) is dominated by rare, "
+            f"headline: the RMSE ({format_pp(total['rmse_pp'])} ± {format_pp(total['rmse_se_pp'])} pp) is dominated by rare, "
             f"nearly singular calibrations and is {'not converged' if not total.get('converged', True) else 'heavy-tailed'}: "
             f"quote the median {total['median_pp']:+.2f} pp and the 16-84 % interval "
             f"[{total['p16_pp']:+.2f}, {total['p84_pp']:+.2f}] pp; 'polstd plan {report['set']} --band "

@@ -34,10 +34,11 @@ def _templates(request: Request) -> Jinja2Templates:
     if not hasattr(app.state, "templates"):
         from polstd.budget.calibrator_values import cited_origin
         from polstd.budget.report import budget_headline, geometry_line, term_label
+        from polstd.formatting import format_pp
         from polstd.web.app import HERE
 
         templates = Jinja2Templates(directory=HERE / "templates")
-        templates.env.filters["pp"] = lambda x, d=2: "—" if x is None else f"{x:.{d}f}"
+        templates.env.filters["pp"] = format_pp
         templates.env.filters["urlname"] = lambda name: quote(str(name), safe="")
         templates.env.filters["cited_origin"] = cited_origin
         templates.env.filters["term_label"] = term_label  # the CLI's labels, from one home
