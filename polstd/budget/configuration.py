@@ -243,6 +243,32 @@ def choose_rolls(
     return rolls, list(rolls.rolls_deg)
 
 
+def check_budget_size(
+    realizations, target_p_pct, target_pa_deg, limits: BudgetLimits | None = None
+) -> TargetGrid:
+    """The target grid, after InputError (before any work) when the realizations or the target points are
+    beyond ``limits`` (default :class:`~polstd.budget.inputs.BudgetLimits`).
+
+    Parameters
+    ----------
+    realizations
+        N per run, as asked.
+    target_p_pct, target_pa_deg
+        The target LPFs and PAs, as asked (a number, a list, ``A,B,...`` or ``all``).
+    limits
+        The bounds.
+
+    Returns
+    -------
+    TargetGrid
+        The targets.
+    """
+    n = validate_realizations(realizations)
+    targets = TargetGrid(parse_target_p(target_p_pct), parse_target_pa(target_pa_deg))
+    (limits or BudgetLimits()).check(n, len(targets.points))
+    return targets
+
+
 def configure_budget(
     request: BudgetRequest,
     set_values: SetValues,
@@ -258,9 +284,7 @@ def configure_budget(
     request's own ``member_rolls_deg``. ``limits``: the largest budget allowed (default
     :class:`~polstd.budget.inputs.BudgetLimits`), checked before anything else is computed.
     """
-    validate_realizations(request.realizations)
-    targets = TargetGrid(parse_target_p(request.target_p_pct), parse_target_pa(request.target_pa_deg))
-    (limits or BudgetLimits()).check(int(request.realizations), len(targets.points))
+    targets = check_budget_size(request.realizations, request.target_p_pct, request.target_pa_deg, limits)
     band = cgi_band(request.band)
     if request.member_dates is not None and request.member_rolls_deg is not None:
         raise InputError("give either member dates or member rolls, not both", field="member_rolls_deg")

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from polstd.budget.configuration import BudgetRequest, PreparedBudget, configure_budget
+from polstd.budget.configuration import BudgetRequest, PreparedBudget, check_budget_size, configure_budget
 from polstd.budget.engine import ProgressCallback, total_realizations
 from polstd.budget.geometry import (
     COMMON_ROLL_MAX_MISALIGNMENT_DEG,
@@ -22,9 +22,8 @@ from polstd.budget.geometry import (
     common_roll_misalignments,
     member_dates_on_axes,
 )
-from polstd.budget.inputs import BudgetLimits, validate_realizations
+from polstd.budget.inputs import BudgetLimits
 from polstd.budget.report import run_prepared_budget
-from polstd.budget.targets import TargetGrid, parse_target_p, parse_target_pa
 from polstd.errors import InputError
 from polstd.observing.rolls import member_calendars, member_rolls_on_dates
 from polstd.polarimetry.passbands import cgi_band
@@ -37,7 +36,8 @@ def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = No
     """Resolve the set in the catalog (and the members' rolls on their dates, or a saved plan's); validate
     everything; state the catalog's instrument convention. ``limits``: the largest budget allowed, checked
     first (default :class:`~polstd.budget.inputs.BudgetLimits`)."""
-    check_budget_size(request, limits)
+    # before the catalog is read (configure_budget checks again for its other callers: a parse of the targets)
+    check_budget_size(request.realizations, request.target_p_pct, request.target_pa_deg, limits)
     band = cgi_band(request.band)
     given = [
         k
@@ -190,21 +190,6 @@ def member_geometry(uow, request: BudgetRequest, set_values) -> tuple[tuple, str
         },
     }
     return rolls, criterion, record
-
-
-def check_budget_size(request: BudgetRequest, limits: BudgetLimits | None = None) -> None:
-    """InputError, before any work, when the request's realizations or targets are beyond ``limits``.
-
-    Parameters
-    ----------
-    request
-        The budget asked for.
-    limits
-        The bounds (default :class:`~polstd.budget.inputs.BudgetLimits`).
-    """
-    n = validate_realizations(request.realizations)
-    grid = TargetGrid(parse_target_p(request.target_p_pct), parse_target_pa(request.target_pa_deg))
-    (limits or BudgetLimits()).check(n, len(grid.points))
 
 
 def runs_in(prepared: PreparedBudget) -> int:

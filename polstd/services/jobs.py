@@ -144,11 +144,10 @@ def submit_budget(
     """Queue a budget job after validating it as the job will (the set, the band's values, every option,
     and ``limits``): a request that would fail is refused now (InputError naming the field), never queued.
     Returns the job id. Every job needs an account (``owner``)."""
-    from polstd.services.budget_runs import check_budget_size, prepare_budget
+    from polstd.services.budget_runs import prepare_budget
 
     request, save = budget_request(body)
-    check_budget_size(request, limits.budget)
-    try:
+    try:  # prepare_budget checks the request's size first, before it reads the catalog
         prepare_budget(uow, request, limits.budget)
     except NotFoundError as exc:  # a body's set that does not exist is a bad field, not a missing page
         raise InputError(str(exc), field="set") from None

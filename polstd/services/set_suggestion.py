@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from polstd import criteria
-from polstd.budget.configuration import BudgetRequest
+from polstd.budget.configuration import check_budget_size
 from polstd.budget.inputs import BudgetLimits
 from polstd.budget.triplets import (
     DEFAULT_MAX_TRIPLETS,
@@ -34,7 +34,6 @@ from polstd.observing.roman import roman_windows, sun_vectors
 from polstd.polarimetry.passbands import cgi_band
 from polstd.polarimetry.variability import object_type_varies
 from polstd.progress import StageProgress
-from polstd.services.budget_runs import check_budget_size
 from polstd.services.candidate_selection import selection_star_ids
 
 if TYPE_CHECKING:
@@ -209,16 +208,7 @@ def check_suggestion(request: SuggestionRequest, limits: BudgetLimits | None = N
     if request.per_pair < 0:
         raise InputError(f"must be 0 (no limit) or more, got {request.per_pair}", field="per_pair")
     for n in (request.realizations, request.reference_realizations or 1):
-        check_budget_size(
-            BudgetRequest(
-                set_name="",
-                band=request.band,
-                realizations=n,
-                target_p_pct=request.target_p_pct,
-                target_pa_deg=request.target_pa_deg,
-            ),
-            limits,
-        )
+        check_budget_size(n, request.target_p_pct, request.target_pa_deg, limits)
     date_range(request.start, request.end)
     return cgi_band(request.band).name
 
