@@ -90,8 +90,9 @@ def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = No
             f"each member at its nominal roll (Sun position angle + {request.axis_offset_deg:g}°) on "
             f"{', '.join(request.member_dates)}, plus the offsets"
         )
-    geometry: dict[str, Any] = {"kind": "given"} if member_rolls is not None else {"kind": "common"}
-    if member_rolls is None and request.nominal_roll_deg is None and request.member_rolls_deg is None:
+    given = member_rolls is not None or request.member_rolls_deg is not None  # dates, a plan or the rolls
+    geometry: dict[str, Any] = {"kind": "given" if given else "common"}
+    if not given and request.nominal_roll_deg is None:
         chosen = member_geometry(uow, request, set_values)
         if chosen is not None:
             member_rolls, criterion, geometry = chosen

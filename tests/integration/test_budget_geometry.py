@@ -86,3 +86,11 @@ def test_suggestions_are_ranked_under_the_detector_model_given(cli):
     shared = json.loads(cli(*args).stdout)["suggestions"][0]["total_rmse_pp"]
     per_visit = json.loads(cli(*args, "--detector-response", "per-visit").stdout)["suggestions"][0]
     assert per_visit["total_rmse_pp"] > 10 * shared  # the confirmation's Monte Carlo draws it per visit
+
+
+def test_rolls_given_are_recorded_as_given(cli):
+    rolls = "0,30;10,40;20,50;-15,15"
+    report = _budget(cli, "nd", "--band", "1", "--member-rolls", rolls)
+    assert report["config"]["geometry"] == {"kind": "given"}
+    dated = _budget(cli, "nd", "--band", "1", "--dates", "2027-03-01,2027-03-01,2027-03-01")
+    assert dated["config"]["geometry"] == {"kind": "given"}
