@@ -90,9 +90,9 @@ def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = No
             f"each member at its nominal roll (Sun position angle + {request.axis_offset_deg:g}°) on "
             f"{', '.join(request.member_dates)}, plus the offsets"
         )
-    given = member_rolls is not None or request.member_rolls_deg is not None  # dates, a plan or the rolls
-    geometry: dict[str, Any] = {"kind": "given" if given else "common"}
-    if not given and request.nominal_roll_deg is None:
+    rolls_given = member_rolls is not None or request.member_rolls_deg is not None  # dates, a plan, rolls
+    geometry: dict[str, Any] = {"kind": "given" if rolls_given else "common"}
+    if not rolls_given and request.nominal_roll_deg is None:
         chosen = member_geometry(uow, request, set_values)
         if chosen is not None:
             member_rolls, criterion, geometry = chosen
