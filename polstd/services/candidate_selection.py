@@ -161,7 +161,7 @@ def run_selection(
     return SelectionResult(cuts, funnel, candidates, sample, pol_class, unknown)
 
 
-def selection_star_ids(uow, name: str) -> tuple[list[int], str]:
+def selection_star_ids(uow, name: str | None) -> tuple[list[int], str]:
     """The stars of a selection by name: a saved one, else a built-in sample (:data:`BUILTIN_SELECTIONS`:
     cvz, faint, bright) computed from the catalog as it is, keeping the stars a cut cannot decide (a catalog
     without Gaia data would otherwise have none). Returns the ids and where they come from.
@@ -171,7 +171,7 @@ def selection_star_ids(uow, name: str) -> tuple[list[int], str]:
     uow
         The unit of work.
     name
-        The selection's name.
+        The selection's name; None: every star of the catalog.
 
     Returns
     -------
@@ -179,8 +179,9 @@ def selection_star_ids(uow, name: str) -> tuple[list[int], str]:
         The star ids, and a description of the selection for provenance.
     """
     with uow:
-        saved = uow.selections.exists(name)
-        if saved:
+        if name is None:
+            return uow.stars.all_ids(), "every star of the catalog"
+        if uow.selections.exists(name):
             return uow.selections.star_ids(name), f"saved selection {name!r}"
     if name not in BUILTIN_SELECTIONS:
         known = ", ".join(BUILTIN_SELECTIONS)

@@ -488,9 +488,8 @@ def export_catalog(
             import pyarrow  # noqa: F401
         except ImportError:
             raise InputError("parquet export needs pyarrow: pip install 'polstd[parquet]'") from None
-    ids, _ = selection_star_ids(uow, selection) if selection else (None, "")
+    ids, _ = selection_star_ids(uow, selection or None)
     with uow:
-        ids = uow.stars.all_ids() if ids is None else ids
         stars = uow.stars.by_ids(ids)
         fits = uow.fits.current(ids)
         predictions = uow.fits.band_values(ids, ("1", "2", "3", "4"))

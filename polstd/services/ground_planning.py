@@ -29,9 +29,8 @@ def visibility_from_site(
 
 def plan_candidates(uow, selection: str | None) -> list[PlanCandidate]:
     """Every star of a saved selection (or the catalog) with what it has been measured in."""
-    ids, _ = selection_star_ids(uow, selection) if selection else (None, "")
+    ids, _ = selection_star_ids(uow, selection or None)
     with uow:
-        ids = uow.stars.all_ids() if ids is None else ids
         stars = uow.stars.by_ids(ids)
         measurements = uow.measurements.of_stars(ids, kinds=("single", "combined"), with_names=False)
         predictions = uow.fits.band_values(ids, ("1",))

@@ -51,9 +51,8 @@ class Candidate(NamedTuple):
 def candidate_pool(uow, scenario: str, band: str, selection: str | None) -> tuple[list[Candidate], str]:
     """Every candidate in the scenario's sample with a class in the band, and where the pool comes from (a
     saved selection, a built-in one, or every star)."""
-    ids, origin = selection_star_ids(uow, selection) if selection else (None, "every star of the catalog")
+    ids, origin = selection_star_ids(uow, selection or None)
     with uow:
-        ids = uow.stars.all_ids() if ids is None else ids
         stars = uow.stars.by_ids(ids)
         values = uow.fits.band_values(ids, (band,))
         flags = uow.fits.current_flags()

@@ -15,6 +15,7 @@ from polstd.budget.inputs import reconstruction_p_frac
 from polstd.errors import InputError
 from polstd.observing.rolls import RollTable, member_rolls_on_dates, roll_table
 from polstd.observing.targets import SkyTarget
+from polstd.services.candidate_selection import selection_star_ids
 
 
 def _set_targets(uow, set_name: str) -> list[SkyTarget]:
@@ -35,14 +36,16 @@ def _set_targets(uow, set_name: str) -> list[SkyTarget]:
 def stars_for(
     uow, names: list[str] | None = None, set_name: str | None = None, selection: str | None = None
 ) -> list[SkyTarget]:
-    """Stars by name, the members of a set (with their Band 1 PAs), or a saved selection."""
+    """Stars by name, the members of a set (with their Band 1 PAs), or a selection (saved or built in)."""
     if sum(x is not None and x != [] for x in (names, set_name, selection)) != 1:
         raise InputError("name stars, or give exactly one of a set or a saved selection", field="stars")
+    if selection is not None:  # a saved selection or a built-in one (cvz, faint, bright)
+        ids, _ = selection_star_ids(uow, selection)
     with uow:
         if set_name is not None:
             return _set_targets(uow, set_name)
         if selection is not None:
-            stars = uow.stars.by_ids(uow.selections.star_ids(selection))
+            stars = uow.stars.by_ids(ids)
         else:
             stars = [uow.stars.get(n) for n in names or []]
     return [SkyTarget(s.name, s.ra_deg, s.dec_deg) for s in stars]

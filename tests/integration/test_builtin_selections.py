@@ -47,3 +47,8 @@ def test_a_saved_selection_takes_precedence_over_a_built_in_name(cli, tmp_path):
         ]
     }
     assert set(Table.read(saved)["name"]) == weak != set(Table.read(built_in)["name"])
+
+
+def test_visibility_takes_a_built_in_selection_too(cli):
+    shown = json.loads(cli("visibility", "--select", "cvz", "--json").stdout)
+    assert len(shown["stars"]) == 6  # the fresh catalog's six stars, their Gaia cuts undecided and kept
