@@ -115,7 +115,16 @@ class ServiceLimits:
 
 
 def _queue(
-    uow, kind: str, request: dict[str, Any], owner: str | None, limits: ServiceLimits | None, **add
+    uow,
+    kind: str,
+    request: dict[str, Any],
+    owner: str | None,
+    limits: ServiceLimits | None,
+    *,
+    what: str,
+    action: str = "run",
+    files: tuple[tuple[str, bytes], ...] = (),
+    details: dict[str, Any] | None = None,
 ) -> int:
     """Add a job for ``owner`` (an account: no anonymous work) unless they already have
     ``limits.queued_jobs`` queued or running; returns its id. The owner's account row lock (taken by
@@ -132,8 +141,8 @@ def _queue(
                 f"(--max-queued-jobs {limits.queued_jobs}): wait for one to finish, or cancel one",
                 field="job",
             )
-        job_id = uow.jobs.add(kind, request, owner, add.pop("files", ()))
-        uow.audit.add(owner, add.pop("action", "run"), add.pop("what", f"{kind} job {job_id}"), add or None)
+        job_id = uow.jobs.add(kind, request, owner, files)
+        uow.audit.add(owner, action, f"{what} (job {job_id})", details)
         uow.commit()
     return job_id
 
@@ -151,9 +160,8 @@ def submit_budget(
         prepare_budget(uow, request, limits.budget)
     except NotFoundError as exc:  # a body's set that does not exist is a bad field, not a missing page
         raise InputError(str(exc), field="set") from None
-    return _queue(
-        uow, "budget", _stored(request, save), owner, limits, what=f"budget of set {request.set_name}"
-    )
+    what = f"budget of set {request.set_name}"
+    return _queue(uow, "budget", _stored(request, save), owner, limits, what=what, details={"save": save})
 
 
 def _stored(request: BudgetRequest, save: bool) -> dict[str, Any]:
@@ -289,7 +297,7 @@ def _submit_upload(
 ) -> int:
     named = _checked_files(files)
     what = f"{kind} job: {', '.join(n for n, _ in named)[:400]}"
-    return _queue(uow, kind, request, owner, limits, files=named, action="ingest", what=what, **request)
+    return _queue(uow, kind, request, owner, limits, files=named, action="ingest", what=what, details=request)
 
 
 def submit_night(
