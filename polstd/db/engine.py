@@ -185,17 +185,17 @@ def backup_sqlite(engine: Engine, destination: str | Path) -> Path:
         )
     from polstd.io.atomic import atomic_path
 
-    source = str(engine.url.database)
+    source, destination = str(engine.url.database), Path(destination).expanduser()
     # Written to a temporary file beside the destination and renamed when complete and checked: a full disk,
     # a crash or a damaged catalog leaves no partial backup, and the command can simply be run again.
-    with atomic_path(Path(destination).expanduser(), overwrite=False) as temporary:
+    with atomic_path(destination, overwrite=False) as temporary:
         try:
             _copy_and_check(engine, temporary)
         except sqlite3.DatabaseError as exc:
-            raise _backup_failure(exc, source, Path(destination).expanduser()) from None
+            raise _backup_failure(exc, source, destination) from None
         finally:
             Path(f"{temporary}-journal").unlink(missing_ok=True)
-    return Path(destination).expanduser()
+    return destination
 
 
 def _copy_and_check(engine: Engine, temporary: Path) -> None:
@@ -247,7 +247,8 @@ def _backup_failure(exc: Exception, source: str, destination: Path) -> PolstdErr
 
 def check_database(engine: Engine) -> list[str]:
     """The problems SQLite's ``integrity_check`` and ``foreign_key_check`` find (up to 20), or, on
-    PostgreSQL, those met in reading every row of every polstd table; an empty list when there are none.
+    PostgreSQL, those met in scanning every table (a count of its rows reads its pages); an empty list when
+    there are none.
 
     Parameters
     ----------
