@@ -88,14 +88,10 @@ def open_text(path: str | Path) -> TextIO:
         The file cannot be opened (naming it and the reason).
     """
     name = str(path)
-    check_input_file(path)
+    check_input_file(path)  # a missing file, a folder, a pipe, a binary file: one line each, before opening
     try:
         raw = open(path, "rb")  # noqa: SIM115 (returned to the caller, who closes it)
-    except FileNotFoundError:
-        raise InputError("no such file", file=name) from None
-    except IsADirectoryError:
-        raise InputError("is a folder, not a file", file=name) from None
-    except OSError as exc:
+    except OSError as exc:  # gone or unreadable since the check
         raise InputError(f"cannot read: {exc.strerror or exc}", file=name) from None
     encoding = _declared_encoding(raw.peek(4)[:4] if hasattr(raw, "peek") else b"")
     return io.TextIOWrapper(raw, encoding=encoding, errors="strict", newline="")
