@@ -10,7 +10,7 @@ import threading
 
 import pytest
 from fastapi.testclient import TestClient
-from test_service_api import _service, bearer, wait_for
+from test_service_api import _page_csrf, _service, bearer, wait_for
 
 from polstd.db import UnitOfWork, make_engine
 from polstd.errors import InputError
@@ -125,10 +125,10 @@ def test_a_grid_jobs_result_grows_linearly_with_its_targets(service):
 
 def _signed_in(client) -> str:
     """Sign olga in through the login form; the session's CSRF token (as the pages carry it)."""
-    csrf = client.get("/login").text.split('name="csrf" value="')[1].split('"')[0]
+    csrf = _page_csrf(client, "/login")
     signed_in = client.post("/login", data={"name": "olga", "password": "observer-password", "csrf": csrf})
     assert signed_in.is_success
-    return client.get("/sets/fpm").text.split('name="csrf" value="')[1].split('"')[0]
+    return _page_csrf(client, "/sets/fpm")
 
 
 def test_cookie_authenticated_api_writes_need_the_csrf_token(service, tmp_path):
@@ -230,12 +230,8 @@ def test_the_budget_form_takes_what_the_cli_takes(service):
         )
         assert answer.status_code == expected, (target, answer.text[:300])
     client.cookies.clear()
-    anonymous = client.post("/sets/fpm/budget", data={"csrf": _page_csrf_of(client), "band": "1"})
+    anonymous = client.post("/sets/fpm/budget", data={"csrf": _page_csrf(client, "/login"), "band": "1"})
     assert anonymous.status_code == 401
-
-
-def _page_csrf_of(client) -> str:
-    return client.get("/login").text.split('name="csrf" value="')[1].split('"')[0]
 
 
 def test_a_set_body_is_a_documented_model(service):

@@ -283,7 +283,7 @@ def test_form_posts_need_their_csrf_token_and_logins_are_rate_limited(http_servi
     assert signed_in.status_code == 303
     cookie = signed_in.headers["set-cookie"]
     assert "polstd_session=" in cookie and "HttpOnly" in cookie and "SameSite=lax" in cookie
-    session_csrf = client.get("/sets/fpm").text.split('name="csrf" value="')[1].split('"')[0]
+    session_csrf = _page_csrf(client, "/sets/fpm")
     ran = client.post(
         "/sets/fpm/budget",
         data={"csrf": session_csrf, "band": "1", "realizations": "1000"},
@@ -292,7 +292,7 @@ def test_form_posts_need_their_csrf_token_and_logins_are_rate_limited(http_servi
     assert ran.status_code == 303 and ran.headers["location"].startswith("/jobs/")
     assert wait_for(client, int(ran.headers["location"].split("/")[-1]))["owner"] == "olga"
     client.cookies.clear()
-    csrf = client.get("/login").text.split('name="csrf" value="')[1].split('"')[0]
+    csrf = _page_csrf(client, "/login")
     codes = [
         client.post("/login", data={"name": "nobody", "password": "nope-nope", "csrf": csrf}).status_code
         for _ in range(6)
