@@ -29,6 +29,7 @@ COMMANDS = {
     "gaia": LazyCommand("polstd_cli.gaia", "app"),
     "resolve": LazyCommand("polstd_cli.resolve", "app"),
     "visibility": LazyCommand("polstd_cli.visibility", "visibility_command"),
+    "etc": LazyCommand("polstd_cli.exposure", "etc_command"),
     "roll": LazyCommand("polstd_cli.visibility", "roll_command"),
     # 'plan SET' is registered on the plan sub-app by polstd_cli.plans.
     "plan": LazyCommand("polstd_cli.visibility", "plan_app", also=("polstd_cli.plans",)),

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 from polstd.api.results import BudgetResult, StarView, VisibilityResult, candidates_table
+from polstd.errors import InputError
 
 
 def _date_text(value) -> str | None:
@@ -165,6 +166,80 @@ class Catalog:
         from polstd.services.plans import PlanRequest, plan_set
 
         return plan_set(self._uow(), PlanRequest(set_name=set_name, band=band, **options), executor=executor)
+
+    def etc(
+        self,
+        star: str | None = None,
+        *,
+        band: int = 1,
+        scenario: str = "fpm",
+        nd: str | None = None,
+        vmag: float | None = None,
+        sptype: str | None = None,
+        noise_pct: float | None = None,
+        snr: float | None = None,
+        exposure_s: float | None = None,
+        frames: int | None = None,
+        frame_time_s: float | None = None,
+        em_gain: float | None = None,
+        dithered: bool = True,
+        f_enc: str | float | None = None,
+        throughput_scale: float = 1.0,
+        spectra_dir: str | None = None,
+    ):
+        """A calibrator visit's exposure: the same numbers as ``polstd etc``.
+
+        Parameters
+        ----------
+        star
+            A catalog star (its V, else Gaia G and BP-RP; its spectral type or colour for the spectrum), or
+            None with ``vmag`` (and ``sptype``).
+        band, scenario, nd
+            Band 1 or 4; ``fpm`` (no ND, star clear of the mask) or ``nd`` (``ND225`` or ``ND475``).
+        vmag, sptype
+            The star when ``star`` is None.
+        noise_pct, snr, exposure_s
+            The goal (one of them): per-channel noise (%), total-flux SNR, or the exposure per prism (s).
+        frames, frame_time_s, em_gain
+            Fix part of the detector setting.
+        dithered
+            A 3x3 dither (frames in multiples of 9).
+        f_enc
+            ``paper`` (0.70, default), ``airy`` (the budget's dithered Airy value) or a number.
+        throughput_scale
+            Multiplies cgi-eetc's throughput (0.1-2).
+        spectra_dir
+            A Kurucz grid (default ``$POLSTD_SPECTRA``; else blackbodies).
+
+        Returns
+        -------
+        polstd.exposure.calculator.ExposureResult
+            Both prisms' settings; ``to_dict()`` is ``polstd etc --json``.
+        """
+        from polstd.services.exposure_runs import VisitCommand, brightness, catalog_brightness, run_exposure
+
+        if (star is None) == (vmag is None):
+            raise InputError("give either a catalog star or vmag", field="vmag")
+        target = (
+            catalog_brightness(self._uow(), star, spectra_dir)
+            if star is not None
+            else brightness(v_mag=vmag, spectral_type=sptype, spectra_dir=spectra_dir)
+        )
+        command = VisitCommand(
+            band=band,
+            scenario=scenario,
+            nd=nd,
+            noise_pct=noise_pct,
+            snr=snr,
+            exposure_s=exposure_s,
+            frames=frames,
+            frame_time_s=frame_time_s,
+            em_gain=em_gain,
+            dithered=dithered,
+            f_enc=f_enc,
+            throughput_scale=throughput_scale,
+        )
+        return run_exposure(target, command)
 
     def suggest(self, scenario: str, band: int = 1, *, executor=None, progress=None, **options):
         """The best calibrator triplets of a candidate pool: the same ranking as ``polstd set suggest
