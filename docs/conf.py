@@ -24,6 +24,7 @@ extensions = [
     "sphinx.ext.intersphinx",
     "sphinx.ext.mathjax",
     "paper_validation",
+    "exposure_tables",
 ]
 source_suffix = {".md": "myst-nb", ".rst": "restructuredtext"}
 exclude_patterns = ["_build", "_generated", "examples", "Thumbs.db", ".DS_Store", "jupyter_execute"]

@@ -187,3 +187,20 @@ def test_frames_come_in_multiples_of_nine_when_dithered_and_not_otherwise():
     assert all(p.settings.frames % 9 == 0 for p in dithered.prisms)
     assert single.prisms[0].settings.wall_s <= dithered.prisms[0].settings.wall_s  # fewer constraints
     assert dithered.visit_wall_s == pytest.approx(sum(p.settings.wall_s for p in dithered.prisms))
+
+
+def test_a_given_exposure_takes_the_least_wall_time_within_one_percent_of_the_least_noise(monkeypatch):
+    import polstd.exposure.detector as detector
+
+    star = StarBrightness(7.0, SUN_LIKE, "given")
+    request = ExposureRequest(band="4", scenario="nd", nd="ND225", exposure_s=300.0)
+    chosen = exposure(star, request).prisms[0].settings
+    monkeypatch.setattr(detector, "NOISE_TOLERANCE", 0.0)
+    least = exposure(star, request).prisms[0].settings
+    assert least.noise_frac <= chosen.noise_frac <= 1.01 * least.noise_frac
+    assert chosen.wall_s < least.wall_s  # the rule matters here: the least noise costs many short frames
+    assert chosen.exposure_s == pytest.approx(300.0) and least.exposure_s == pytest.approx(300.0)
+
+
+def test_the_default_enclosed_fraction_is_the_papers():
+    assert ExposureRequest(band="1", scenario="fpm", noise_pct=1.0).enclosed_fraction == 0.70
