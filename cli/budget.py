@@ -148,7 +148,7 @@ def _print_inputs(report: dict[str, Any], target_line: str) -> None:
         f"detector: flat {config['flat_pct']:g} %, CTI {config['cti_pct']:g} %; target detector response "
         f"{'redrawn at each roll' if config['target_detector_per_roll'] else 'the same at both rolls'}",
         f"photometric noise per channel: target {config['noise_target_pct']:.4g} % "
-        f"({config['noise_origin']['target']}), calibrators {config['noise_cal_pct'][0]:.4g} % "
+        f"({config['noise_origin']['target']}), calibrators {_noise_text(config['noise_cal_pct'])} "
         f"({config['noise_origin']['calibrators']})",
         f"dither: {'on' if config['dither'] else 'off'}; f_enc = {config['f_enc']:.3f} ({config['f_enc_source']}); "
         f"λ/D = {config['lambda_over_d_arcsec']:.4f}″",
@@ -306,7 +306,11 @@ def run_command(
         float | None, typer.Option(help="target photometric noise per channel, % [1.0]")
     ] = None,
     noise_cal: Annotated[
-        float | None, typer.Option(help="calibrator photometric noise per channel, % [0.33; zellem22: 0.10]")
+        str | None,
+        typer.Option(
+            help="calibrator photometric noise per channel, %: one value or one per member (a,b,c, weak first) "
+            "[0.33; zellem22: 0.10]"
+        ),
     ] = None,
     snr_cal: Annotated[float | None, typer.Option(help="calibrator SNR of a channel's total flux")] = None,
     snr_target: Annotated[float | None, typer.Option(help="target SNR of a channel's total flux")] = None,
@@ -379,7 +383,7 @@ def run_command(
     scheduler: SchedulerOption = None,
 ) -> None:
     """Run the LPF error budget of calibrator set SET in one band."""
-    from polstd.budget.configuration import parse_member_rolls, parse_roll_offsets
+    from polstd.budget.configuration import parse_member_rolls, parse_noise_cal, parse_roll_offsets
 
     options = dict(
         target_p_pct=target_p,
@@ -387,7 +391,7 @@ def run_command(
         flat_pct=flat,
         cti_pct=cti,
         noise_target_pct=noise_target,
-        noise_cal_pct=noise_cal,
+        noise_cal_pct=parse_noise_cal(noise_cal),
         snr_cal=snr_cal,
         snr_target=snr_target,
         dither=dither,
@@ -541,3 +545,10 @@ def show_command(
             "STALE: the set's values have moved since this run: "
             + "; ".join(m["summary"] for m in report["stale_members"])
         )
+
+
+def _noise_text(noise: list[float]) -> str:
+    """One value when the three calibrators share it, else each (weak star first)."""
+    if len(set(noise)) == 1:
+        return f"{noise[0]:.4g} %"
+    return "/".join(f"{x:.4g}" for x in noise) + " %"

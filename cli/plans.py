@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Annotated, Any
 
 import typer
@@ -55,6 +56,26 @@ def plan_command(
         str, typer.Option(help="how M is estimated: full (3x3) | corgidrp (six elements, M01 = M02 = 0)")
     ] = "full",
     detector_response: Annotated[str, typer.Option(help=DETECTOR_RESPONSE_HELP)] = "shared",
+    goal_pp: Annotated[
+        float | None,
+        typer.Option("--goal-pp", help="the least calibration time whose budget is at most this, pp"),
+    ] = None,
+    time_budget_h: Annotated[
+        float | None, typer.Option("--time-budget-h", help="the lowest budget within this many hours")
+    ] = None,
+    visit_overhead_s: Annotated[
+        float | None,
+        typer.Option(help="slew, settle and acquisition per member visit, s [1800, a placeholder]"),
+    ] = None,
+    roll_change_s: Annotated[
+        float | None, typer.Option(help="each roll change within a visit, s [600, a placeholder]")
+    ] = None,
+    throughput_scale: Annotated[
+        float, typer.Option(help="multiplies cgi-eetc's throughput in the exposure model (0.1-2)")
+    ] = 1.0,
+    time_plot: Annotated[
+        str | None, typer.Option(help="also write the budget-versus-time figure (PNG)")
+    ] = None,
     save: Annotated[str | None, typer.Option(help="store the plan under this name")] = None,
     workers: WorkersOption = None,
     scheduler: SchedulerOption = None,
@@ -80,7 +101,16 @@ def plan_command(
         values=values,
         reconstruction=reconstruction,
         detector_response=detector_response,
+        goal_pp=goal_pp,
+        time_budget_h=time_budget_h,
+        throughput_scale=throughput_scale,
     )
+    if visit_overhead_s is not None or roll_change_s is not None:  # the placeholders stay the library's
+        request = replace(
+            request,
+            visit_overhead_s=request.visit_overhead_s if visit_overhead_s is None else visit_overhead_s,
+            roll_change_s=request.roll_change_s if roll_change_s is None else roll_change_s,
+        )
     with catalog_uow(ctx) as uow, execution(workers, scheduler) as executor:
         if save:
             check_plan_name(uow, save)
@@ -88,10 +118,16 @@ def plan_command(
         if save:
             plan["id"] = save_plan(uow, plan, save)
             plan["name"] = save
+    if time_plot:
+        from polstd.plots import save_figure, time_curve_figure
+
+        time_plot = str(save_figure(time_curve_figure(plan), time_plot))
     if as_json:
         typer.echo(strict_json(plan))
         return
     render_plan(plan)
+    if time_plot:
+        stdout_console().print(f"budget-versus-time figure: {time_plot}")
     if save:
         stdout_console().print(
             f"saved as plan {save!r} (#{plan['id']}): run 'polstd budget {plan['set']} --band {plan['band']} "
@@ -224,8 +260,51 @@ def render_plan(plan: dict[str, Any]) -> None:
         f"convention {plan['convention'].get('version')}; plan ({plan['summary_sign']}): mean {summary['mean_rmse_pp']:.2f} pp, worst "
         f"{summary['worst_rmse_pp']:.2f} pp at target PA {summary['worst_target_pa_deg']:g}°"
     )
+    time = plan.get("time") or {}
+    if "unavailable" in time:
+        console.print(f"observing time: not computed ({time['unavailable']})")
+    elif time:
+        render_time(time)
+    noise = plan["calibrator_noise_pct"]
+    own_noise = not time.get("goal") or "default" in time["goal"]  # what polstd budget takes by default
+    noise_option = "" if own_noise else f" --noise-cal {','.join(repr(float(x)) for x in noise)}"
     console.print(  # a command to copy: never wrapped
         f"run it: polstd budget {plan['set']} --band {plan['band']} --member-rolls '{plan['member_rolls']}' "
-        "--target-pa all",
+        f"--target-pa all{noise_option}",
         soft_wrap=True,
     )
+
+
+def render_time(time: dict[str, Any]) -> None:
+    """Each member's visit (noise, ND, cost), the total, and the curve's marks."""
+    console = stdout_console()
+    table = Table(
+        title=f"Observing time ({time['noise_source']})",
+        caption=f"a visit: both rolls, both prisms, {time['overheads']['per_frame_s']:g} s per frame, "
+        f"{time['overheads']['visit_s']:g} s per visit and {time['overheads']['roll_change_s']:g} s per roll "
+        "change (placeholders)",
+    )
+    for column in ("member", "noise per channel", "ND", "visit [s]"):
+        table.add_column(column)
+    for member in time["members"]:
+        table.add_row(
+            member["star"], f"{member['noise_pct']:.3g} %", member["nd"] or "—", f"{member['visit_s']:.0f}"
+        )
+    console.print(table)
+    goal = time["goal"]
+    met = "" if time["goal_met"] else " — NOT MET"
+    aim = (
+        f"goal {goal['goal_pp']:g} pp"
+        if goal.get("goal_pp") is not None
+        else f"within {goal['time_budget_h']:g} h"
+        if goal.get("time_budget_h") is not None
+        else "the set's own noise"
+    )
+    console.print(
+        f"{aim}{met}: {time['budget_pp']:.2f} pp in {time['total_h']:.2f} h "
+        f"(floor {time['floor_pp']:.2f} pp; with every calibrator at the ladder's tightest noise {time['limit_pp']:.2f} pp)"
+    )
+    marks = ", ".join(
+        f"{k}: {v / 3600:.2f} h" if v is not None else f"{k}: not reached" for k, v in time["marks_s"].items()
+    )
+    console.print(f"time to: {marks}")

@@ -64,7 +64,8 @@ class BudgetRequest:
     flat_pct: float = 0.5
     cti_pct: float = 1.0
     noise_target_pct: float | None = None
-    noise_cal_pct: float | None = None
+    #: One value for the three calibrators, or one each (weak first).
+    noise_cal_pct: float | tuple[float, float, float] | None = None
     snr_cal: float | None = None
     snr_target: float | None = None
     dither: bool | None = None
@@ -194,16 +195,51 @@ def enclosed_flux(request: BudgetRequest, dither: bool) -> tuple[float, str]:
     return f_enc, source
 
 
+def parse_noise_cal(text: str | None) -> float | tuple[float, float, float] | None:
+    """``--noise-cal``: one percentage for the three calibrators, or three (``a,b,c``, weak first)."""
+    if text is None:
+        return None
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise InputError(
+            f"expected a percentage or three (a,b,c), got {text!r}", field="noise_cal_pct"
+        ) from None
+    if len(values) == 1:
+        return values[0]
+    if len(values) != 3:
+        raise InputError(
+            f"give one value or three (weak star first), got {len(values)}", field="noise_cal_pct"
+        )
+    return values[0], values[1], values[2]
+
+
+def _member_noise(values: tuple[float, ...], snr: float | None) -> tuple[float, float, float]:
+    if snr is not None:
+        raise InputError("give either noise_cal_pct or snr_cal, not both", field="snr_cal")
+    if len(values) != 3 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise InputError(
+            f"three non-negative percentages, weak star first, got {values}", field="noise_cal_pct"
+        )
+    return (float(values[0]), float(values[1]), float(values[2]))
+
+
 def noise_levels(
     request: BudgetRequest, set_values: SetValues, f_enc: float
-) -> tuple[float, float, dict[str, str]]:
+) -> tuple[tuple[float, float, float], float, dict[str, str]]:
     """Calibrator and target noise per channel (%) and where each comes from."""
     default_cal = (
         set_values.calibrator_noise_pct
         if set_values.calibrator_noise_pct is not None
         else DEFAULT_NOISE_CAL_PCT
     )
-    noise_cal, cal_origin = _noise_fraction(request.noise_cal_pct, request.snr_cal, f_enc, default_cal, "cal")
+    if isinstance(request.noise_cal_pct, tuple):
+        noise_cal = _member_noise(request.noise_cal_pct, request.snr_cal)
+        cal_origin = "given per member"
+    else:
+        one, cal_origin = _noise_fraction(request.noise_cal_pct, request.snr_cal, f_enc, default_cal, "cal")
+        noise_cal = (one, one, one)
     noise_target, target_origin = _noise_fraction(
         request.noise_target_pct, request.snr_target, f_enc, DEFAULT_NOISE_TARGET_PCT, "target"
     )
@@ -313,7 +349,7 @@ def configure_budget(
         flat_pct=request.flat_pct,
         cti_pct=request.cti_pct,
         noise_target_pct=noise_target,
-        noise_cal_pct=(noise_cal,) * 3,
+        noise_cal_pct=noise_cal,
         weak_as_measured=request.weak_as_measured,
         weak_draw=request.weak_draw,
         detector_response=request.detector_response,

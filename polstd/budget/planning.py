@@ -275,6 +275,8 @@ class SetPlan:
     before: GeometryBudget
     after: GeometryBudget
     alternatives: list[PlanCandidate]
+    #: The plan in observing time (:func:`polstd.budget.plan_time.plan_in_time`), or None.
+    time: dict[str, Any] | None = None
 
     @property
     def member_rolls_deg(self) -> tuple[tuple[float, ...], ...]:
@@ -349,6 +351,8 @@ class SetPlan:
             "after": _geometry_dict(self.after),
             "summary": grid_summary_dict(self.after.by_sign[worst_sign]),
             "summary_sign": worst_sign,
+            "calibrator_noise_pct": list(self.after.inputs.noise_cal_pct),
+            "time": self.time,
         }
 
 

@@ -8,6 +8,7 @@ from polstd.plots.budget import budget_figure, budget_grid_figure
 from polstd.plots.common import save_figure
 from polstd.plots.sky import candidates_sky_figure
 from polstd.plots.star import serkowski_figure
+from polstd.plots.time_curve import time_curve_figure
 from polstd.plots.visibility import ground_hours_figure, roman_visibility_figure
 
 __all__ = [
@@ -18,4 +19,5 @@ __all__ = [
     "roman_visibility_figure",
     "save_figure",
     "serkowski_figure",
+    "time_curve_figure",
 ]

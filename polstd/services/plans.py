@@ -8,14 +8,18 @@ The set's values and configuration come from the catalog as for ``polstd budget`
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from polstd.budget.configuration import DEFAULT_SEED, BudgetRequest
+from polstd.budget.observing_time import DEFAULT_ROLL_CHANGE_S, DEFAULT_VISIT_OVERHEAD_S, Overheads, TimeGoal
+from polstd.budget.plan_time import plan_in_time
 from polstd.budget.planning import PlanObjective, SetPlan, make_plan
 from polstd.errors import InputError
+from polstd.exposure.calculator import ExposureRequest
 from polstd.observing.rolls import member_calendars
 from polstd.services.budget_runs import prepare_budget
+from polstd.services.exposure_runs import catalog_brightness
 from polstd.services.visibility_queries import stars_for
 
 #: The confirmation's realizations per run (each of the 13 runs, at every target, under both signs).
@@ -47,6 +51,14 @@ class PlanRequest:
     reconstruction: str = "full"
     #: shared | per-visit (BudgetInputs.detector_response): the plan optimizes under it.
     detector_response: str = "shared"
+    #: The plan in time (polstd.budget.observing_time): the least time to this budget (pp) ...
+    goal_pp: float | None = None
+    #: ... or the lowest budget within these hours; neither: the set's own noise, priced.
+    time_budget_h: float | None = None
+    visit_overhead_s: float = DEFAULT_VISIT_OVERHEAD_S
+    roll_change_s: float = DEFAULT_ROLL_CHANGE_S
+    #: Multiplies cgi-eetc's throughput in the exposure model (0.1-2).
+    throughput_scale: float = 1.0
 
 
 #: The most realizations of a plan's screening (each candidate date is screened with them).
@@ -57,6 +69,8 @@ def plan_set(uow, request: PlanRequest, progress=None, executor=None) -> SetPlan
     """Screen every member's dates, search, and confirm the best plan with the full Monte Carlo (the sign
     and axis offset default to the catalog's instrument convention)."""
     objective = PlanObjective.parse(request.objective)
+    goal = TimeGoal(request.goal_pp, request.time_budget_h)  # refused before any work
+    overheads = Overheads(request.visit_overhead_s, request.roll_change_s)
     if not 1 <= request.screen_realizations <= MAX_SCREEN_REALIZATIONS:
         raise InputError(
             f"must be from 1 to {MAX_SCREEN_REALIZATIONS:,} realizations, got {request.screen_realizations:,}",
@@ -83,7 +97,19 @@ def plan_set(uow, request: PlanRequest, progress=None, executor=None) -> SetPlan
     )
     targets = stars_for(uow, set_name=request.set_name)
     calendars = member_calendars(targets, request.start, request.end, axis_offset)
-    return make_plan(
+    exposure_request = ExposureRequest(
+        band=prepared.set_values.band,
+        scenario=prepared.set_values.scenario,
+        noise_pct=1.0,
+        throughput_scale=request.throughput_scale,
+    )
+    try:
+        stars = [catalog_brightness(uow, m.calibrator.name) for m in prepared.set_values.members]
+    except InputError:
+        if goal.given:
+            raise
+        stars = None  # a member without V or Gaia photometry: the plan has no observing time
+    plan = make_plan(
         prepared,
         calendars,
         objective=objective,
@@ -92,6 +118,22 @@ def plan_set(uow, request: PlanRequest, progress=None, executor=None) -> SetPlan
         progress=progress,
         executor=executor,
     )
+    if stars is None:
+        return replace(plan, time={"unavailable": "a member has no V and no Gaia G and BP-RP"})
+    try:
+        return plan_in_time(
+            plan,
+            stars,
+            exposure_request,
+            goal=goal,
+            overheads=overheads,
+            progress=progress,
+            executor=executor,
+        )
+    except InputError as error:
+        if goal.given:
+            raise
+        return replace(plan, time={"unavailable": str(error)})
 
 
 def check_plan_name(uow, name: str) -> None:
