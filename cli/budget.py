@@ -313,6 +313,14 @@ def run_command(
         ),
     ] = None,
     snr_cal: Annotated[float | None, typer.Option(help="calibrator SNR of a channel's total flux")] = None,
+    exposure_s: Annotated[
+        str | None,
+        typer.Option(
+            "--exposure-s",
+            help="the calibrators' noise from the exposure model: seconds of frames per prism and roll, one "
+            "value or one per member (a,b,c, weak first)",
+        ),
+    ] = None,
     snr_target: Annotated[float | None, typer.Option(help="target SNR of a channel's total flux")] = None,
     dither: Annotated[
         bool | None, typer.Option("--dither/--no-dither", help="3x3 dithered observations [set default]")
@@ -383,7 +391,12 @@ def run_command(
     scheduler: SchedulerOption = None,
 ) -> None:
     """Run the LPF error budget of calibrator set SET in one band."""
-    from polstd.budget.configuration import parse_member_rolls, parse_noise_cal, parse_roll_offsets
+    from polstd.budget.configuration import (
+        parse_exposures,
+        parse_member_rolls,
+        parse_noise_cal,
+        parse_roll_offsets,
+    )
 
     options = dict(
         target_p_pct=target_p,
@@ -392,6 +405,7 @@ def run_command(
         cti_pct=cti,
         noise_target_pct=noise_target,
         noise_cal_pct=parse_noise_cal(noise_cal),
+        exposure_s=parse_exposures(exposure_s),
         snr_cal=snr_cal,
         snr_target=snr_target,
         dither=dither,

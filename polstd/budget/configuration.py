@@ -67,6 +67,8 @@ class BudgetRequest:
     #: One value for the three calibrators, or one each (weak first).
     noise_cal_pct: float | tuple[float, float, float] | None = None
     snr_cal: float | None = None
+    #: Seconds of frames per prism and roll, one value or one per member: the noise from the exposure model.
+    exposure_s: float | tuple[float, float, float] | None = None
     snr_target: float | None = None
     dither: bool | None = None
     f_enc: float | None = None
@@ -215,6 +217,21 @@ def parse_noise_cal(text: str | None) -> float | tuple[float, float, float] | No
     return values[0], values[1], values[2]
 
 
+def parse_exposures(text: str | None) -> float | tuple[float, float, float] | None:
+    """``--exposure-s``: seconds for the three calibrators, or three (``a,b,c``, weak first)."""
+    if text is None:
+        return None
+    try:
+        values = tuple(float(p) for p in str(text).split(","))
+    except ValueError:
+        raise InputError(f"expected seconds or three (a,b,c), got {text!r}", field="exposure_s") from None
+    if len(values) not in (1, 3):
+        raise InputError(
+            f"give one exposure or three (weak star first), got {len(values)}", field="exposure_s"
+        )
+    return values[0] if len(values) == 1 else (values[0], values[1], values[2])
+
+
 def _member_noise(values: tuple[float, ...], snr: float | None) -> tuple[float, float, float]:
     if snr is not None:
         raise InputError("give either noise_cal_pct or snr_cal, not both", field="snr_cal")
@@ -226,15 +243,25 @@ def _member_noise(values: tuple[float, ...], snr: float | None) -> tuple[float, 
 
 
 def noise_levels(
-    request: BudgetRequest, set_values: SetValues, f_enc: float
+    request: BudgetRequest,
+    set_values: SetValues,
+    f_enc: float,
+    calibrator_noise: tuple[tuple[float, float, float], str] | None = None,
 ) -> tuple[tuple[float, float, float], float, dict[str, str]]:
-    """Calibrator and target noise per channel (%) and where each comes from."""
+    """Calibrator and target noise per channel (%) and where each comes from (``calibrator_noise``: the
+    calibrators' from elsewhere, the exposure model, with its origin)."""
     default_cal = (
         set_values.calibrator_noise_pct
         if set_values.calibrator_noise_pct is not None
         else DEFAULT_NOISE_CAL_PCT
     )
-    if isinstance(request.noise_cal_pct, tuple):
+    if calibrator_noise is not None:
+        if request.noise_cal_pct is not None or request.snr_cal is not None:
+            raise InputError(
+                "give either --exposure-s or --noise-cal / --snr-cal, not both", field="exposure_s"
+            )
+        noise_cal, cal_origin = calibrator_noise
+    elif isinstance(request.noise_cal_pct, tuple):
         noise_cal = _member_noise(request.noise_cal_pct, request.snr_cal)
         cal_origin = "given per member"
     else:
@@ -312,6 +339,7 @@ def configure_budget(
     member_rolls: tuple[tuple[float, ...], ...] | None = None,
     member_rolls_criterion: str | None = None,
     limits: BudgetLimits | None = None,
+    calibrator_noise: tuple[tuple[float, float, float], str] | None = None,
 ) -> PreparedBudget:
     """Validate every input and choose what the request leaves open; nothing is run.
 
@@ -319,6 +347,7 @@ def configure_budget(
     observed on dates of their own (resolved by the caller from ``request.member_dates``), or the
     request's own ``member_rolls_deg``. ``limits``: the largest budget allowed (default
     :class:`~polstd.budget.inputs.BudgetLimits`), checked before anything else is computed.
+    ``calibrator_noise``: the calibrators' noise (%) and its origin when the exposure model gives it.
     """
     targets = check_budget_size(request.realizations, request.target_p_pct, request.target_pa_deg, limits)
     band = cgi_band(request.band)
@@ -331,7 +360,7 @@ def configure_budget(
     mueller = resolve_mueller(request.mueller, band.name)
     dither = set_values.dither if request.dither is None else request.dither
     f_enc, f_enc_source = enclosed_flux(request, dither)
-    noise_cal, noise_target, noise_origin = noise_levels(request, set_values, f_enc)
+    noise_cal, noise_target, noise_origin = noise_levels(request, set_values, f_enc, calibrator_noise)
     rolls, roll_sets = choose_rolls(request, set_values, mueller.matrix, member_rolls, member_rolls_criterion)
     calibrators = set_values.calibrators
     check_geometry(

@@ -27,6 +27,7 @@ from polstd.budget.report import run_prepared_budget
 from polstd.errors import InputError
 from polstd.observing.rolls import member_calendars, member_rolls_on_dates
 from polstd.polarimetry.passbands import cgi_band
+from polstd.services.exposure_runs import exposure_noise
 from polstd.services.set_values import values_in_band
 from polstd.services.visibility_queries import stars_for
 from polstd.times import iso_utc
@@ -97,7 +98,12 @@ def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = No
         if chosen is not None:
             member_rolls, criterion, geometry = chosen
     prepared = configure_budget(
-        request, set_values, member_rolls=member_rolls, member_rolls_criterion=criterion, limits=limits
+        request,
+        set_values,
+        member_rolls=member_rolls,
+        member_rolls_criterion=criterion,
+        limits=limits,
+        calibrator_noise=exposure_noise(uow, request, set_values, plan),
     )
     return replace(
         prepared,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from polstd.budget.configuration import BudgetRequest, enclosed_flux
 from polstd.errors import InputError
@@ -16,6 +16,7 @@ from polstd.exposure.calculator import (
     noise_goal_from_snr,
     v_from_gaia,
 )
+from polstd.exposure.instrument import ND_FILTERS
 from polstd.polarimetry.passbands import cgi_band
 from polstd.polarimetry.spectra import KuruczGrid, estimate_teff, stellar_spectrum
 
@@ -164,3 +165,80 @@ def run_exposure(star: StarBrightness, command: VisitCommand) -> ExposureResult:
         throughput_scale=command.throughput_scale,
     )
     return exposure(star, request)
+
+
+def _least_noise(star: StarBrightness, request: ExposureRequest) -> ExposureResult:
+    """The exposure's least-noise ND filter in the ``nd`` scenario (the only configuration in ``fpm``)."""
+    options = [None] if request.scenario == "fpm" else list(ND_FILTERS)
+    results, errors = [], []
+    for nd in options:
+        try:
+            results.append(exposure(star, replace(request, nd=nd)))
+        except InputError as error:
+            errors.append(error)
+    if not results:
+        raise errors[0]
+    return min(results, key=lambda r: r.noise_pct)
+
+
+def member_exposures(values: float | tuple[float, ...]) -> tuple[float, float, float]:
+    """``--exposure-s``: one value for the three members or one each."""
+    seconds = (values,) * 3 if isinstance(values, (int, float)) else tuple(values)
+    if len(seconds) != 3:
+        raise InputError(
+            f"give one exposure or three (weak star first), got {len(seconds)}", field="exposure_s"
+        )
+    return (float(seconds[0]), float(seconds[1]), float(seconds[2]))
+
+
+def exposure_noise(
+    uow, request, set_values, saved_plan=None
+) -> tuple[tuple[float, float, float], str] | None:
+    """The calibrators' noise (%) from the exposure model, and its origin: for ``request.exposure_s`` (seconds
+    of frames per prism and roll), else a saved plan's chosen exposures; None when neither applies.
+
+    Parameters
+    ----------
+    uow
+        The unit of work (the members' photometry).
+    request
+        The budget's request (``exposure_s``, ``noise_cal_pct``, ``snr_cal``).
+    set_values
+        The set in the band (its scenario and members).
+    saved_plan
+        The plan the budget uses, or None.
+
+    Returns
+    -------
+    tuple or None
+        The three noises and where they come from.
+    """
+    if request.exposure_s is None:
+        return _plan_noise(request, saved_plan)
+    seconds = member_exposures(request.exposure_s)
+    noises, parts = [], []
+    for member, t in zip(set_values.members, seconds, strict=True):
+        star = catalog_brightness(uow, member.calibrator.name)
+        config = ExposureRequest(band=set_values.band, scenario=set_values.scenario, exposure_s=t)
+        result = _least_noise(star, config)
+        first = result.prisms[0].settings
+        noises.append(result.noise_pct)
+        nd = f" {result.nd}" if result.nd else ""
+        parts.append(
+            f"{star.name} {t:g} s per prism{nd} ({first.frames}×{first.frame_time_s:.3g} s, gain "
+            f"{first.em_gain:.3g}) → {result.noise_pct:.3g} %"
+        )
+    return (noises[0], noises[1], noises[2]), "exposure model: " + "; ".join(parts)
+
+
+def _plan_noise(request, saved_plan) -> tuple[tuple[float, float, float], str] | None:
+    if saved_plan is None or request.noise_cal_pct is not None or request.snr_cal is not None:
+        return None
+    time = saved_plan.plan.get("time") or {}
+    goal = time.get("goal") or {}
+    if not time.get("members") or "default" in goal:
+        return None
+    a, b, c = (float(m["noise_pct"]) for m in time["members"])
+    return (a, b, c), f"plan {saved_plan.name!r}'s exposures (exposure model): " + ", ".join(
+        f"{m['star']} {m['noise_pct']:.3g} %" for m in time["members"]
+    )

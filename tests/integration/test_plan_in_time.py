@@ -50,7 +50,10 @@ def test_without_a_goal_the_plan_prices_its_own_noise(cli):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (("--goal-pp", "2", "--time-budget-h", "3"), "error: --goal-pp: give either --goal-pp or --time-budget-h"),
+        (
+            ("--goal-pp", "2", "--time-budget-h", "3"),
+            "error: --goal-pp: give either --goal-pp or --time-budget-h",
+        ),
         (("--goal-pp", "0"), "error: --goal-pp: must be a budget in (0, 100] pp"),
         (("--visit-overhead-s", "-5"), "error: --visit-overhead-s: must be within 0..86400 s"),
     ],
@@ -59,3 +62,33 @@ def test_bad_goals_are_one_line(cli, args, message):
     result = cli("plan", "run", "nd", "--band", "4", *args)
     assert result.exit_code == 1 and message in result.output
     assert len(result.output.strip().splitlines()) == 1
+
+
+def test_budget_takes_each_calibrators_noise_from_its_exposure(cli, ready_sqlite_url):
+    from polstd import Catalog
+
+    result = cli("budget", "fpm", "--band", "1", "-n", "2000", "--exposure-s", "30,60,90", "--json")
+    assert result.exit_code == 0, result.output
+    config = json.loads(result.stdout)["config"]
+    assert config["noise_origin"]["calibrators"].startswith("exposure model: TYC 3963-164-1 30 s per prism")
+    with Catalog(ready_sqlite_url) as catalog:
+        names = [c["star"] for c in config["calibrators"]]
+        expected = [
+            catalog.etc(n, band=1, exposure_s=t).noise_pct for n, t in zip(names, (30, 60, 90), strict=True)
+        ]
+    assert config["noise_cal_pct"] == pytest.approx(expected)
+    refused = cli("budget", "fpm", "--band", "1", "--exposure-s", "30", "--noise-cal", "0.1")
+    assert refused.exit_code == 1 and "give either --exposure-s or --noise-cal" in refused.output
+
+
+def test_a_saved_plan_in_time_gives_the_budget_its_exposures(cli):
+    saved = cli("plan", "run", "nd", "--band", "4", *SMALL, "--goal-pp", "2.0", "--save", "timed", "--json")
+    assert saved.exit_code == 0, saved.output
+    plan = json.loads(saved.stdout)
+    result = cli(
+        "budget", "nd", "--band", "4", "--plan", "timed", "-n", "4000", "--target-pa", "all", "--json"
+    )
+    assert result.exit_code == 0, result.output
+    config = json.loads(result.stdout)["config"]
+    assert config["noise_cal_pct"] == plan["calibrator_noise_pct"]
+    assert config["noise_origin"]["calibrators"].startswith("plan 'timed''s exposures (exposure model)")

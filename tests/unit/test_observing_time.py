@@ -24,7 +24,8 @@ LADDER = (1.0, 0.5, 0.25, 0.125)
 def options(cost_per_step: tuple[float, float, float]):
     """Visit options whose cost grows as 1/σ² times each member's price (no exposure model needed)."""
     return [
-        [VisitOption(noise, SimpleNamespace(), price / noise**2) for noise in LADDER] for price in cost_per_step
+        [VisitOption(noise, SimpleNamespace(), price / noise**2) for noise in LADDER]
+        for price in cost_per_step
     ]
 
 
@@ -37,7 +38,9 @@ def test_the_path_tightens_first_the_member_that_buys_most_per_second():
     path = greedy_path(options((1.0, 1.0, 1.0)), quadrature_budget((1.0, 100.0, 1.0)), ["a", "b", "c"])
     assert path[0].steps == (0, 0, 0)
     assert path[1].steps == (0, 1, 0) and path[2].steps == (0, 2, 0)
-    assert all(b.total_s > a.total_s and b.budget_pp < a.budget_pp for a, b in zip(path, path[1:], strict=False))
+    assert all(
+        b.total_s > a.total_s and b.budget_pp < a.budget_pp for a, b in zip(path, path[1:], strict=False)
+    )
     assert path[-1].steps == (3, 3, 3)
 
 
