@@ -195,24 +195,65 @@ def throughput_section() -> str:
     )
 
 
-def generate() -> str:
-    return (
-        "\n\n".join(
-            (
-                "### Exposure for a noise goal\n\n" + exposure_table(),
-                "### Against cgi-eetc's formulas\n\n" + eetc_comparison(),
-                "### Saturation\n\n" + saturation_section(),
-                "### Throughput scale and enclosed fraction\n\n" + throughput_section(),
+PLAN_SETS = (("fpm", 1), ("fpm", 4), ("nd", 1), ("nd", 4))
+
+
+def plan_time_section(figures: Path) -> str:
+    """Every built-in set and band planned with ``--goal-pp 2.0`` (the documented defaults otherwise): the
+    budget reached, the time, and the curve's marks; a figure of each curve in ``figures``."""
+    import tempfile
+
+    import polstd
+    from polstd.plots import save_figure, time_curve_figure
+
+    rows = [
+        "| set | band | goal 2.0 pp: budget (worse sign) | total time | to 2 pp | to 1.5 pp | to 1.3× floor | "
+        "floor | each member's noise per channel |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    pictures = []
+    with (
+        tempfile.TemporaryDirectory() as tmp,
+        polstd.Catalog(f"sqlite:///{Path(tmp) / 'plans.sqlite'}") as cat,
+    ):
+        for name, band in PLAN_SETS:
+            plan = cat.plan(name, band, goal_pp=2.0).to_dict()
+            time = plan["time"]
+            marks = [
+                f"{v / 3600:.2f} h" if v is not None else "not reached" for v in time["marks_s"].values()
+            ]
+            noise = ", ".join(f"{m['star']} {m['noise_pct']:.3g} %" for m in time["members"])
+            met = "" if time["goal_met"] else " (not met)"
+            rows.append(
+                f"| {name} | {band} | {time['budget_pp']:.2f} pp{met} | {time['total_h']:.2f} h | {marks[0]} | "
+                f"{marks[1]} | {marks[2]} | {time['floor_pp']:.2f} pp | {noise} |"
             )
-        )
-        + "\n"
-    )
+            figure = figures / f"time_curve_{name}_{band}.png"
+            save_figure(time_curve_figure(plan), figure)
+            pictures.append(
+                f"```{{image}} /_generated/{figure.name}\n:alt: budget against time, set {name}, Band {band}\n```"
+            )
+    overheads = "1800 s per visit and 600 s per roll change (placeholders), 3.264 s per frame"
+    return "\n".join(rows) + f"\n\nOverheads: {overheads}.\n\n" + "\n\n".join(pictures)
+
+
+def generate(figures: Path | None = None) -> str:
+    """The page's tables; with ``figures`` (a folder) the plans in time too, their figures written there."""
+    sections = [
+        "### Exposure for a noise goal\n\n" + exposure_table(),
+        "### Against cgi-eetc's formulas\n\n" + eetc_comparison(),
+        "### Saturation\n\n" + saturation_section(),
+        "### Throughput scale and enclosed fraction\n\n" + throughput_section(),
+    ]
+    if figures is not None:
+        sections.append("### Plans in observing time\n\n" + plan_time_section(figures))
+    return "\n\n".join(sections) + "\n"
 
 
 def write(app) -> None:
     target = Path(app.srcdir) / "_generated" / "exposure_tables.md"
     target.parent.mkdir(exist_ok=True)
-    target.write_text(generate())
+    target.write_text(generate(target.parent))
 
 
 def setup(app):

@@ -31,6 +31,10 @@ def test_the_goal_is_met_and_the_time_adds_up(cli):
     totals = [p["total_s"] for p in time["curve"]]
     assert totals == sorted(totals)
     assert time["marks_s"]["2 pp"] is not None and time["marks_s"]["2 pp"] <= time["marks_s"]["1.5 pp"]
+    from polstd.plots import time_curve_figure
+    from polstd.plots.common import layout_problems
+
+    assert layout_problems(time_curve_figure(plan)) == []
 
 
 def test_a_time_budget_buys_the_lowest_budget_within_it(cli):
