@@ -135,6 +135,99 @@ def plan_command(
         )
 
 
+@plan_app.command("followup")
+def followup_command(
+    ctx: typer.Context,
+    set_name: Annotated[str, typer.Argument(metavar="SET", help="calibrator set (see 'polstd sets')")],
+    band: Annotated[int, typer.Option("--band", help="CGI band: 1 or 4")],
+    goal_pp: Annotated[
+        float | None, typer.Option("--goal-pp", help="rank first what reaches this budget, pp")
+    ] = None,
+    start: Annotated[
+        str | None, typer.Option(help="first night of the HONIR period, YYYY-MM-DD [today, UTC]")
+    ] = None,
+    days: Annotated[int, typer.Option(help="length of the HONIR period, days (1-730)")] = 365,
+    realizations: Annotated[
+        int, typer.Option("-n", "--realizations", help="realizations of each budget")
+    ] = 20_000,
+    seed: Annotated[int | None, typer.Option(help="random seed [polstd's default seed]")] = None,
+    plan: Annotated[
+        str | None, typer.Option(help="a saved plan's geometry instead of the set's default")
+    ] = None,
+    values: Annotated[
+        str | None, typer.Option(help="calibrator values: published | current | fit:ID | fit:ID1,ID2,ID3")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object and nothing else")] = False,
+) -> None:
+    """Which HONIR sets would lower the set's budget most: each member's share of the budget, the budget after
+    1, 3, 6 and 12 more sets, and when HONIR can observe it."""
+    from polstd.budget.configuration import DEFAULT_SEED
+    from polstd.services.followup import FollowupRequest, followup
+
+    request = FollowupRequest(
+        set_name=set_name,
+        band=band,
+        goal_pp=goal_pp,
+        realizations=realizations,
+        seed=DEFAULT_SEED if seed is None else seed,
+        start=start,
+        days=days,
+        values=values,
+        plan=plan,
+    )
+    with catalog_uow(ctx) as uow:
+        data = followup(uow, request)
+    if as_json:
+        typer.echo(strict_json(data))
+        return
+    render_followup(data)
+
+
+def render_followup(data: dict[str, Any]) -> None:
+    """The members' sensitivities, then the first recommendations."""
+    console = stdout_console()
+    precision = data["precision"]
+    members = Table(
+        title=f"Set {data['set']}, Band {data['band']}: budget {data['budget_pp']:.2f} pp ({data['objective']})",
+        caption=f"HONIR per set: σ² = {precision['systematic_pct']:.3g}² + {precision['photon_pct_at_v10']:.3g}² "
+        f"10^(0.4 (V − 10)) % ({precision['source']}); sets in {', '.join(data['bands'])}",
+    )
+    for column in (
+        "member",
+        "V",
+        "σp / σPA",
+        "without σp",
+        "without σPA",
+        "after 1 / 3 / 6 / 12 sets",
+        "HONIR",
+    ):
+        members.add_column(column)
+    for m in data["members"]:
+        after = " / ".join(f"{o['budget_after_pp']:.2f}" for o in m["options"])
+        seen = m["observable"]
+        members.add_row(
+            m["star"],
+            "—" if m["v_mag"] is None else f"{m['v_mag']:.2f}",
+            f"{m['p_err_pct']:.3g} % / {m['pa_err_deg']:.3g}°",
+            f"{m['budget_without_p_error_pp']:.2f}",
+            f"{m['budget_without_pa_error_pp']:.2f}",
+            after,
+            ", ".join(seen["months"][:3]) + (" …" if len(seen["months"]) > 3 else "")
+            if seen and seen["months"]
+            else "not observable",
+        )
+    console.print(members)
+    goal = data["goal_pp"]
+    for r in data["recommendations"][:5]:
+        reach = (
+            "" if goal is None else (" — reaches the goal" if r["reaches_goal"] else " — short of the goal")
+        )
+        console.print(
+            f"{r['star']}: {r['sets']} set(s) in {', '.join(r['bands'])} ({r['honir_time_s'] / 60:.0f} min) → "
+            f"{r['budget_after_pp']:.2f} pp{reach}"
+        )
+
+
 @plan_app.command("list")
 def list_command(
     ctx: typer.Context,

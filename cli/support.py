@@ -52,6 +52,7 @@ PARAMETER_FLAGS = {
     "throughput_scale": "--throughput-scale",
     "snr": "--snr",
     "goal_pp": "--goal-pp",
+    "days": "--days",
     "time_budget_h": "--time-budget-h",
     "visit_s": "--visit-overhead-s",
     "roll_change_s": "--roll-change-s",

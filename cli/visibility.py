@@ -195,14 +195,23 @@ def plan_honir(
     night: Annotated[str, typer.Option(help="local date of the night start")],
     selection: Annotated[str | None, typer.Option("--select", help="a saved selection [all stars]")] = None,
     max_targets: Annotated[int, typer.Option(help="candidates given to the scheduler")] = 30,
+    followup_set: Annotated[
+        str | None,
+        typer.Option(
+            "--followup", help="a set: its members in the order of 'polstd plan followup SET --band B'"
+        ),
+    ] = None,
+    band: Annotated[int, typer.Option(help="the CGI band of --followup")] = 1,
     save: Annotated[str | None, typer.Option(help="write the schedule (CSV or ECSV)")] = None,
     as_json: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
-    """A HONIR night: the neediest observable candidates scheduled by astroplan's PriorityScheduler."""
+    """A HONIR night: the neediest observable candidates (or a set's follow-up) scheduled by astroplan's
+    PriorityScheduler."""
     from polstd.services.ground_planning import plan_night, save_plan
 
+    followup_of = None if followup_set is None else (followup_set, band)
     with catalog_uow(ctx) as uow:
-        plan = plan_night(uow, night, "honir", selection, max_targets)
+        plan = plan_night(uow, night, "honir", selection, max_targets, followup_of=followup_of)
     if save:
         save_plan(plan, save)
     if as_json:
@@ -212,7 +221,9 @@ def plan_honir(
     table = Table(
         title=f"HONIR plan for the night of {plan['night']} (astronomical twilight {plan['dusk']} → "
         f"{plan['dawn']} UTC)",
-        caption="priority 1 = neediest: fewest HONIR bands measured, then the largest Band 1 uncertainty",
+        caption=f"priority 1 first: the order of {plan['ranked_by']}"
+        if plan.get("ranked_by")
+        else "priority 1 = neediest: fewest HONIR bands measured, then the largest Band 1 uncertainty",
     )
     for column in (
         "start (UTC)",

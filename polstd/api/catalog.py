@@ -167,6 +167,57 @@ class Catalog:
 
         return plan_set(self._uow(), PlanRequest(set_name=set_name, band=band, **options), executor=executor)
 
+    def followup(
+        self,
+        set_name: str,
+        band: int = 1,
+        *,
+        goal_pp: float | None = None,
+        start: str | None = None,
+        days: int = 365,
+        n: int = 20_000,
+        seed: int | None = None,
+        plan: str | None = None,
+        values: str | None = None,
+    ) -> dict[str, Any]:
+        """The HONIR follow-up that would lower a set's budget most: the same as ``polstd plan followup --json``.
+
+        Parameters
+        ----------
+        set_name, band
+            The set and the CGI band.
+        goal_pp
+            Rank first what reaches this budget (pp).
+        start, days
+            The HONIR period (first night ``YYYY-MM-DD``, today by default).
+        n, seed
+            Realizations of each budget and the seed.
+        plan
+            A saved plan's geometry instead of the set's default.
+        values
+            published | current | fit:ID | fit:ID1,ID2,ID3.
+
+        Returns
+        -------
+        dict
+            ``budget_pp``, ``precision``, ``members`` and the ranked ``recommendations``.
+        """
+        from polstd.budget.configuration import DEFAULT_SEED
+        from polstd.services.followup import FollowupRequest, followup
+
+        request = FollowupRequest(
+            set_name=set_name,
+            band=band,
+            goal_pp=goal_pp,
+            realizations=n,
+            seed=DEFAULT_SEED if seed is None else seed,
+            start=start,
+            days=days,
+            values=values,
+            plan=plan,
+        )
+        return followup(self._uow(), request)
+
     def etc(
         self,
         star: str | None = None,

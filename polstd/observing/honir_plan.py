@@ -10,6 +10,7 @@ largest Band 1 uncertainty.
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -149,10 +150,15 @@ def _slot_rows(schedule, tonight: list[PlanCandidate]) -> list[dict[str, Any]]:
 
 
 def schedule_night(
-    candidates: list[PlanCandidate], where: Site, date: dt.date, max_targets: int = 30
+    candidates: list[PlanCandidate],
+    where: Site,
+    date: dt.date,
+    max_targets: int = 30,
+    order: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """The neediest candidates observable ≥ 1 h that night (at most ``max_targets``), scheduled between
-    astronomical twilights by astroplan's PriorityScheduler (times ISO 8601 UTC)."""
+    astronomical twilights by astroplan's PriorityScheduler (times ISO 8601 UTC); with ``order`` (star names,
+    e.g. a follow-up's recommendations), the candidates in that order instead of by need."""
     from astroplan import (
         AltitudeConstraint,
         AtNightConstraint,
@@ -163,7 +169,10 @@ def schedule_night(
     )
     from astropy import units as u
 
-    ranked = [c for c in rank_by_need(candidates) if c.needs_observation]
+    if order is not None:
+        ranked = [c for name in order for c in candidates if c.name == name]
+    else:
+        ranked = [c for c in rank_by_need(candidates) if c.needs_observation]
     if not ranked:
         raise InputError("no candidate stars to plan (ingest or select some first)", field="selection")
     with offline_astropy():

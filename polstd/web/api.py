@@ -256,6 +256,44 @@ def visibility(
         return catalog.visibility(target, observatory, start, end, selection=selection).to_dict()
 
 
+#: The most realizations of a follow-up asked over HTTP (it runs in the request: 19 budgets).
+MAX_WEB_FOLLOWUP_REALIZATIONS = 20_000
+
+
+@router.get(
+    "/sets/{name}/followup",
+    summary="The HONIR follow-up that would lower the set's budget most (= polstd plan followup SET --json)",
+)
+def set_followup(
+    request: Request,
+    name: str,
+    band: Annotated[int, Query(ge=1, le=4, description="CGI band")] = 1,
+    goal_pp: Annotated[
+        float | None, Query(gt=0, le=100, description="rank first what reaches this budget, pp")
+    ] = None,
+    start: Annotated[
+        str | None, Query(description="first night of the HONIR period, YYYY-MM-DD [today]")
+    ] = None,
+    days: Annotated[int, Query(ge=1, le=730, description="length of the HONIR period, days")] = 365,
+    realizations: Annotated[
+        int,
+        Query(
+            ge=100,
+            le=MAX_WEB_FOLLOWUP_REALIZATIONS,
+            description=f"realizations of each budget (at most {MAX_WEB_FOLLOWUP_REALIZATIONS:,})",
+        ),
+    ] = 5_000,
+) -> dict[str, Any]:
+    from polstd.services.followup import FollowupRequest, followup
+
+    return followup(
+        uow(request),
+        FollowupRequest(
+            set_name=name, band=band, goal_pp=goal_pp, start=start, days=days, realizations=realizations
+        ),
+    )
+
+
 @router.get(
     "/sets/{name}/rolls", summary="Per date, the members' rolls and cond(X) (= polstd roll SET --json)"
 )

@@ -223,6 +223,22 @@ def set_page(
     return render(request, "set.html", context)
 
 
+@router.get("/sets/{name}/followup", response_class=HTMLResponse, dependencies=[Depends(reader)])
+def followup_page(
+    request: Request,
+    name: str,
+    band: Annotated[int, Query(ge=1, le=4)] = 1,
+    goal_pp: Annotated[float | None, Query(gt=0, le=100)] = None,
+):
+    """What to observe next with HONIR (``polstd plan followup``, 5,000 realizations per budget)."""
+    from polstd.services.followup import FollowupRequest, followup
+
+    data = followup(
+        uow(request), FollowupRequest(set_name=name, band=band, goal_pp=goal_pp, realizations=5_000)
+    )
+    return render(request, "followup.html", {"f": data})
+
+
 @router.post("/sets/{name}/budget", dependencies=[Depends(reader)])
 def run_budget_form(
     request: Request,

@@ -693,3 +693,33 @@ def test_a_star_page_lists_the_sets_it_belongs_to(service):
     assert listed.index('href="/sets/fpm"') < listed.index('href="/sets/glass-mine"')
     assert listed.count('href="/sets/glass-mine"') == 1 and 'href="/sets/nd"' not in listed
     assert 'href="/sets/nd"' in client.get("/stars/HD%2098143").text
+
+
+def test_the_set_page_recommends_the_honir_followup_as_the_cli_does(http_service):
+    client, cli, _ = http_service
+    page = client.get("/sets/fpm")
+    assert 'id="followup"' in page.text
+    params = {"band": 1, "goal_pp": 1.95, "start": "2026-12-24", "realizations": 2000}
+    api = client.get("/api/v1/sets/fpm/followup", params=params)
+    assert api.status_code == 200
+    expected = json.loads(
+        cli(
+            "plan",
+            "followup",
+            "fpm",
+            "--band",
+            "1",
+            "--goal-pp",
+            "1.95",
+            "--start",
+            "2026-12-24",
+            "-n",
+            "2000",
+            "--json",
+        ).stdout
+    )
+    assert api.json() == expected
+    shown = client.get("/sets/fpm/followup", params={"band": 1, "goal_pp": 1.95})
+    assert shown.status_code == 200 and 'id="recommendations"' in shown.text and "Glass C" in shown.text
+    too_big = client.get("/api/v1/sets/fpm/followup", params={**params, "realizations": 10**6})
+    assert too_big.status_code == 422 and "20000" in too_big.text.replace(",", "")

@@ -224,6 +224,14 @@ class MeasurementRepository(Repository):
         """Bulk-insert ``count`` measurements given column by column (column → values)."""
         insert_columns(self.core, tables.measurements, columns, count)
 
+    def set_errors(self) -> list[tuple[float | None, float | None, float | None]]:
+        """(V of the star, q error, u error) of every HONIR set row (kind ``set``), percent."""
+        m, s = tables.measurements, tables.stars
+        query = (
+            select(s.c.v_mag, m.c.q_err, m.c.u_err).join(s, s.c.id == m.c.star_id).where(m.c.kind == "set")
+        )
+        return [(row.v_mag, row.q_err, row.u_err) for row in self.core.execute(query)]
+
     def of_stars(
         self, star_ids, kinds: tuple[str, ...] | None = None, with_names: bool = True
     ) -> dict[int, list[MeasurementRecord]]:
