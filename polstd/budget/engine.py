@@ -289,6 +289,7 @@ def lpf_errors(inputs: BudgetInputs, draws: ErrorDraws, targets: np.ndarray) -> 
     p_true = targets[:, :1] / 100.0  # (T, 1): broadcast against the realizations
     target_pa = targets[:, 1:]
     total = 0.0
+    per_roll = []  # the corgidrp reconstruction solves one matrix from every roll's frames
     for r in range(len(inputs.rolls_deg)):
         member_rolls = inputs.calibrator_rolls(r)
         columns = []
@@ -316,8 +317,12 @@ def lpf_errors(inputs: BudgetInputs, draws: ErrorDraws, targets: np.ndarray) -> 
         # X's columns (1, p cos 2θ', p sin 2θ') written out (the values may be arrays).
         two_x = np.deg2rad(2.0 * (pa_nominal - member_rolls))
         xq, xu = p_reconstruction * np.cos(two_x), p_reconstruction * np.sin(two_x)
-        solve = _corgidrp_lpf if inputs.reconstruction == "corgidrp" else _full_lpf
-        total = total + solve(columns, (s_i, s_q, s_u), xq, xu)
+        if inputs.reconstruction == "corgidrp":
+            per_roll.append((columns, (s_i, s_q, s_u), xq, xu))
+        else:
+            total = total + _full_lpf(columns, (s_i, s_q, s_u), xq, xu)
+    if per_roll:
+        total = _corgidrp_lpf(per_roll)
     return np.broadcast_to(total / len(inputs.rolls_deg) - p_true, (targets.shape[0], draws.n)).astype(float)
 
 
@@ -343,22 +348,32 @@ def _full_lpf(columns, observed, xq, xu):
     return np.hypot(q_est, u_est) / i_est
 
 
-def _corgidrp_lpf(columns, observed, xq, xu):
-    """The target's LPF with corgidrp's six-element model: the I row fixed to (1, 0, 0) (M01 = M02 = 0), the
-    Q and U rows fitted to the calibrators' fractional Stokes (Q/I, U/I) = M_qu (1, q, u), then the
-    target's (q, u) solved from its fractional Stokes."""
-    x_rows, x_det = adjugate_rows([(1.0, xq[k], xu[k]) for k in range(3)])  # rows of adj(X)
-    fq = [q / i for i, q, _ in columns]
-    fu = [u / i for i, _, u in columns]
-    # M_q = (q_obs,1..3) X⁻¹ = Σ_j q_obs,j (row j of X⁻¹); the same for U.
-    m_q = [sum(fq[j] * x_rows[j][c] for j in range(3)) / x_det for c in range(3)]
-    m_u = [sum(fu[j] * x_rows[j][c] for j in range(3)) / x_det for c in range(3)]
-    s_i, s_q, s_u = observed
-    t_q, t_u = s_q / s_i - m_q[0], s_u / s_i - m_u[0]
-    det = m_q[1] * m_u[2] - m_q[2] * m_u[1]
-    q_est = (t_q * m_u[2] - m_q[2] * t_u) / det
-    u_est = (m_q[1] * t_u - m_u[1] * t_q) / det
-    return np.hypot(q_est, u_est)
+def _corgidrp_lpf(per_roll):
+    """The target's LPF summed over the rolls with corgidrp 5.1.1's ``generate_mueller_matrix_cal``: one
+    six-element matrix (the I row fixed to (1, 0, 0), M01 = M02 = 0) fitted by least squares to every roll's
+    calibrator frames — their fractional Stokes (Q/I, U/I) = M_qu (1, q', u') with the references rotated by
+    each roll — then the target's (q, u) solved at each roll with it.  ``per_roll``: per roll the calibrators'
+    observed columns, the target's observed (I, Q, U) and the references' rotated (q', u')."""
+    # Normal equations G m = h over all the frames: G = Σ x xᵀ, h = Σ x f for the rows x = (1, q', u').
+    frames = [
+        ((1.0, xq[k], xu[k]), q / i, u / i)
+        for columns, _, xq, xu in per_roll
+        for k, (i, q, u) in enumerate(columns)
+    ]
+    gram = [[sum(x[a] * x[b] for x, _, _ in frames) for b in range(3)] for a in range(3)]
+    rows, det = adjugate_rows([(gram[0][c], gram[1][c], gram[2][c]) for c in range(3)])  # G symmetric
+    h_q = [sum(x[a] * fq for x, fq, _ in frames) for a in range(3)]
+    h_u = [sum(x[a] * fu for x, _, fu in frames) for a in range(3)]
+    m_q = [sum(rows[a][c] * h_q[c] for c in range(3)) / det for a in range(3)]
+    m_u = [sum(rows[a][c] * h_u[c] for c in range(3)) / det for a in range(3)]
+    total = 0.0
+    for _, (s_i, s_q, s_u), _, _ in per_roll:
+        t_q, t_u = s_q / s_i - m_q[0], s_u / s_i - m_u[0]
+        det2 = m_q[1] * m_u[2] - m_q[2] * m_u[1]
+        q_est = (t_q * m_u[2] - m_q[2] * t_u) / det2
+        u_est = (m_q[1] * t_u - m_u[1] * t_q) / det2
+        total = total + np.hypot(q_est, u_est)
+    return total
 
 
 ProgressCallback = Callable[[int], None]
@@ -666,7 +681,8 @@ def total_runs(per_term: bool = True) -> int:
 def reconstruction_error(inputs: BudgetInputs) -> dict[str, Any]:
     """What corgidrp's six-element model (I row (1, 0, 0)) costs against the full 3x3 solve, without noise:
     per roll, the largest difference of its fitted Q and U rows from the full solve's, the I-row elements
-    it leaves out (M01, M02), and the target's LPF offset it adds (percentage points)."""
+    it leaves out (M01, M02), and the target's LPF offset it adds (percentage points; the reconstruction's
+    one matrix from every roll, as the budget runs it)."""
     am = ANALYZER @ np.asarray(inputs.mueller, dtype=float)
     p_frac = np.array([c.p_pct for c in inputs.calibrators], dtype=float) / 100.0
     pa = np.array([c.pa_deg for c in inputs.calibrators], dtype=float)
