@@ -160,18 +160,6 @@ NOTES = {
         "paper's and its Glass C lines larger. The paper's 0.99/1.37 pp for TYC 3152-569-1's LPF is not "
         "reproduced by any roll polstd tried; not understood."
     ),
-    "C": (
-        "**Calibrator photometric noise on the weak star** is polstd's largest line: the weak star fixes the "
-        "instrumental-polarization column of M, and its noise is multiplied by the same large weight as the "
-        "offset (note W). The paper's smaller value suggests a smaller weight, i.e. another geometry (notes W, "
-        "R)."
-    ),
-    "D": (
-        "**Detector and target terms.** Flat field, CTI and target noise depend little on the calibrators; "
-        "polstd's FPM lines are 20-30 % below the paper's and its Zellem+22 lines agree with the paper's "
-        "quotation of Zellem et al. (2022) to 0.02 pp. The FPM difference follows the geometry (notes W, R): "
-        "the same detector errors are propagated through a different X."
-    ),
     "Z": (
         "**Zellem et al. (2022)** is the paper's quotation of an earlier study; its CBE column is reproduced "
         "exactly (the built-in set `zellem22`), but its geometry is not stated. Zellem+22 gives one LPF rms "
@@ -377,6 +365,7 @@ def best_target(cat, set_name: str, band: int, seed: int, n: int = 20_000) -> di
                 "p": point["config"]["target_p_pct"],
                 "pa": point["config"]["target_pa_deg"],
                 "ours": ours,
+                "lines": [_line(point, term, index)["rmse_pp"] for _, term, index in ROWS],
             }
     assert best is not None
     best["paper"] = paper
@@ -396,14 +385,78 @@ def _inside(value: float, low: float, high: float) -> str:
     return "within that range" if low <= value <= high else "outside it"
 
 
+#: The lines notes C and D are about: the weak star's photometric noise; flat field, CTI and target noise.
+NOISE_ROW = 9
+DETECTOR_ROWS = (6, 7, 8)
+
+
+def target_dependence(cat, seed: int, n: int = 20_000) -> dict[str, dict]:
+    """Per scenario (Band 1): the lines of notes C and D at 20 %/30° and at the best-fitting target of note R,
+    with the paper's."""
+    out = {}
+    for set_name in ("fpm", "nd"):
+        default = cat.budget(set_name, band=1, n=n, seed=seed, weak_draw="paper").to_dict()
+        best = best_target(cat, set_name, 1, seed)
+        paper = PAPER[(set_name, 1)]["rms"]
+        out[set_name] = {
+            "best": best,
+            "rows": {
+                k: (_line(default, ROWS[k][1], ROWS[k][2])["rmse_pp"], best["lines"][k], paper[k])
+                for k in (NOISE_ROW, *DETECTOR_ROWS)
+            },
+        }
+    return out
+
+
+def _row_text(label: str, values: tuple[float, float, float]) -> str:
+    at_default, at_best, paper = values
+    return (
+        f"{label} {at_default:.2f} pp at 20 %/30° and {at_best:.2f} pp at the best-fitting target against the "
+        f"paper's {paper:.2f} (difference {at_default - paper:+.2f} → {at_best - paper:+.2f})"
+    )
+
+
+def notes_c_and_d(dependence: dict[str, dict]) -> dict[str, str]:
+    """Notes C and D from :func:`target_dependence`: how much of each difference the target accounts for."""
+    c_parts, d_parts = [], []
+    for set_name, data in dependence.items():
+        best = data["best"]
+        where = f"{set_name} ({best['p']:g} % at {best['pa']:g}°)"
+        c_parts.append(f"{where}: " + _row_text("the weak star's line", data["rows"][NOISE_ROW]))
+        d_parts.append(
+            f"{where}: "
+            + "; ".join(
+                _row_text(label, data["rows"][k])
+                for label, k in zip(("flat field", "CTI", "target noise"), DETECTOR_ROWS, strict=True)
+            )
+        )
+    return {
+        "C": (
+            "**Calibrator photometric noise on the weak star.** The weak star fixes the instrumental-polarization "
+            "column of M, and its noise enters with the weight of the target's decomposition, which depends on "
+            "the target. Computed here (N = 20,000, Band 1) at the default target and at the target that best "
+            "reproduces the paper's calibrator lines (note R): " + "; ".join(c_parts) + ". Whatever of the "
+            "difference remains at the best-fitting target is not explained by the target."
+        ),
+        "D": (
+            "**Detector and target terms.** The same computation for the flat-field, CTI and target-noise "
+            "lines: "
+            + " — ".join(d_parts)
+            + ". Whatever remains at the best-fitting target is not explained "
+            "by the target; the Zellem+22 column (note Z) has its own geometry."
+        ),
+    }
+
+
 def computed_notes(cat, seed: int) -> dict[str, str]:
-    """Notes W and R from computations run here (the paper's other explanations stay as written)."""
+    """Notes W, R, C and D from computations run here (the paper's other explanations stay as written)."""
     fpm_low, fpm_high = weak_offsets(cat, "fpm", 1)
     nd_low, nd_high = weak_offsets(cat, "nd", 1)
     same, turned, roll = roll_check(cat, "fpm", 1, seed)
     lines = []
+    dependence = target_dependence(cat, seed)
     for set_name in ("fpm", "nd"):
-        best = best_target(cat, set_name, 1, seed)
+        best = dependence[set_name]["best"]
         pairs = ", ".join(f"{a:.2f}/{b:.2f}" for a, b in zip(best["ours"], best["paper"], strict=True))
         lines.append(
             f"{set_name} Band 1: {best['p']:g} % at {best['pa']:g}°, {best['within']} of the 6 lines within 0.05 pp "
@@ -428,6 +481,7 @@ def computed_notes(cat, seed: int) -> dict[str, str]:
             f"here over p = {', '.join(f'{p:g}' for p in TARGET_P_GRID)} % and PA every 2.5°, the target that best "
             "reproduces the paper's six calibrator lines (N = 20,000): " + "; ".join(lines) + "."
         ),
+        **notes_c_and_d(dependence),
     }
 
 
