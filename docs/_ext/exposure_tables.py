@@ -196,6 +196,8 @@ def throughput_section() -> str:
 
 
 PLAN_SETS = (("fpm", 1), ("fpm", 4), ("nd", 1), ("nd", 4))
+#: The throughput scales whose plan the page shows (1: cgi-eetc's curves; 0.33: Band 4's ~3× disagreement).
+SCALES = (0.33, 0.5, 1.0)
 
 
 def plan_time_section(figures: Path) -> str:
@@ -233,8 +235,24 @@ def plan_time_section(figures: Path) -> str:
             pictures.append(
                 f"```{{image}} /_generated/{figure.name}\n:alt: budget against time, set {name}, Band {band}\n```"
             )
+        scaled = [
+            cat.plan("nd", 4, goal_pp=2.0, throughput_scale=scale).to_dict()["time"] for scale in SCALES
+        ]
     overheads = "1800 s per visit and 600 s per roll change (placeholders), 3.264 s per frame"
-    return "\n".join(rows) + f"\n\nOverheads: {overheads}.\n\n" + "\n\n".join(pictures)
+    scale_rows = ["| throughput scale | budget | total time | to 1.5 pp |", "| --- | --- | --- | --- |"]
+    for scale, time in zip(SCALES, scaled, strict=True):
+        to_15 = time["marks_s"]["1.5 pp"]
+        scale_rows.append(
+            f"| {scale:g} | {time['budget_pp']:.2f} pp | {time['total_h']:.2f} h | "
+            f"{'not reached' if to_15 is None else f'{to_15 / 3600:.2f} h'} |"
+        )
+    return (
+        "\n".join(rows)
+        + f"\n\nOverheads: {overheads}.\n\nThe throughput scale's effect on a plan (nd, Band 4, `--goal-pp 2.0`):\n\n"
+        + "\n".join(scale_rows)
+        + "\n\n"
+        + "\n\n".join(pictures)
+    )
 
 
 def generate(figures: Path | None = None) -> str:
