@@ -28,21 +28,44 @@ def unit_vectors(ra_deg: Values, dec_deg: Values) -> np.ndarray:
     return np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
 
 
+def _radians(*values) -> list[np.ndarray]:
+    return [np.deg2rad(np.asarray(x, dtype=float)) for x in values]
+
+
 def angular_separation_arcsec(ra1, dec1, ra2, dec2) -> np.ndarray:
-    """Great-circle separation (arcsec) between positions in degrees (haversine; broadcasting)."""
-    ra1, dec1, ra2, dec2 = (np.deg2rad(np.asarray(x, dtype=float)) for x in (ra1, dec1, ra2, dec2))
-    h = np.sin((dec2 - dec1) / 2) ** 2 + np.cos(dec1) * np.cos(dec2) * np.sin((ra2 - ra1) / 2) ** 2
-    return np.rad2deg(2 * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))) * 3600.0
+    """Great-circle separation (arcsec) between positions in degrees (astropy's Vincenty formula; broadcasting).
+
+    Parameters
+    ----------
+    ra1, dec1, ra2, dec2
+        ICRS positions, degrees.
+
+    Returns
+    -------
+    numpy.ndarray
+        Separations, arcsec.
+    """
+    from astropy.coordinates import angular_separation
+
+    return np.rad2deg(angular_separation(*_radians(ra1, dec1, ra2, dec2))) * 3600.0
 
 
 def position_angle_deg(ra1, dec1, ra2, dec2) -> np.ndarray:
-    """Position angle (east of north, [0, 360)) of point 2 as seen from point 1; broadcasting."""
-    ra1, dec1, ra2, dec2 = (np.deg2rad(np.asarray(x, dtype=float)) for x in (ra1, dec1, ra2, dec2))
-    d_ra = ra2 - ra1
-    pa = np.arctan2(
-        np.sin(d_ra) * np.cos(dec2), np.cos(dec1) * np.sin(dec2) - np.sin(dec1) * np.cos(dec2) * np.cos(d_ra)
-    )
-    return np.mod(np.rad2deg(pa), 360.0)
+    """Position angle (east of north, [0, 360)) of point 2 as seen from point 1 (astropy's; broadcasting).
+
+    Parameters
+    ----------
+    ra1, dec1, ra2, dec2
+        ICRS positions, degrees.
+
+    Returns
+    -------
+    numpy.ndarray
+        Position angles, degrees.
+    """
+    from astropy.coordinates import position_angle
+
+    return np.mod(np.rad2deg(np.asarray(position_angle(*_radians(ra1, dec1, ra2, dec2)))), 360.0)
 
 
 def ecliptic_frame():
@@ -75,7 +98,9 @@ def propagate_proper_motion(
 
     The motion is applied along the local east and north unit vectors and the
     result renormalized, which stays exact to first order at the poles (a
-    linear step in RA does not).  NaN proper motions leave the position as it
+    linear step in RA does not).  Kept instead of ``SkyCoord.apply_space_motion``, which needs a distance
+    and a radial velocity for every star (most catalog stars have neither) and turns a NaN proper motion into
+    a NaN position.  NaN proper motions leave the position as it
     is; parallax and radial velocity are ignored (sub-mas over decades for
     the stars polstd handles).
     """
