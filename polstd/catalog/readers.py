@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 from astropy import units as u
-from astropy.coordinates import Angle
 from astropy.table import Table
 
 from polstd.catalog.identifiers import SuspectIdentifier, parse_gaia_source_id, survey_identifier
+from polstd.catalog.sexagesimal import parse_angles
 from polstd.catalog.whittet import MISSING, read_whittet1992
 from polstd.errors import InputError
 from polstd.io.polarization_units import (
@@ -358,64 +358,23 @@ def sexagesimal_step_arcsec(values, unit) -> np.ndarray:
     return out
 
 
-def _sexagesimal_cell(text: str) -> float | None:
-    """Degrees (before the hour scale) of one ``d:m:s``/``d m s`` cell; None when it needs astropy's parser."""
-    parts = text.replace(":", " ").split()
-    try:
-        numbers = [float(x) for x in parts]
-    except ValueError:
-        return None
-    if not 1 <= len(numbers) <= 3 or any(x < 0 for x in numbers[1:]) or any(x >= 60 for x in numbers[1:]):
-        return None
-    sign = -1.0 if text.lstrip().startswith("-") else 1.0
-    return sign * (abs(numbers[0]) + sum(x / 60.0**k for k, x in enumerate(numbers[1:], start=1)))
-
-
-def _three_part_cells(texts: list[str | None]) -> tuple[np.ndarray, np.ndarray | None]:
-    """The cells written as three numbers (``d m s``, the catalogs' usual form) and their degrees, all at once
-    (numpy reads the numbers); None when one of them is not a number (every cell is then read alone)."""
-    parts = [t.replace(":", " ").split() if t is not None else () for t in texts]
-    rows = np.array([len(p) == 3 for p in parts], dtype=bool)
-    try:
-        numbers = np.array([x for p, three in zip(parts, rows, strict=True) if three for x in p], dtype=float)
-    except ValueError:
-        return rows, None
-    numbers = numbers.reshape(-1, 3)
-    good = np.all((numbers[:, 1:] >= 0) & (numbers[:, 1:] < 60), axis=1)
-    sign = np.array(
-        [(t or "").lstrip().startswith("-") for t, three in zip(texts, rows, strict=True) if three]
-    )
-    degrees = np.where(sign, -1.0, 1.0) * (
-        np.abs(numbers[:, 0]) + (numbers[:, 1] / 60.0 + numbers[:, 2] / 3600.0)
-    )
-    rows[np.flatnonzero(rows)[~good]] = False  # out-of-range minutes or seconds: read alone
-    return rows, degrees[good]
-
-
 def sexagesimal_degrees(values, unit) -> np.ndarray:
-    """Angles from sexagesimal strings (``h:m:s``/``d:m:s`` or spaces) or numbers; NaN where unparseable.
-    Split by hand (astropy's parser is 40× slower), the three-number cells all at once."""
-    scale = 15.0 if unit == u.hourangle else 1.0
-    texts = [_text(value) for value in python_cells(values) or []]
-    out = np.full(len(texts), np.nan)
-    done, degrees = _three_part_cells(texts)
-    if degrees is not None:
-        out[done] = degrees * scale
-    else:
-        done[:] = False
-    for i in np.flatnonzero(~done).tolist():
-        text = texts[i]
-        if text is None:
-            continue
-        value = _sexagesimal_cell(text)
-        if value is not None:
-            out[i] = value * scale
-            continue
-        try:  # anything else astropy can read (e.g. "12h30m"); NaN when nothing can
-            out[i] = Angle(text.replace(":", " "), unit=unit).deg
-        except (ValueError, u.UnitsError):
-            pass
-    return out
+    """Angles from a column of sexagesimal strings or numbers (:func:`polstd.catalog.sexagesimal.parse_angles`);
+    NaN where unparseable.
+
+    Parameters
+    ----------
+    values
+        The column's cells.
+    unit
+        ``u.hourangle`` (RA) or ``u.deg``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Degrees.
+    """
+    return parse_angles([_text(value) for value in python_cells(values) or []], unit)
 
 
 # ---- readers ------------------------------------------------------------------------------------------------

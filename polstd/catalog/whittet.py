@@ -6,12 +6,13 @@ Percent and degrees; coordinates ICRS degrees.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from astropy import units as u
-from astropy.coordinates import Angle
 
+from polstd.catalog.sexagesimal import parse_angles
 from polstd.errors import InputError
 
 WHITTET_BANDS = ("U", "B", "V", "R", "I", "J", "H", "K")
@@ -53,20 +54,16 @@ def optional_float(text: str | None, path: str, line: int, column: str) -> float
 
 
 def sexagesimal_to_deg(ra_text: str, dec_text: str, path: str, line: int) -> tuple[float, float]:
-    """RA (h m s, or h:m:s) and Dec (d m s) to degrees."""
-    try:
-        ra = Angle(ra_text.replace(":", " "), unit=u.hourangle).to_value(u.deg)
-    except (ValueError, u.UnitsError):
-        raise InputError(
-            f"unparseable right ascension {ra_text!r}", file=path, line=line, field="RA"
-        ) from None
-    try:
-        dec = Angle(dec_text.replace(":", " "), unit=u.deg).to_value(u.deg)
-    except (ValueError, u.UnitsError):
-        raise InputError(f"unparseable declination {dec_text!r}", file=path, line=line, field="Dec") from None
+    """RA (h m s, or h:m:s) and Dec (d m s) to degrees, with the catalog readers' parser."""
+    ra = float(parse_angles([ra_text.strip()], u.hourangle)[0])
+    if not math.isfinite(ra):
+        raise InputError(f"unparseable right ascension {ra_text!r}", file=path, line=line, field="RA")
+    dec = float(parse_angles([dec_text.strip()], u.deg)[0])
+    if not math.isfinite(dec):
+        raise InputError(f"unparseable declination {dec_text!r}", file=path, line=line, field="Dec")
     if not (0 <= ra < 360 and -90 <= dec <= 90):
         raise InputError(f"coordinates out of range: {ra_text} {dec_text}", file=path, line=line, field="RA")
-    return float(ra), float(dec)
+    return ra, dec
 
 
 @dataclass(frozen=True)

@@ -1,14 +1,15 @@
-"""Sexagesimal positions: the cells read all at once are read as each cell alone is, to the bit."""
+"""Sexagesimal positions: the one parser against hand-written degrees and against astropy's Angle on a real catalog."""
 
 import warnings
 
 import numpy as np
 import pytest
 from astropy import units as u
+from astropy.coordinates import Angle
 from astropy.table import Table
 from helpers import shared_file
 
-from polstd.catalog.readers import _sexagesimal_cell, read_any_table, sexagesimal_degrees
+from polstd.catalog.readers import read_any_table, sexagesimal_degrees
 
 CELLS = {
     "12 30 15.5": (187.56458333333333, 12.504305555555556),
@@ -38,9 +39,8 @@ def test_sexagesimal_cells(unit, k):
     np.testing.assert_allclose(got, expected, rtol=1e-15, atol=0)
 
 
-def test_a_catalog_column_is_read_as_each_cell_alone():
+def test_a_real_catalogs_positions_are_astropys():
     table, _ = read_any_table(shared_file("literature/heiles2000.csv"))
-    for column, unit, scale in (("RA (J2000)", u.hourangle, 15.0), ("Dec (J2000)", u.deg, 1.0)):
-        alone = [_sexagesimal_cell(str(t).strip()) for t in table[column]]
-        assert all(a is not None for a in alone)
-        np.testing.assert_array_equal(sexagesimal_degrees(table[column], unit), np.array(alone) * scale)
+    for column, unit in (("RA (J2000)", u.hourangle), ("Dec (J2000)", u.deg)):
+        expected = [Angle(str(t).strip().replace(":", " "), unit=unit).deg for t in table[column]]
+        np.testing.assert_allclose(sexagesimal_degrees(table[column], unit), expected, rtol=0, atol=1e-9)
