@@ -142,7 +142,7 @@ def serkowski_shares(fit: SerkowskiFit, centre_nm: float) -> dict[str, float]:
     Returns
     -------
     dict
-        ``p_max``, ``lambda_max``, ``k``: |∂p_B/∂x| σ_x, percent.
+        ``p_max``, ``lambda_max``, ``k``: abs(∂p_B/∂x) · σ_x, percent.
     """
     x = math.log(fit.lambda_max_nm / centre_nm)
     shape = math.exp(-fit.k * x * x)

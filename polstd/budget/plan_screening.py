@@ -33,7 +33,7 @@ from polstd.budget.pair_screening import (
     weak_frame_qu,
     weak_phase,
 )
-from polstd.budget.planning import TARGET_ROLLS_DEG, PlanObjective
+from polstd.budget.plan_objective import TARGET_ROLLS_DEG, PlanObjective
 from polstd.budget.targets import TargetGrid
 from polstd.budget.triplets import count_triplets, pair_members
 from polstd.cached_attribute import cached_attribute

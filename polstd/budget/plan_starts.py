@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from polstd.budget.inputs import BudgetInputs
+from polstd.budget.plan_objective import PlanObjective
 from polstd.budget.plan_screening import (
     ROLL_OFFSETS_DEG,
     PairGeometry,
@@ -26,7 +27,6 @@ from polstd.budget.plan_screening import (
     forms_at,
     weak_scores,
 )
-from polstd.budget.planning import PlanObjective
 from polstd.budget.targets import TargetGrid
 from polstd.observing.rolls import MemberCalendar
 

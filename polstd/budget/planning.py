@@ -42,6 +42,8 @@ from polstd.budget.engine import (
 )
 from polstd.budget.geometry import ROLL_SIGNS, signed_rolls, with_sign
 from polstd.budget.inputs import BudgetInputs
+from polstd.budget.plan_objective import TARGET_ROLLS_DEG, PlanObjective
+from polstd.budget.plan_starts import analytic_starts
 from polstd.budget.report import grid_summary_dict, grid_terms_summary
 from polstd.budget.targets import TargetGrid
 from polstd.errors import InputError
@@ -49,51 +51,11 @@ from polstd.observing.rolls import MemberCalendar
 from polstd.observing.roman import ROLL_HALF_RANGE_DEG
 from polstd.rng import as_seed_sequence
 
-#: The target is observed at the ends of the allowed range about 0° (its PA is averaged over the grid, so
-#: only the rolls' difference matters).
-TARGET_ROLLS_DEG = (-ROLL_HALF_RANGE_DEG, ROLL_HALF_RANGE_DEG)
 #: The signs of the roll in θ' = θ ∓ φ.
 SIGNS = ROLL_SIGNS
 #: Screening stream (apart from the budget's streams), and the floor's.
 SCREEN_STREAM = 950
 FLOOR_STREAM = 960
-
-
-@dataclass(frozen=True)
-class PlanObjective:
-    """What a plan minimizes over the target grid: ``mean``, ``worst`` or one target PA (``pa``)."""
-
-    kind: str = "mean"
-    pa_deg: float | None = None
-
-    @classmethod
-    def parse(cls, text: str) -> PlanObjective:
-        value = str(text).strip().lower()
-        if value in ("mean", "worst"):
-            return cls(value)
-        if value.startswith("pa="):
-            try:
-                return cls("pa", float(value[3:]))
-            except ValueError:
-                pass
-        raise InputError(f"choose mean, worst or pa=DEG, got {text!r}", field="objective")
-
-    def grid(self, default: TargetGrid) -> TargetGrid:
-        """The targets the objective looks at."""
-        if self.kind != "pa" or self.pa_deg is None:
-            return default
-        return TargetGrid(default.p_pct, (float(self.pa_deg),))
-
-    def value(self, rmse_pp: np.ndarray) -> float:
-        """The objective of per-target RMSEs (pp)."""
-        return float(self.values(np.asarray(rmse_pp)))
-
-    def values(self, rmse_pp: np.ndarray) -> np.ndarray:
-        """The objective of each column of per-target RMSEs (pp; the targets along the first axis)."""
-        return np.max(rmse_pp, axis=0) if self.kind == "worst" else np.mean(rmse_pp, axis=0)
-
-    def label(self) -> str:
-        return f"pa={self.pa_deg:g}" if self.kind == "pa" else self.kind
 
 
 def signs_for(sign: str) -> tuple[str, ...]:
@@ -393,8 +355,6 @@ def make_plan(
     screen = Screen.of(prepared.inputs, grid, objective, signs, n=screen_n, seed=seed)
     default_roll = float(np.mean(prepared.inputs.rolls_deg))
     half = ROLL_HALF_RANGE_DEG
-    from polstd.budget.plan_starts import analytic_starts  # it builds on this module
-
     # The best over every combination of candidate dates, to first order: a start, and confirmed as it is
     # too (the descent on the small Monte Carlo can leave it for a geometry only the small sample prefers).
     analytic = analytic_starts(prepared.inputs, calendars, grid, objective, signs)

@@ -19,13 +19,14 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError
 
+from polstd.db.connection_keys import READ_ONLY_UNIT, SQLITE_BEGIN, SQLITE_BUSY_TIMEOUT_MS
+from polstd.db.locking import set_session_lock_timeout
 from polstd.errors import DatabaseStateError, InputError, PolstdError
 
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
 
 ENV_VAR = "POLSTD_DB"
-SQLITE_BUSY_TIMEOUT_MS = 30_000
 
 
 def default_database_url() -> str:
@@ -62,12 +63,6 @@ def _configure_sqlite(dbapi_connection, _record, *, writable: bool) -> None:
 def _is_new_or_polstd(cursor) -> bool:
     names = {row[0] for row in cursor.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
     return not names or "alembic_version" in names
-
-
-#: ``connection.info`` key naming how the next SQLite transaction begins (``BEGIN IMMEDIATE`` / ``EXCLUSIVE``
-#: take the write lock at once: writers and the migrations use it).  It applies to one ``BEGIN`` only: the
-#: pool hands the same driver connection to the next unit of work, which may be a reader.
-SQLITE_BEGIN = "polstd_sqlite_begin"
 
 
 def _begin_sqlite(connection) -> None:
@@ -112,8 +107,6 @@ def make_engine(url: str | None = None, *, pool_size: int | None = None) -> Engi
                 field="db_url",
             ) from None
         if engine.dialect.name == "postgresql":
-            from polstd.db.locking import set_session_lock_timeout
-
             event.listen(engine, "connect", set_session_lock_timeout)
         event.listen(engine, "checkin", functools.partial(_end_read_only_unit, sqlite=False))
     event.listen(engine, "handle_error", functools.partial(_user_failure, url=parsed))
@@ -126,11 +119,6 @@ def _pool_options(pool_size: int | None) -> dict[str, int]:
     if pool_size < 1:
         raise ValueError(f"pool_size must be 1 or more, got {pool_size}")
     return {"pool_size": pool_size}
-
-
-#: ``connection.info`` key set while a read-only unit of work holds the connection: a write it tries is a
-#: programming error, refused by the database, not a read-only file to tell the user about.
-READ_ONLY_UNIT = "polstd_read_only_unit"
 
 
 def _end_read_only_unit(dbapi_connection, connection_record, *, sqlite: bool) -> None:

@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from sqlalchemy import Connection, Engine, text
 from sqlalchemy.exc import IntegrityError, OperationalError
 
-from polstd.db.engine import READ_ONLY_UNIT, SQLITE_BEGIN, SQLITE_BUSY_TIMEOUT_MS
+from polstd.db.connection_keys import READ_ONLY_UNIT, SQLITE_BEGIN, SQLITE_BUSY_TIMEOUT_MS
 from polstd.errors import ConflictError, DatabaseStateError, LockTimeoutError
 
 #: How long a writer waits for another (seconds) unless ``POLSTD_LOCK_TIMEOUT`` says otherwise.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from pathlib import Path
 from typing import Annotated, Any
 from urllib.parse import quote, urlencode
 
@@ -25,6 +26,9 @@ from polstd.web.auth import (
     writer,
 )
 
+#: The pages' Jinja templates (beside this module).
+TEMPLATES = Path(__file__).parent / "templates"
+
 router = APIRouter()
 PAGE_SIZE = 50
 
@@ -35,9 +39,8 @@ def _templates(request: Request) -> Jinja2Templates:
         from polstd.budget.calibrator_values import cited_origin
         from polstd.budget.report import budget_headline, geometry_line, term_label
         from polstd.formatting import format_pp
-        from polstd.web.app import HERE
 
-        templates = Jinja2Templates(directory=HERE / "templates")
+        templates = Jinja2Templates(directory=TEMPLATES)
         templates.env.filters["pp"] = format_pp
         templates.env.filters["urlname"] = lambda name: quote(str(name), safe="")
         templates.env.filters["cited_origin"] = cited_origin

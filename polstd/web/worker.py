@@ -10,7 +10,8 @@ import uuid
 from polstd.db import UnitOfWork
 from polstd.errors import PolstdError
 from polstd.execution import dask_installed, lower_thread_priority
-from polstd.services.jobs import claim_next_job, execute_job, execute_job_at, fail_stale_jobs
+from polstd.services.job_execution import claim_next_job, execute_job, execute_job_at
+from polstd.services.jobs import fail_stale_jobs
 
 log = logging.getLogger("polstd.web.jobs")
 

@@ -188,7 +188,8 @@ def test_a_service_job_runs_whole_on_a_dask_worker(cluster, ready_sqlite_url, mo
     engine, and stores the CLI's JSON as its result."""
     from helpers import cli_on
 
-    from polstd.services.jobs import claim_next_job, execute_job_at, get_job, submit_budget
+    from polstd.services.job_execution import claim_next_job, execute_job_at
+    from polstd.services.jobs import get_job, submit_budget
 
     engine = make_engine(ready_sqlite_url)
     uow = UnitOfWork(engine)

@@ -17,7 +17,8 @@ from honir_generator import glass_c_night
 from polstd.db import UnitOfWork, make_engine
 from polstd.errors import InputError
 from polstd.services.accounts import add_user, create_token
-from polstd.services.jobs import execute_job_at, get_job, submit_budget
+from polstd.services.job_execution import execute_job_at
+from polstd.services.jobs import get_job, submit_budget
 from polstd.web import ServiceSettings, create_app
 
 
@@ -383,8 +384,9 @@ def test_a_long_silent_job_keeps_its_heartbeat(ready_url, monkeypatch):
     import datetime as dt
     import time
 
-    from polstd.services import jobs
-    from polstd.services.jobs import execute_job, fail_stale_jobs, get_job, submit_budget
+    from polstd.services import job_execution
+    from polstd.services.job_execution import execute_job
+    from polstd.services.jobs import fail_stale_jobs, get_job, submit_budget
 
     engine = make_engine(ready_url)
     uow = UnitOfWork(engine)
@@ -400,7 +402,7 @@ def test_a_long_silent_job_keeps_its_heartbeat(ready_url, monkeypatch):
             swept.append(fail_stale_jobs(UnitOfWork(engine), stale_after_s=0.5))
         return {"answer": 42}
 
-    monkeypatch.setitem(jobs.RUNNERS, "budget", silent_job)
+    monkeypatch.setitem(job_execution.RUNNERS, "budget", silent_job)
     execute_job(uow, job_id, keep_alive_s=0.1)
     assert swept == [[], [], [], []]
     job = get_job(uow, job_id)
