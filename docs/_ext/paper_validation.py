@@ -129,6 +129,9 @@ PAPER = {
     },
 }
 
+#: The notes written at every build from computations (:func:`computed_notes`), not here.
+COMPUTED_NOTES = ("W", "R", "C", "D")
+
 NOTES = {
     "N": (
         "**ND's members are observed on dates of their own.** Its polarized stars are 14.4° apart in PA: one "
@@ -138,27 +141,6 @@ NOTES = {
         "(`polstd budget nd --geometry common`) their Stokes vectors are nearly parallel, the noisy "
         "calibration matrix is sometimes nearly singular and the RMSE does not converge (the tests check "
         "both: `tests/integration/test_budget_geometry.py`). The paper does not say which geometry it used."
-    ),
-    "W": (
-        "**The weak-star offset.** The weak star is treated as unpolarized in the reconstruction while its "
-        "measured polarization is simulated, so every run carries a deterministic offset: the weak star's "
-        "(q, u) times its (large, for a 20 % target outside the calibrators' q-u triangle) weight in the "
-        "decomposition of the target. It depends on the target PA and on the rolls, neither of which the "
-        "paper states: with polstd's rolls it is +0.08 pp (FPM) and +0.7-0.8 pp (ND) at 30°, and it ranges from "
-        "about −0.06 to +0.9 pp (FPM, Band 1) as the target PA goes round. The paper's weak-star LPF and PA "
-        "lines (0.31, FPM) equal its offset, as polstd's (0.08-0.09) equal its own: the same structure with "
-        "another geometry. polstd never obtains the paper's negative offsets with these rolls; a different "
-        "sign convention for the roll or for Q in the paper's code, or another target, could explain it — the "
-        "paper does not give enough to tell."
-    ),
-    "R": (
-        '**Rolls.** The paper says only that the polarized stars were put "approximately" on the Q and U '
-        "axes. polstd chooses the nominal roll by that criterion (the least squared distance of the two 2θ′ "
-        "from the axes, ties broken by the worst-roll cond(MX)); other rolls within that description change "
-        "the individual lines by tens of percent (the instrument's Q and U responses differ, most in Band 4), "
-        "and put each polarized star on a different axis: polstd's TYC 3152-569-1 lines are smaller than the "
-        "paper's and its Glass C lines larger. The paper's 0.99/1.37 pp for TYC 3152-569-1's LPF is not "
-        "reproduced by any roll polstd tried; not understood."
     ),
     "Z": (
         "**Zellem et al. (2022)** is the paper's quotation of an earlier study; its CBE column is reproduced "

@@ -1,5 +1,5 @@
 """The transcription of the paper's Tables 3 and 4 that the validation page compares with: complete, and
-every line explained by a note that exists."""
+every line explained by a note that exists (written, or computed at every build)."""
 
 import importlib.util
 
@@ -23,6 +23,6 @@ def test_every_column_has_every_line_and_every_line_a_note():
         assert isinstance(column["total"], float) and isinstance(column["offset"], float)
         for _label, term, index in pv.ROWS:
             for letter in pv.note_for(set_name, term, index).split(", "):
-                assert letter in pv.NOTES
+                assert letter in pv.NOTES or letter in pv.COMPUTED_NOTES
     # The paper's Band 1 FPM column, as printed.
     assert pv.PAPER[("fpm", 1)]["rms"][9] == 0.60 and pv.PAPER[("fpm", 1)]["total"] == 1.81
