@@ -14,6 +14,7 @@ from polstd_cli.support import (
     DETECTOR_RESPONSE_HELP,
     SchedulerOption,
     WorkersOption,
+    api_catalog,
     catalog_uow,
     execution,
     stdout_console,
@@ -161,22 +162,18 @@ def followup_command(
 ) -> None:
     """Which HONIR sets would lower the set's budget most: each member's share of the budget, the budget after
     1, 3, 6 and 12 more sets, and when HONIR can observe it."""
-    from polstd.budget.configuration import DEFAULT_SEED
-    from polstd.services.followup import FollowupRequest, followup
-
-    request = FollowupRequest(
-        set_name=set_name,
-        band=band,
-        goal_pp=goal_pp,
-        realizations=realizations,
-        seed=DEFAULT_SEED if seed is None else seed,
-        start=start,
-        days=days,
-        values=values,
-        plan=plan,
-    )
-    with catalog_uow(ctx) as uow:
-        data = followup(uow, request)
+    with api_catalog(ctx) as catalog:
+        data = catalog.followup(
+            set_name,
+            band,
+            goal_pp=goal_pp,
+            start=start,
+            days=days,
+            n=realizations,
+            seed=seed,
+            plan=plan,
+            values=values,
+        )
     if as_json:
         typer.echo(strict_json(data))
         return
