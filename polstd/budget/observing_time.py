@@ -90,7 +90,21 @@ class VisitOption:
     cost_s: float
 
 
-def _cheapest(star: StarBrightness, request: ExposureRequest) -> ExposureResult | None:
+def cheapest_visit(star: StarBrightness, request: ExposureRequest) -> ExposureResult | None:
+    """The request's visit of least wall-clock time over the scenario's ND filters (None when none reaches it).
+
+    Parameters
+    ----------
+    star
+        V and the spectrum.
+    request
+        The configuration and its noise goal (its ``nd`` is tried with each filter in the ``nd`` scenario).
+
+    Returns
+    -------
+    ExposureResult or None
+        The cheapest visit.
+    """
     options = [None] if request.scenario == "fpm" else list(ND_FILTERS)
     best: ExposureResult | None = None
     for nd in options:
@@ -132,7 +146,7 @@ def visit_options(
     """
     out: list[VisitOption | None] = []
     for noise in ladder:
-        result = _cheapest(star, replace(request, noise_pct=noise, exposure_s=None, frames=None))
+        result = cheapest_visit(star, replace(request, noise_pct=noise, exposure_s=None, frames=None))
         if result is None:
             out.append(None)
             continue

@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from polstd.budget.configuration import BudgetRequest, enclosed_flux
-from polstd.errors import InputError
+from polstd.budget.configuration import DEFAULT_NOISE_CAL_PCT, BudgetRequest, enclosed_flux
+from polstd.budget.observing_time import cheapest_visit
+from polstd.errors import InputError, NotFoundError
 from polstd.exposure.calculator import (
     PAPER_ENCLOSED_FRACTION,
     ExposureRequest,
@@ -242,3 +243,61 @@ def _plan_noise(request, saved_plan) -> tuple[tuple[float, float, float], str] |
     return (a, b, c), f"plan {saved_plan.name!r}'s exposures (exposure model): " + ", ".join(
         f"{m['star']} {m['noise_pct']:.3g} %" for m in time["members"]
     )
+
+
+#: The bands the exposure model covers (cgi-eetc's polarimetric imaging PSFs).
+MODEL_BANDS = ("1", "4")
+
+
+def set_exposures(uow, summary) -> list[dict]:
+    """Each member's cheapest visit at the set's calibrator noise (0.33 % when the set has none), in every band
+    the model covers where the set has values: the set page's exposure table.
+
+    Parameters
+    ----------
+    uow
+        The unit of work (the members' photometry).
+    summary
+        The set's summary (:func:`polstd.services.set_management.show_set`).
+
+    Returns
+    -------
+    list of dict
+        ``band``, ``star``, ``noise_pct`` and the visit's ``nd``, ``frames``, ``frame_time_s``, ``em_gain``,
+        ``mode``, ``visit_wall_s`` — or ``error``, one line, where the model gives none.
+    """
+    noise = (
+        summary.calibrator_noise_pct if summary.calibrator_noise_pct is not None else DEFAULT_NOISE_CAL_PCT
+    )
+    rows = []
+    for band, values in summary.values_by_band.items():
+        if not values or band not in MODEL_BANDS:
+            continue
+        for name in summary.member_names:
+            row: dict = {"band": band, "star": name, "noise_pct": noise}
+            try:
+                visit = cheapest_visit(
+                    catalog_brightness(uow, name),
+                    ExposureRequest(band=band, scenario=summary.scenario, noise_pct=noise),
+                )
+            except (InputError, NotFoundError) as error:
+                rows.append({**row, "error": str(error)})
+                continue
+            if visit is None:
+                rows.append(
+                    {**row, "error": "no setting reaches this noise (it saturates, or needs too many frames)"}
+                )
+                continue
+            first = visit.prisms[0].settings
+            rows.append(
+                {
+                    **row,
+                    "nd": visit.nd,
+                    "frames": first.frames,
+                    "frame_time_s": first.frame_time_s,
+                    "em_gain": first.em_gain,
+                    "mode": first.mode,
+                    "visit_wall_s": visit.visit_wall_s,
+                }
+            )
+    return rows

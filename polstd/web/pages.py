@@ -218,11 +218,19 @@ def set_page(
     request: Request, name: str, created: bool = False, warning: Annotated[list[str] | None, Query()] = None
 ):
     from polstd.services.budget_listing import list_saved_runs
+    from polstd.services.exposure_runs import set_exposures
     from polstd.services.set_management import show_set
 
     summary = show_set(uow(request), name)
     runs = list_saved_runs(uow(request), summary.name)
-    context = {"set": summary, "runs": runs, "created": created, "warnings": warning or []}
+    exposures = set_exposures(uow(request), summary)
+    context = {
+        "set": summary,
+        "runs": runs,
+        "exposures": exposures,
+        "created": created,
+        "warnings": warning or [],
+    }
     return render(request, "set.html", context)
 
 

@@ -701,6 +701,11 @@ def test_the_set_page_recommends_the_honir_followup_as_the_cli_does(http_service
     client, cli, _ = http_service
     page = client.get("/sets/fpm")
     assert 'id="followup"' in page.text
+    # each member's visit from the exposure model, as polstd etc gives it (0.33 %, the set's noise)
+    exposures = page.text.split('id="exposures"', 1)[1].split("</table>", 1)[0]
+    etc = json.loads(cli("etc", "Glass C", "--band", "4", "--noise", "0.33", "--json").stdout)
+    assert f"<td>{etc['frames']} × " in exposures and str(round(etc["visit_wall_s"])) in exposures
+    assert exposures.count("<tr>") == 1 + 2 * 3  # the header, then Bands 1 and 4 for the three members
     params = {"band": 1, "goal_pp": 1.95, "start": "2026-12-24", "realizations": 2000}
     api = client.get("/api/v1/sets/fpm/followup", params=params)
     assert api.status_code == 200
