@@ -24,7 +24,8 @@ USER_ERROR_EXIT = 1
 #: The help of --detector-response (budget, plan, suggest).
 DETECTOR_RESPONSE_HELP = (
     "the calibrators' detector response (flat field, CTI): shared at each roll (the paper's common region) | "
-    "per-visit (drawn for each calibrator's visit)"
+    "per-visit (drawn for each calibrator's visit) | window:DAYS (shared by visits within DAYS of each other; "
+    "budgets and plans)"
 )
 
 PARAMETER_FLAGS = {

@@ -275,29 +275,44 @@ def detector_response_table(cat, seed: int, n: int = 20_000) -> str:
         "among the three calibrators (they are imaged on the same region). Drawn for each calibrator's visit "
         f"instead (`--detector-response per-visit`), with the same inputs (N = {n:,}, seed {seed}):",
         "",
-        "| set | band | shared: total rms [pp] | > 5 pp | per visit: total rms [pp] | > 5 pp |",
-        "|---|---|---|---|---|---|",
+        "| set | band | shared: total rms [pp] | > 5 pp | per visit: total rms [pp] | > 5 pp | "
+        f"window of {WINDOW_DAYS:g} d: total rms [pp] (groups) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for set_name in ("fpm", "nd"):
         for band in (1, 4):
-            shared, each = (
-                cat.budget(set_name, band=band, n=n, seed=seed, detector_response=model).to_dict()["total"]
-                for model in ("shared", "per-visit")
+            shared, each, window = (
+                cat.budget(set_name, band=band, n=n, seed=seed, detector_response=model).to_dict()
+                for model in ("shared", "per-visit", f"window:{WINDOW_DAYS:g}")
+            )
+            shared, each, groups, window = (
+                shared["total"],
+                each["total"],
+                window["config"]["detector_groups"],
+                window["total"],
             )
             rows.append(
                 f"| {set_name} | {band} | {shared['rmse_pp']:.2f} | {100 * shared['fraction_beyond_5pp']:.1f} % | "
-                f"{each['rmse_pp']:.3g} | {100 * each['fraction_beyond_5pp']:.1f} % |"
+                f"{each['rmse_pp']:.3g} | {100 * each['fraction_beyond_5pp']:.1f} % | {window['rmse_pp']:.3g} "
+                f"({'/'.join(str(g) for g in groups)}) |"
             )
     rows += [
         "",
         "A response that differs between the calibrators' visits by the flat-field and CTI errors does not "
         "cancel in the calibration: the budget is then dominated by it, whatever the geometry (`polstd plan "
-        "--detector-response per-visit` optimizes under it). polstd keeps the shared response as its default "
-        "(the paper's assumption); the numbers above are what the assumption is worth.",
+        "--detector-response per-visit` optimizes under it). A window (`--detector-response window:DAYS`) shares "
+        "the response among the members whose visits lie within DAYS of each other (groups by first appearance: "
+        "0/0/0 is shared, 0/1/2 per visit; one common roll has no dates, hence one group), and `polstd plan` "
+        "chooses dates under it. polstd keeps the shared response as its default (the paper's assumption: the "
+        "same detector region, a response stable between visits); the numbers above are what the assumption is "
+        "worth.",
         "",
     ]
     return "\n".join(rows)
 
+
+#: The window of the detector-response table (days).
+WINDOW_DAYS = 30.0
 
 #: The targets searched for the one that best reproduces the paper's calibrator lines (the paper states none).
 TARGET_P_GRID = (5.0, 10.0, 15.0, 20.0, 25.0)

@@ -26,7 +26,14 @@ from polstd.budget.geometry import (
     fixed_rolls,
     with_sign,
 )
-from polstd.budget.inputs import BudgetInputs, BudgetLimits, reconstruction_p_frac, validate_realizations
+from polstd.budget.inputs import (
+    BudgetInputs,
+    BudgetLimits,
+    parse_detector_response,
+    reconstruction_p_frac,
+    validate_realizations,
+    window_groups,
+)
 from polstd.budget.psf import DitherPattern, enclosed_flux_fraction, lambda_over_d_arcsec
 from polstd.budget.targets import TargetGrid, parse_target_p, parse_target_pa
 from polstd.errors import InputError
@@ -78,7 +85,8 @@ class BudgetRequest:
     weak_as_measured: bool = False
     #: qu | paper: how the weak star's catalog errors are drawn (BudgetInputs.weak_draw).
     weak_draw: str = "qu"
-    #: shared | per-visit: the calibrators' detector response (BudgetInputs.detector_response).
+    #: shared | per-visit | window:DAYS: the calibrators' detector response (BudgetInputs.detector_response;
+    #: a window groups the members whose visits lie within DAYS of each other).
     detector_response: str = "shared"
     target_detector_per_roll: bool = True
     member_dates: tuple[str, ...] | None = None
@@ -340,6 +348,7 @@ def configure_budget(
     member_rolls_criterion: str | None = None,
     limits: BudgetLimits | None = None,
     calibrator_noise: tuple[tuple[float, float, float], str] | None = None,
+    visit_dates: tuple | None = None,
 ) -> PreparedBudget:
     """Validate every input and choose what the request leaves open; nothing is run.
 
@@ -348,6 +357,8 @@ def configure_budget(
     request's own ``member_rolls_deg``. ``limits``: the largest budget allowed (default
     :class:`~polstd.budget.inputs.BudgetLimits`), checked before anything else is computed.
     ``calibrator_noise``: the calibrators' noise (%) and its origin when the exposure model gives it.
+    ``visit_dates``: the calibrators' visit dates, for a ``window:DAYS`` detector response (without them the
+    members share one roll's response, as in one common roll).
     """
     targets = check_budget_size(request.realizations, request.target_p_pct, request.target_pa_deg, limits)
     band = cgi_band(request.band)
@@ -362,6 +373,12 @@ def configure_budget(
     f_enc, f_enc_source = enclosed_flux(request, dither)
     noise_cal, noise_target, noise_origin = noise_levels(request, set_values, f_enc, calibrator_noise)
     rolls, roll_sets = choose_rolls(request, set_values, mueller.matrix, member_rolls, member_rolls_criterion)
+    response, window_days = parse_detector_response(request.detector_response)
+    groups = None
+    if response == "window":
+        groups = (
+            (0, 0, 0) if visit_dates is None else window_groups(visit_dates[:3], float(window_days or 0.0))
+        )
     calibrators = set_values.calibrators
     check_geometry(
         reconstruction_p_frac(calibrators, request.weak_as_measured),
@@ -381,7 +398,9 @@ def configure_budget(
         noise_cal_pct=noise_cal,
         weak_as_measured=request.weak_as_measured,
         weak_draw=request.weak_draw,
-        detector_response=request.detector_response,
+        detector_response=response,
+        detector_groups=groups,
+        detector_window_days=window_days,
         reconstruction=request.reconstruction,
         target_detector_per_roll=request.target_detector_per_roll,
         member_rolls_deg=None

@@ -206,11 +206,15 @@ def _calibrator_detector(
     inputs: BudgetInputs, switches: ErrorSwitches, n_rolls: int, n: int, rng: np.random.Generator
 ) -> np.ndarray | None:
     """f of the three calibrators, (3, R, 4, n): shared (one draw, the same random numbers as before the
-    per-visit model existed) or per visit."""
-    if inputs.detector_response == "per-visit":
-        return _detector(inputs, switches, (3, n_rolls, 4, n), rng)
-    shared = _detector(inputs, switches, (n_rolls, 4, n), rng)
-    return None if shared is None else np.broadcast_to(shared, (3, n_rolls, 4, n))
+    per-visit model existed), per visit, or shared within each of the window's groups (a draw per visit,
+    each calibrator taking its group's first member's: per visit's random numbers)."""
+    groups = inputs.response_groups
+    if groups == (0, 0, 0):
+        shared = _detector(inputs, switches, (n_rolls, 4, n), rng)
+        return None if shared is None else np.broadcast_to(shared, (3, n_rolls, 4, n))
+    per_visit = _detector(inputs, switches, (3, n_rolls, 4, n), rng)
+    first_of_group = [groups.index(g) for g in groups]
+    return per_visit if per_visit is None or first_of_group == [0, 1, 2] else per_visit[first_of_group]
 
 
 def _target_detector(

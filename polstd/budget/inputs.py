@@ -113,6 +113,10 @@ class BudgetInputs:
     #: by the three (the paper's common-region assumption: the same pixels, a response stable between the
     #: visits) or ``per-visit`` (drawn for each calibrator: visits months apart, a response that drifts).
     detector_response: str = "shared"
+    #: ``window``: which calibrators share a response (the same label: their visits within the window of each
+    #: other, :func:`window_groups`); the window itself, in days, for the record.
+    detector_groups: tuple[int, int, int] | None = None
+    detector_window_days: float | None = None
     #: How M is estimated: ``full`` (the 3x3 solve) or ``corgidrp`` (six elements, M01 = M02 = 0).
     reconstruction: str = "full"
     member_rolls_deg: tuple[tuple[float, ...], ...] | None = None
@@ -143,6 +147,15 @@ class BudgetInputs:
         return self.rolls_deg[r] if self.member_rolls_deg is None else self.member_rolls_deg[3][r]
 
     @property
+    def response_groups(self) -> tuple[int, int, int]:
+        """Which calibrators share a detector response: (0, 0, 0) shared, (0, 1, 2) per visit, or the window's."""
+        if self.detector_response == "shared":
+            return (0, 0, 0)
+        if self.detector_response == "per-visit" or self.detector_groups is None:
+            return (0, 1, 2)
+        return self.detector_groups
+
+    @property
     def reconstruction_p_frac(self) -> np.ndarray:
         """p_cal,k (fractions) used in X (:func:`reconstruction_p_frac`)."""
         return reconstruction_p_frac(self.calibrators, self.weak_as_measured)
@@ -156,7 +169,66 @@ class BudgetInputs:
 #: The ways the weak star's catalog errors can be drawn (BudgetInputs.weak_draw).
 WEAK_DRAWS = ("qu", "paper")
 #: The calibrators' detector-response models (BudgetInputs.detector_response).
-DETECTOR_RESPONSES = ("shared", "per-visit")
+DETECTOR_RESPONSES = ("shared", "per-visit", "window")
+#: The longest window a correlated response may be given (days): ten years.
+MAX_WINDOW_DAYS = 3650.0
+
+
+def parse_detector_response(text: str) -> tuple[str, float | None]:
+    """``shared``, ``per-visit`` or ``window:DAYS`` (visits within DAYS of each other share the response).
+
+    Parameters
+    ----------
+    text
+        The option as given.
+
+    Returns
+    -------
+    tuple
+        The model and the window (days; None but for ``window``).
+    """
+    value = str(text).strip().lower()
+    if value in ("shared", "per-visit"):
+        return value, None
+    if value.startswith("window:"):
+        try:
+            days = float(value[7:])
+        except ValueError:
+            days = float("nan")
+        if 0 <= days <= MAX_WINDOW_DAYS:
+            return "window", days
+    raise InputError(
+        f"choose shared, per-visit or window:DAYS (0 to {MAX_WINDOW_DAYS:g} days), got {text!r}",
+        field="detector_response",
+    )
+
+
+def window_groups(dates, window_days: float) -> tuple[int, int, int]:
+    """The calibrators' response groups from their visit dates: a visit within ``window_days`` of another in
+    the group joins it (single linkage along the dates); labels by first appearance.
+
+    Parameters
+    ----------
+    dates
+        The three calibrators' visit dates (:class:`datetime.date`).
+    window_days
+        The window.
+
+    Returns
+    -------
+    tuple of int
+        A label per calibrator, (0, 0, 0) when all share a response.
+    """
+    order = sorted(range(3), key=lambda k: dates[k])
+    cluster = {order[0]: 0}
+    for previous, k in zip(order, order[1:], strict=False):
+        near = abs((dates[k] - dates[previous]).days) <= window_days
+        cluster[k] = cluster[previous] if near else cluster[previous] + 1
+    first_seen: dict[int, int] = {}
+    labels = []
+    for k in range(3):
+        labels.append(first_seen.setdefault(cluster[k], len(first_seen)))
+    return labels[0], labels[1], labels[2]
 
 
 def _check_non_negative(name: str, value) -> None:
@@ -215,8 +287,13 @@ def validate_inputs(inputs: BudgetInputs) -> None:
         raise InputError(f"choose qu or paper, got {inputs.weak_draw!r}", field="weak_draw")
     if inputs.detector_response not in DETECTOR_RESPONSES:
         raise InputError(
-            f"choose shared or per-visit, got {inputs.detector_response!r}", field="detector_response"
+            f"choose shared, per-visit or window, got {inputs.detector_response!r}", field="detector_response"
         )
+    groups = inputs.detector_groups
+    if groups is not None and (
+        len(groups) != 3 or not all(isinstance(g, int) and 0 <= g <= 2 for g in groups)
+    ):
+        raise InputError(f"one group label 0-2 per calibrator, got {groups}", field="detector_groups")
     _validate_calibrators(inputs.calibrators)
     for name in ("flat_pct", "cti_pct", "noise_target_pct", "target_p_pct"):
         _check_non_negative(name, getattr(inputs, name))

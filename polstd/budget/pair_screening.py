@@ -142,6 +142,8 @@ def _noise_terms(model: ScreeningModel, lin: Linearization) -> dict[tuple[str, i
     shared = per_roll if model.target_detector_per_roll else np.sum(np.sum(target, axis=2) ** 2, axis=0)
     # the calibrators' F (redrawn at each roll): shared, it moves their channels as it moves the target's; per
     # visit, each calibrator's as its noise does
+    # (a window's groups depend on the candidates' dates, which this model does not see: it screens a window
+    # as per visit, and the plan's Monte Carlo stages group each candidate by its dates)
     calibrators = per_roll if model.detector_response == "shared" else sum(per_member)
     detector = calibrators + shared
     terms[("flat_field", None)] = detector * (model.flat_pct / 100.0) ** 2

@@ -33,6 +33,7 @@ import numpy as np
 from polstd.budget.configuration import PreparedBudget
 from polstd.budget.engine import (
     BudgetGridResult,
+    ErrorDraws,
     ErrorSwitches,
     draw_errors,
     lpf_errors,
@@ -41,7 +42,7 @@ from polstd.budget.engine import (
     simulate,
 )
 from polstd.budget.geometry import ROLL_SIGNS, signed_rolls, with_sign
-from polstd.budget.inputs import BudgetInputs
+from polstd.budget.inputs import BudgetInputs, window_groups
 from polstd.budget.plan_objective import TARGET_ROLLS_DEG, PlanObjective
 from polstd.budget.plan_starts import analytic_starts
 from polstd.budget.report import grid_summary_dict, grid_terms_summary
@@ -75,7 +76,7 @@ class Screen:
     targets: np.ndarray
     objective: PlanObjective
     signs: tuple[str, ...]
-    draws: object = field(repr=False)
+    draws: ErrorDraws = field(repr=False)
 
     @classmethod
     def of(
@@ -93,15 +94,21 @@ class Screen:
             np.random.PCG64(np.random.SeedSequence(entropy, spawn_key=(SCREEN_STREAM,)))
         )
         base = replace(inputs, member_rolls_deg=None, rolls_deg=TARGET_ROLLS_DEG)
+        if base.detector_response == "window":  # a draw per visit, grouped per candidate by its dates
+            base = replace(base, detector_groups=(0, 1, 2))
         draws = draw_errors(base, ErrorSwitches.all_on(), n, rng)
         return cls(base, objective.grid(grid).as_array(), objective, signs, draws)
 
-    def per_sign(self, member_rolls) -> dict[str, float]:
-        """The objective (pp) of a geometry (three calibrators' roll pairs, then the target's) per sign."""
+    def per_sign(self, member_rolls, groups: tuple[int, int, int] | None = None) -> dict[str, float]:
+        """The objective (pp) of a geometry (three calibrators' roll pairs, then the target's) per sign; with
+        ``groups`` (a window's), the calibrators of a group share their first member's detector response."""
+        draws = self.draws
+        if groups is not None and draws.f_cal is not None:
+            draws = replace(draws, f_cal=draws.f_cal[[groups.index(g) for g in groups]])
         out = {}
         for sign in self.signs:
             inputs = self.inputs.with_member_rolls(signed_rolls(member_rolls, sign))
-            dp = lpf_errors(inputs, self.draws, self.targets)  # type: ignore[arg-type]
+            dp = lpf_errors(inputs, draws, self.targets)
             with np.errstate(over="ignore", invalid="ignore"):
                 rmse = 100.0 * np.sqrt(np.mean(dp * dp, axis=1))
             out[sign] = self.objective.value(np.where(np.isfinite(rmse), rmse, np.inf))
@@ -110,6 +117,28 @@ class Screen:
     def score(self, member_rolls) -> float:
         """The worse of the signs' objectives (pp)."""
         return max(self.per_sign(member_rolls).values())
+
+    def score_choice(self, calendars: list[MemberCalendar], choice: Choice) -> float:
+        """The worse of the signs' objectives (pp) of a plan's choice of dates and rolls (its window groups)."""
+        groups = choice_groups(self.inputs, calendars, choice)
+        return max(self.per_sign(geometry(calendars, choice), groups).values())
+
+
+def choice_groups(
+    inputs: BudgetInputs, calendars: list[MemberCalendar], choice
+) -> tuple[int, int, int] | None:
+    """A window's response groups for a choice of dates (None for the shared and per-visit models)."""
+    if inputs.detector_response != "window":
+        return None
+    dates = [calendars[k].dates[choice[k][0]] for k in range(3)]
+    return window_groups(dates, float(inputs.detector_window_days or 0.0))
+
+
+def choice_inputs(inputs: BudgetInputs, calendars: list[MemberCalendar], choice) -> BudgetInputs:
+    """The inputs of a choice: its member rolls, and a window's groups from its dates."""
+    groups = choice_groups(inputs, calendars, choice)
+    chosen = replace(inputs, member_rolls_deg=geometry(calendars, choice))
+    return chosen if groups is None else replace(chosen, detector_groups=groups)
 
 
 #: One member's observation in a plan: its date (an index into its calendar) and the half-separation of
@@ -147,14 +176,14 @@ def coordinate_descent(
     """Improve one member's observation at a time (the others fixed) until a sweep over the three members
     changes nothing."""
     choice = list(start)
-    best = screen.score(geometry(calendars, tuple(choice)))  # type: ignore[arg-type]
+    best = screen.score_choice(calendars, tuple(choice))  # type: ignore[arg-type]
     for _ in range(max_sweeps):
         improved = False
         for k in range(3):
             for option in _member_options(calendars[k], choice[k]):
                 trial = list(choice)
                 trial[k] = option
-                score = screen.score(geometry(calendars, tuple(trial)))  # type: ignore[arg-type]
+                score = screen.score_choice(calendars, tuple(trial))  # type: ignore[arg-type]
                 if score < best - 1e-12:
                     best, choice, improved = score, trial, True
         if not improved:
@@ -314,6 +343,11 @@ class SetPlan:
             "summary": grid_summary_dict(self.after.by_sign[worst_sign]),
             "summary_sign": worst_sign,
             "calibrator_noise_pct": list(self.after.inputs.noise_cal_pct),
+            "detector_response": {
+                "model": self.after.inputs.detector_response,
+                "window_days": self.after.inputs.detector_window_days,
+                "groups": list(self.after.inputs.response_groups),
+            },
             "time": self.time,
         }
 
@@ -366,7 +400,7 @@ def make_plan(
     candidates = search_plans(screen, calendars, starts, keep)  # type: ignore[arg-type]
     found = {c.choice for c in candidates}
     candidates += [
-        PlanCandidate(choice, screen.score(geometry(calendars, choice)))  # type: ignore[arg-type]
+        PlanCandidate(choice, screen.score_choice(calendars, choice))  # type: ignore[arg-type]
         for choice in analytic
         if choice not in found
     ]
@@ -375,7 +409,7 @@ def make_plan(
         (
             c,
             confirm(
-                replace(prepared.inputs, member_rolls_deg=geometry(calendars, c.choice)),
+                choice_inputs(prepared.inputs, calendars, c.choice),
                 grid,
                 objective,
                 n=n,

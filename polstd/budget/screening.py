@@ -120,10 +120,11 @@ def screen(inputs: BudgetInputs, n: int) -> Screening:
     noise_cal = np.array(inputs.noise_cal_pct) / 100.0
     noise_target = inputs.noise_target_pct / 100.0
     target_rolls: list[int | None] = list(range(n_rolls)) if inputs.target_detector_per_roll else [None]
-    members: list[slice | int] = [slice(None)] if inputs.detector_response == "shared" else [0, 1, 2]
+    groups = inputs.response_groups
+    members = [[k for k in range(3) if groups[k] == g] for g in sorted(set(groups))]  # who moves together
     for j in range(4):
         for r in range(n_rolls):
-            for member in members:  # shared: the three calibrators' response moves together
+            for member in members:  # each group's calibrators' response moves together
                 f = np.ones((3, n_rolls, 4, n))
                 f[member, r, j] += STEP["f"]
                 g = derivative(ErrorDraws(n=n, f_cal=f), STEP["f"])

@@ -30,7 +30,7 @@ from polstd.polarimetry.passbands import cgi_band
 from polstd.services.exposure_runs import exposure_noise
 from polstd.services.set_values import values_in_band
 from polstd.services.visibility_queries import stars_for
-from polstd.times import iso_utc
+from polstd.times import iso_utc, parse_date
 
 
 def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = None) -> PreparedBudget:
@@ -104,6 +104,7 @@ def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = No
         member_rolls_criterion=criterion,
         limits=limits,
         calibrator_noise=exposure_noise(uow, request, set_values, plan),
+        visit_dates=visit_dates(request, plan, geometry),
     )
     return replace(
         prepared,
@@ -118,6 +119,20 @@ def prepare_budget(uow, request: BudgetRequest, limits: BudgetLimits | None = No
             "convention_version": plan.convention_version,
         },
     )
+
+
+def visit_dates(request: BudgetRequest, plan, geometry: dict[str, Any]) -> tuple[dt.date, ...] | None:
+    """The calibrators' visit dates, when they have dates of their own: given (``--dates``), a saved plan's,
+    or those the paper's rule per member chose; None for one common roll."""
+    if request.member_dates is not None:
+        texts = list(request.member_dates)
+    elif plan is not None and plan.plan.get("members"):
+        texts = [m["date"] for m in plan.plan["members"]]
+    elif geometry.get("member_dates"):
+        texts = list(geometry["member_dates"])
+    else:
+        return None
+    return tuple(parse_date(str(t), field="member_dates") for t in texts[:3])
 
 
 def member_geometry(uow, request: BudgetRequest, set_values) -> tuple[tuple, str, dict[str, Any]] | None:

@@ -206,6 +206,12 @@ def check_suggestion(request: SuggestionRequest, limits: BudgetLimits | None = N
         )
     if request.per_pair < 0:
         raise InputError(f"must be 0 (no limit) or more, got {request.per_pair}", field="per_pair")
+    if request.detector_response not in ("shared", "per-visit"):
+        raise InputError(
+            f"a suggestion ranks under shared or per-visit, got {request.detector_response!r}: a window groups "
+            "the members by their dates — plan the chosen set with --detector-response window:DAYS",
+            field="detector_response",
+        )
     for n in (request.realizations, request.reference_realizations or 1):
         check_budget_size(n, request.target_p_pct, request.target_pa_deg, limits)
     date_range(request.start, request.end)

@@ -1,5 +1,6 @@
 """The Monte Carlo engine: exactness, equivalence with the literal loop, seeding, the paper's checks."""
 
+import datetime as dt
 from dataclasses import replace
 
 import numpy as np
@@ -227,3 +228,32 @@ def test_the_calibrators_detector_response_is_shared_or_per_visit():
     assert np.allclose(lpf_error(per_visit, draws), lpf_error_loop(per_visit, draws), rtol=1e-9, atol=1e-12)
     with pytest.raises(InputError):
         replace(shared, detector_response="sometimes")
+
+
+def test_a_window_shares_the_response_within_each_group_and_keeps_per_visits_numbers():
+    from polstd.budget.inputs import parse_detector_response, window_groups
+
+    per_visit = replace(inputs_for(FPM), detector_response="per-visit")
+    window = replace(
+        per_visit, detector_response="window", detector_groups=(0, 0, 1), detector_window_days=30.0
+    )
+    each = draw_errors(per_visit, ErrorSwitches(flat_field=True), 50, np.random.default_rng(2))
+    grouped = draw_errors(window, ErrorSwitches(flat_field=True), 50, np.random.default_rng(2))
+    assert np.array_equal(grouped.f_cal[0], grouped.f_cal[1]) and np.array_equal(
+        grouped.f_cal[0], each.f_cal[0]
+    )
+    assert np.array_equal(grouped.f_cal[2], each.f_cal[2])  # its own visit: per visit's own draw
+    draws = draw_errors(window, ErrorSwitches.all_on(), 300, np.random.default_rng(3))
+    assert np.allclose(lpf_error(window, draws), lpf_error_loop(window, draws), rtol=1e-9, atol=1e-12)
+    # one group is the shared model, three are per visit
+    assert replace(window, detector_groups=(0, 0, 0)).response_groups == (0, 0, 0)
+    d = [dt.date(2027, 1, 1), dt.date(2027, 1, 20), dt.date(2027, 3, 1)]
+    assert (
+        window_groups(d, 30) == (0, 0, 1)
+        and window_groups(d, 10) == (0, 1, 2)
+        and window_groups(d, 60) == (0, 0, 0)
+    )
+    assert window_groups([d[2], d[0], d[1]], 30) == (0, 1, 1)  # labels by first appearance
+    assert parse_detector_response("window:30") == ("window", 30.0)
+    with pytest.raises(InputError, match="window:DAYS"):
+        parse_detector_response("window:-3")
