@@ -13,7 +13,7 @@ from typing import Any
 
 from polstd.db.records import JobRecord
 from polstd.errors import InputError, PolstdError, as_request_fields
-from polstd.services.jobs import STALE_AFTER_S, budget_request, suggestion_request
+from polstd.services.jobs import STALE_AFTER_S, budget_request, plan_request, suggestion_request
 
 #: How often a running job writes its progress and heartbeat (and looks for a cancellation).
 BEAT_EVERY_S = 0.5
@@ -156,7 +156,15 @@ def _run_suggest_job(uow, job: JobRecord, executor) -> dict[str, Any]:
     return run_suggestion(uow, suggestion_request(job.request), beat.stage, executor)
 
 
+def _run_plan_job(uow, job: JobRecord, executor) -> dict[str, Any]:
+    from polstd.services.plans import plan_set
+
+    beat = _Beat.start(uow, job.id)
+    return plan_set(uow, plan_request(job.request), progress=beat, executor=executor).to_dict()
+
+
 RUNNERS: dict[str, Callable[..., dict[str, Any]]] = {
+    "plan": _run_plan_job,
     "suggest": _run_suggest_job,
     "budget": _run_budget_job,
     "night": _run_night_job,

@@ -11,7 +11,7 @@ import datetime as dt
 from dataclasses import dataclass
 from typing import Any
 
-from polstd.budget.configuration import BudgetRequest
+from polstd.budget.configuration import BudgetRequest, check_budget_size
 from polstd.budget.inputs import BudgetLimits
 from polstd.budget.triplets import DEFAULT_MAX_TRIPLETS
 from polstd.db.records import JobRecord
@@ -312,3 +312,54 @@ def submit_suggestion(
     check_suggestion(request, limits.budget)
     what = f"suggest job: {request.scenario} Band {request.band}"
     return _queue(uow, "suggest", dataclasses.asdict(request), owner, limits, what=what)
+
+
+#: The PlanRequest fields a plan job takes (the rest keep the command's defaults).
+PLAN_FIELDS = (
+    "set_name",
+    "band",
+    "objective",
+    "sign",
+    "realizations",
+    "screen_realizations",
+    "seed",
+    "target_pa_deg",
+    "detector_response",
+    "goal_pp",
+    "time_budget_h",
+    "visit_overhead_s",
+    "roll_change_s",
+    "throughput_scale",
+)
+
+
+def plan_request(body: dict[str, Any]):
+    """A PlanRequest from a JSON body with ``polstd plan``'s option names (``set_name``, ``band``, ``goal_pp``,
+    ``time_budget_h``, ...); InputError naming a key it cannot use."""
+    from polstd.services.plans import PlanRequest
+
+    body = {k: v for k, v in _json_object(body).items() if v is not None}
+    for key in body:
+        if key not in PLAN_FIELDS:
+            raise InputError(f"unknown plan option (known: {', '.join(PLAN_FIELDS)})", field=key)
+    _check_body(body, {"set_name": "set", "band": "band"}, ("realizations", "screen_realizations", "seed"))
+    return PlanRequest(**body)
+
+
+def submit_plan(uow, body: dict[str, Any], owner: str | None, limits: ServiceLimits = ServiceLimits()) -> int:
+    """Queue ``polstd plan SET --band B`` (in time with ``goal_pp`` or ``time_budget_h``) as a job: the options,
+    the set and ``limits`` checked now; returns the job id."""
+    from polstd.budget.observing_time import Overheads, TimeGoal
+    from polstd.services.plans import MAX_SCREEN_REALIZATIONS
+
+    request = plan_request(body)
+    TimeGoal(request.goal_pp, request.time_budget_h)
+    Overheads(request.visit_overhead_s, request.roll_change_s)
+    if not 1 <= request.screen_realizations <= MAX_SCREEN_REALIZATIONS:
+        raise InputError(f"must be from 1 to {MAX_SCREEN_REALIZATIONS:,}", field="screen_realizations")
+    check_budget_size(request.realizations, request.target_p_pct, request.target_pa_deg, limits.budget)
+    with uow:
+        uow.sets.get(request.set_name)
+    what = f"plan job: set {request.set_name} Band {request.band}"
+    stored = {k: v for k, v in dataclasses.asdict(request).items() if k in PLAN_FIELDS}
+    return _queue(uow, "plan", stored, owner, limits, what=what)

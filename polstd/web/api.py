@@ -16,7 +16,7 @@ from polstd.web.auth import (
     uploaded,
     writer,
 )
-from polstd.web.requests import BudgetBody, SetBody, SuggestBody, WatchBody
+from polstd.web.requests import BudgetBody, PlanBody, SetBody, SuggestBody, WatchBody
 
 router = APIRouter(dependencies=[Depends(reader)])
 
@@ -363,6 +363,18 @@ def export_catalog(request: Request, format: str = "ecsv", selection: str | None
         media_type=media.get(format, "application/octet-stream"),
         headers={"Content-Disposition": f'attachment; filename="polstd_catalog{suffix}"'},
     )
+
+
+@router.post(
+    "/sets/{name}/plan", status_code=202, summary="Plan a set as a job (= polstd plan SET --band B --json)"
+)
+def plan(request: Request, name: str, body: PlanBody, user=Depends(writer)) -> dict[str, Any]:
+    """The job's ``result`` is the command's JSON; with ``goal_pp`` or ``time_budget_h`` it has the ``time``
+    object (each visit's exposure, the total, the pp-versus-time curve)."""
+    from polstd.services.jobs import submit_plan
+
+    payload = {"set_name": name, **body.model_dump(exclude_none=True)}
+    return {"job": submit_plan(uow(request), payload, user.name, _limits(request))}
 
 
 @router.post("/suggest", status_code=202, summary="Rank triplets as a job (= polstd set suggest --json)")

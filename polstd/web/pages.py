@@ -11,7 +11,7 @@ from fastapi import APIRouter, Depends, File, Form, Query, Request, UploadFile
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
-from polstd.errors import PolstdError
+from polstd.errors import InputError, PolstdError
 from polstd.web.auth import (
     SESSION_COOKIE,
     admin,
@@ -274,6 +274,31 @@ def run_budget_form(
         "target_pa_deg": target_pa.strip(),  # what the CLI's --target-pa takes: A, A,B,... or all
     }
     job_id = submit_budget(uow(request), body, user.name, request.app.state.settings.limits)
+    return RedirectResponse(f"/jobs/{job_id}", status_code=303)
+
+
+@router.post("/sets/{name}/plan", dependencies=[Depends(reader)])
+def run_plan_form(
+    request: Request,
+    name: str,
+    csrf: Annotated[str, Form()] = "",
+    band: Annotated[str, Form()] = "1",
+    goal_pp: Annotated[str, Form()] = "",
+    time_budget_h: Annotated[str, Form()] = "",
+):
+    """Queue ``polstd plan SET --band B [--goal-pp X | --time-budget-h H]`` from the set page."""
+    from polstd.services.jobs import submit_plan
+
+    check_csrf(request, csrf)
+    user = writer(request)
+    body: dict[str, Any] = {"set_name": name, "band": band}
+    for key, text in (("goal_pp", goal_pp), ("time_budget_h", time_budget_h)):
+        if text.strip():
+            try:
+                body[key] = float(text)
+            except ValueError:
+                raise InputError(f"expected a number, got {text!r}", field=key) from None
+    job_id = submit_plan(uow(request), body, user.name, request.app.state.settings.limits)
     return RedirectResponse(f"/jobs/{job_id}", status_code=303)
 
 

@@ -103,6 +103,37 @@ class SuggestBody(_Body):
     )
 
 
+class PlanBody(_Body):
+    """A plan job: ``polstd plan SET --band B ... --json``; with ``goal_pp`` or ``time_budget_h`` the plan in
+    observing time (each visit's exposure and the calibration's total)."""
+
+    band: int | str = Field(description="the CGI band: 1 or 4")
+    objective: str | None = Field(None, max_length=32, description="mean | worst | pa=DEG [mean]")
+    sign: Literal["robust", "minus", "plus"] | None = Field(None, description="roll sign convention [robust]")
+    realizations: Realizations | None = Field(None, description="N per confirmation run [20,000; capped]")
+    screen_realizations: int | None = Field(None, ge=1, le=1_000_000, description="the screening's N [2,000]")
+    seed: int | None = Field(None, ge=0, le=2**63 - 1, description="random seed [2026]")
+    target_pa_deg: Targets | None = Field(None, description="target PAs, deg, or 'all' [all]")
+    detector_response: str | None = Field(
+        None, max_length=32, description="shared | per-visit | window:DAYS [shared]"
+    )
+    goal_pp: float | None = Field(
+        None, gt=0, le=100, description="the least time whose budget is at most this, pp"
+    )
+    time_budget_h: float | None = Field(
+        None, gt=0, le=10_000, description="the lowest budget within these hours"
+    )
+    visit_overhead_s: float | None = Field(
+        None, ge=0, le=86_400, description="per visit, s [1800, a placeholder]"
+    )
+    roll_change_s: float | None = Field(
+        None, ge=0, le=86_400, description="per roll change, s [600, a placeholder]"
+    )
+    throughput_scale: float | None = Field(
+        None, ge=0.1, le=2, description="multiplies cgi-eetc's throughput [1]"
+    )
+
+
 class SetBody(_Body):
     """A new calibrator set (``polstd set create``)."""
 

@@ -730,3 +730,31 @@ def test_the_set_page_recommends_the_honir_followup_as_the_cli_does(http_service
     assert shown.status_code == 200 and 'id="recommendations"' in shown.text and "Glass C" in shown.text
     too_big = client.get("/api/v1/sets/fpm/followup", params={**params, "realizations": 10**6})
     assert too_big.status_code == 422 and "20000" in too_big.text.replace(",", "")
+
+
+def test_a_plan_in_time_runs_as_a_job_and_its_page_shows_the_visits(http_service):
+    client, cli, tokens = http_service
+    body = {"band": 4, "goal_pp": 2.0, "realizations": 4000, "screen_realizations": 1000}
+    submitted = client.post("/api/v1/sets/nd/plan", json=body, headers=bearer(tokens["olga"]))
+    assert submitted.status_code == 202, submitted.text
+    job = wait_for(client, submitted.json()["job"], timeout_s=240)
+    assert job["state"] == "done", job
+    expected = json.loads(
+        cli(
+            "plan", "nd", "--band", "4", "--goal-pp", "2.0", "-n", "4000", "--screen-n", "1000", "--json"
+        ).stdout
+    )
+    result = job["result"]
+    assert result["time"]["total_s"] == pytest.approx(expected["time"]["total_s"])
+    assert result["calibrator_noise_pct"] == expected["calibrator_noise_pct"] and result["time"]["goal_met"]
+    page = client.get(f"/jobs/{job['id']}").text
+    assert 'id="plan-visits"' in page and "HD 175634" in page
+    assert (
+        client.post(
+            "/api/v1/sets/nd/plan", json={"band": 4, "goal_pp": -1}, headers=bearer(tokens["olga"])
+        ).status_code
+        == 422
+    )
+    anonymous = client.post("/api/v1/sets/nd/plan", json={"band": 4})
+    assert anonymous.status_code == 401
+    assert 'id="run-plan"' in client.get("/sets/nd").text
