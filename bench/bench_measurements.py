@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from polstd.catalog.measurement_files import StreamedUnitCheck
 from polstd.db import UnitOfWork, ensure_ready, make_engine
-from polstd.io.measurement_files import StreamedUnitCheck
 from polstd.io.text_tables import streamed_csv_table
 from polstd.polarimetry.passbands import FilterLibrary
 from polstd.polarimetry.star_fits import FitSettings, fit_values_many, make_design_factory

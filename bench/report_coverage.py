@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from polstd.catalog.published_comparison import band4_coverage, coverage_fractions
 from polstd.catalog.whittet import read_whittet1992
 from polstd.polarimetry.band_designs import DesignFactory
 from polstd.polarimetry.passbands import FilterLibrary
-from polstd.polarimetry.published_comparison import band4_coverage, coverage_fractions
 from polstd.polarimetry.serkowski import ADOPTED_PRIOR, DIFFUSE_ISM_PRIOR, InterstellarPrior
 from polstd.polarimetry.spectra import KuruczGrid
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from polstd.catalog.published_comparison import spectrum_sensitivity
 from polstd.polarimetry.band_designs import DesignFactory
 from polstd.polarimetry.passbands import FilterLibrary
-from polstd.polarimetry.published_comparison import spectrum_sensitivity
 from polstd.polarimetry.spectra import KuruczGrid
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"

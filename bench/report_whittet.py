@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
+from polstd.catalog.published_comparison import compare_whittet, summarize
 from polstd.catalog.whittet import read_whittet1992
 from polstd.polarimetry.band_designs import DesignFactory
 from polstd.polarimetry.passbands import FilterLibrary
-from polstd.polarimetry.published_comparison import compare_whittet, summarize
 from polstd.polarimetry.spectra import KuruczGrid
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"

@@ -21,20 +21,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from polstd.errors import GeometryError
-from polstd.polarimetry.stokes import angle_difference_deg, normalize_pa
+from polstd.polarimetry.stokes import angle_difference_deg, calibration_matrix, normalize_pa
 
 #: Largest condition number of X accepted before the geometry is refused.
 MAX_CONDITION_NUMBER = 1.0e4
-
-
-def calibration_matrix(p: ArrayLike, pa_deg: ArrayLike, roll_deg) -> np.ndarray:
-    """X at one roll: columns ``(1, p cos 2(θ-φ), p sin 2(θ-φ))``; p as a fraction.
-
-    ``roll_deg`` is one roll for all three calibrators, or one per calibrator (each observed at its own roll).
-    """
-    p = np.asarray(p, dtype=float)
-    two_theta = np.deg2rad(2.0 * (np.asarray(pa_deg, dtype=float) - roll_deg))
-    return np.vstack([np.ones_like(p), p * np.cos(two_theta), p * np.sin(two_theta)])
 
 
 def condition_number(matrix: np.ndarray) -> float:

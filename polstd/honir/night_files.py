@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from polstd.catalog.identifiers import normalize_identifier
+from polstd.catalog.measurement_files import parse_coordinates
 from polstd.errors import InputError
 from polstd.honir.reduction import (
     HONIR_BANDS,
@@ -34,7 +35,6 @@ from polstd.honir.reduction import (
     night_date,
     ratio_stokes,
 )
-from polstd.io.measurement_files import parse_coordinates
 from polstd.io.polarization_units import PERCENT_MAX, check_uncertainty
 from polstd.io.text_tables import RawTable, parse_float, read_table
 from polstd.polarimetry.stokes import p_pa_from_qu, pa_error_from_p

@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from polstd.budget.geometry import calibration_matrix
 from polstd.errors import InputError
 from polstd.observing.periods import daily_times, date_range, day_of
 from polstd.observing.roman import (
@@ -27,6 +26,7 @@ from polstd.observing.roman import (
     sun_vectors,
 )
 from polstd.observing.targets import SkyTarget
+from polstd.polarimetry.stokes import calibration_matrix
 from polstd.sky import unit_vectors
 from polstd.times import parse_date
 

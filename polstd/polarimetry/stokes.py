@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from polstd.arraytypes import Values
 
@@ -92,3 +93,13 @@ def angle_difference_deg(a: Values, b: Values, period: float = 180.0) -> np.ndar
     """Signed smallest difference ``a - b`` of two angles modulo ``period``, in [-period/2, period/2)."""
     d = np.mod(np.asarray(a, dtype=float) - np.asarray(b, dtype=float) + period / 2.0, period)
     return d - period / 2.0
+
+
+def calibration_matrix(p: ArrayLike, pa_deg: ArrayLike, roll_deg) -> np.ndarray:
+    """X at one roll: columns ``(1, p cos 2(θ-φ), p sin 2(θ-φ))``; p as a fraction.
+
+    ``roll_deg`` is one roll for all three calibrators, or one per calibrator (each observed at its own roll).
+    """
+    p = np.asarray(p, dtype=float)
+    two_theta = np.deg2rad(2.0 * (np.asarray(pa_deg, dtype=float) - roll_deg))
+    return np.vstack([np.ones_like(p), p * np.cos(two_theta), p * np.sin(two_theta)])

@@ -1,6 +1,6 @@
 """``polstd ingest measurements``: a table of polarimetry (one row per star and band) into the catalog.
 
-The file is read by :mod:`polstd.io.measurement_files`; stars are found by the
+The file is read by :mod:`polstd.catalog.measurement_files`; stars are found by the
 one star matcher (:mod:`polstd.catalog.matching`: Gaia id, identifier, then
 position within 2″ unless an identifier contradicts), new stars are created.
 The whole file is one transaction: any bad row fails it with
@@ -25,14 +25,14 @@ from typing import Any
 import astropy.coordinates  # noqa: F401
 
 from polstd.catalog.matching import IdentifierKeys, MatchRecord, MatchRecordCache
-from polstd.errors import InputError
-from polstd.garbage_collection import cyclic_gc_paused
-from polstd.io.measurement_files import (
+from polstd.catalog.measurement_files import (
     KNOWN_COLUMNS,
     MeasurementRow,
     parse_measurement_rows,
     parse_plain_lines,
 )
+from polstd.errors import InputError
+from polstd.garbage_collection import cyclic_gc_paused
 from polstd.io.polarization_units import p_scale
 from polstd.io.text_files import check_input_file
 from polstd.io.text_tables import PlainLines, file_digest, read_table
@@ -440,7 +440,7 @@ def _store_blocks(
     """Read, check, match and store the file's rows a block at a time; returns the stars they went to.  With
     ``background`` (a :class:`~polstd.polarimetry.star_fits.BackgroundFits`), its worker validates the
     plain blocks, one ahead of the block stored here."""
-    from polstd.io.measurement_files import StreamedUnitCheck, check_measurement_columns
+    from polstd.catalog.measurement_files import StreamedUnitCheck, check_measurement_columns
     from polstd.io.text_tables import streamed_csv_table
     from polstd.services.star_assignment import new_matcher
 

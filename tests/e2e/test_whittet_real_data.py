@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from helpers import shared_file
 
+from polstd.catalog.published_comparison import compare_whittet, summarize
 from polstd.catalog.whittet import read_whittet1992
 from polstd.errors import InputError
 from polstd.polarimetry.band_designs import DesignFactory
 from polstd.polarimetry.passbands import FilterLibrary
-from polstd.polarimetry.published_comparison import compare_whittet, summarize
 from polstd.polarimetry.spectra import KuruczGrid
 
 
@@ -73,7 +73,7 @@ def test_bad_catalog_rows_name_file_and_line(tmp_path):
 
 
 def test_blackbody_and_kurucz_predictions_agree_to_half_a_percent():
-    from polstd.polarimetry.published_comparison import spectrum_sensitivity
+    from polstd.catalog.published_comparison import spectrum_sensitivity
 
     library = FilterLibrary()
     kurucz = DesignFactory(library, KuruczGrid(shared_file("spectra/kurucz91_logg45")))
@@ -86,7 +86,7 @@ def test_blackbody_and_kurucz_predictions_agree_to_half_a_percent():
 def test_v_only_band4_predictions_cover_the_all_band_ones():
     """Issue 10's coverage bar on Whittet (1992): the V-only Band 4 prediction (λmax and K from the prior)
     within 2σ of the all-band one for ≥ 80 % of the stars, within 3σ for ≥ 90 % (bench/report_coverage.py)."""
-    from polstd.polarimetry.published_comparison import band4_coverage, coverage_fractions
+    from polstd.catalog.published_comparison import band4_coverage, coverage_fractions
     from polstd.polarimetry.serkowski import ADOPTED_PRIOR, DIFFUSE_ISM_PRIOR
 
     stars = read_whittet1992(shared_file("literature/whittet1992.csv"))

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from polstd.catalog.measurement_files import _columnar_rows, _row, _RowByRow, parse_rows
 from polstd.errors import InputError
-from polstd.io.measurement_files import _columnar_rows, _row, _RowByRow, parse_rows
 from polstd.io.text_tables import RowBlock, TableRow
 from polstd.polarimetry.passbands import FilterLibrary
 
