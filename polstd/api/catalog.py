@@ -136,18 +136,141 @@ class Catalog:
         n: int = 100_000,
         seed: int | None = None,
         *,
+        target_p_pct: float | str | tuple[float, ...] | None = None,
+        target_pa_deg: float | str | tuple[float, ...] | None = None,
+        flat_pct: float | None = None,
+        cti_pct: float | None = None,
+        noise_target_pct: float | None = None,
+        noise_cal_pct: float | tuple[float, float, float] | None = None,
+        snr_cal: float | None = None,
+        snr_target: float | None = None,
+        exposure_s: float | tuple[float, float, float] | None = None,
+        dither: bool | None = None,
+        f_enc: float | None = None,
+        nominal_roll_deg: float | None = None,
+        roll_offsets_deg: tuple[float, ...] | None = None,
+        mueller: str | None = None,
+        weak_as_measured: bool | None = None,
+        weak_draw: str | None = None,
+        detector_response: str | None = None,
+        target_detector_per_roll: bool | None = None,
+        member_dates: tuple[str, ...] | None = None,
+        member_rolls_deg: tuple[tuple[float, ...], ...] | None = None,
+        axis_offset_deg: float | None = None,
+        values: str | None = None,
+        sign: str | None = None,
+        reconstruction: str | None = None,
+        plan: str | None = None,
+        geometry: str | None = None,
         progress=None,
         executor=None,
-        **options,
     ) -> BudgetResult:
         """The LPF error budget of a calibrator set: the same numbers as ``polstd budget SET --band B -n N
-        --seed S``.  ``options`` are the names of the budget JSON's ``config`` (``target_p_pct``,
-        ``target_pa_deg``, ``flat_pct``, ``cti_pct``, ``noise_cal_pct``, ``dither``, ``values`` ...).
-        ``executor``: a :class:`polstd.execution.DaskExecutor` to run the chunks on a cluster (the same
-        numbers)."""
+        --seed S``. None means the command's default; the names are those of the budget JSON's ``config``.
+
+        Parameters
+        ----------
+        set_name, band
+            The set and the CGI band.
+        n, seed
+            Realizations per run and the seed [2026].
+        target_p_pct
+            target LPF(s), % [20].
+        target_pa_deg
+            target PA(s), deg, or ``all`` (12 over 0-165°) [30].
+        flat_pct
+            flat-field error per channel, % [0.5].
+        cti_pct
+            CTI error per channel, % [1.0].
+        noise_target_pct
+            the target's noise per channel, % [1.0].
+        noise_cal_pct
+            the calibrators' noise per channel, %: one or one each [the set's, 0.33].
+        snr_cal
+            the calibrators' total-flux SNR instead of ``noise_cal_pct``.
+        snr_target
+            the target's total-flux SNR instead of ``noise_target_pct``.
+        exposure_s
+            the calibrators' noise from the exposure model: seconds of frames per prism and roll, one or one each.
+        dither
+            3×3 dithered observations [the set's].
+        f_enc
+            the aperture's enclosed fraction [the Airy PSF's].
+        nominal_roll_deg
+            the nominal roll, deg [chosen].
+        roll_offsets_deg
+            the offsets about the nominal roll, deg [±15].
+        mueller
+            ``model`` | ``identity`` | a JSON file [model].
+        weak_as_measured
+            use the weak star's measured polarization in X [False].
+        weak_draw
+            ``qu`` | ``paper``: how the weak star's errors are drawn [qu].
+        detector_response
+            ``shared`` | ``per-visit`` | ``window:DAYS`` [shared].
+        target_detector_per_roll
+            the target's detector response drawn at each roll [True].
+        member_dates
+            each member on this date (YYYY-MM-DD, one or three).
+        member_rolls_deg
+            the rolls of each calibrator and then the target.
+        axis_offset_deg
+            the CGI axis offset, deg [0].
+        values
+            ``published`` | ``current`` | ``fit:ID`` | ``fit:ID1,ID2,ID3`` [the set's].
+        sign
+            ``minus`` | ``plus``: the roll's sign in θ' = θ ∓ PA_APER [minus].
+        reconstruction
+            ``full`` | ``corgidrp`` [full].
+        plan
+            a saved plan's member rolls (a name, or ``latest``).
+        geometry
+            ``auto`` | ``common`` | ``member`` [auto].
+        progress
+            A callback of the realizations done.
+        executor
+            A :class:`polstd.execution.DaskExecutor` to run the chunks on a cluster (the same numbers).
+
+        Returns
+        -------
+        BudgetResult
+            ``to_dict()`` is ``polstd budget --json``.
+        """
         from polstd.budget.configuration import DEFAULT_SEED, BudgetRequest
         from polstd.services.budget_runs import execute_budget, prepare_budget
 
+        options: dict[str, Any] = {
+            name: value
+            for name, value in (
+                ("target_p_pct", target_p_pct),
+                ("target_pa_deg", target_pa_deg),
+                ("flat_pct", flat_pct),
+                ("cti_pct", cti_pct),
+                ("noise_target_pct", noise_target_pct),
+                ("noise_cal_pct", noise_cal_pct),
+                ("snr_cal", snr_cal),
+                ("snr_target", snr_target),
+                ("exposure_s", exposure_s),
+                ("dither", dither),
+                ("f_enc", f_enc),
+                ("nominal_roll_deg", nominal_roll_deg),
+                ("roll_offsets_deg", roll_offsets_deg),
+                ("mueller", mueller),
+                ("weak_as_measured", weak_as_measured),
+                ("weak_draw", weak_draw),
+                ("detector_response", detector_response),
+                ("target_detector_per_roll", target_detector_per_roll),
+                ("member_dates", member_dates),
+                ("member_rolls_deg", member_rolls_deg),
+                ("axis_offset_deg", axis_offset_deg),
+                ("values", values),
+                ("sign", sign),
+                ("reconstruction", reconstruction),
+                ("plan", plan),
+                ("geometry", geometry),
+            )
+            if value is not None
+        }
         request = BudgetRequest(
             set_name=set_name,
             band=band,
@@ -158,14 +281,97 @@ class Catalog:
         prepared = prepare_budget(self._uow(), request)
         return BudgetResult(execute_budget(prepared, progress=progress, executor=executor))
 
-    def plan(self, set_name: str, band: int = 1, *, executor=None, **options):
-        """The budget-optimal dates and rolls of a set's members: the same plan as ``polstd plan SET --band
-        B`` (``options`` are the fields of :class:`polstd.services.plans.PlanRequest`: ``objective``,
-        ``sign``, ``realizations``, ``screen_realizations``, ``seed``, ``start``, ``end`` ...).  Returns a
-        :class:`polstd.budget.planning.SetPlan` (``to_dict()`` is the JSON of ``polstd plan --json``)."""
+    def plan(
+        self,
+        set_name: str,
+        band: int = 1,
+        *,
+        start: str | None = None,
+        end: str | None = None,
+        objective: str | None = None,
+        sign: str | None = None,
+        realizations: int | None = None,
+        screen_realizations: int | None = None,
+        seed: int | None = None,
+        target_p_pct: float | str | tuple[float, ...] | None = None,
+        target_pa_deg: float | str | tuple[float, ...] | None = None,
+        axis_offset_deg: float | None = None,
+        values: str | None = None,
+        mueller: str | None = None,
+        reconstruction: str | None = None,
+        detector_response: str | None = None,
+        goal_pp: float | None = None,
+        time_budget_h: float | None = None,
+        visit_overhead_s: float | None = None,
+        roll_change_s: float | None = None,
+        throughput_scale: float | None = None,
+        executor=None,
+    ):
+        """The budget-optimal dates and rolls of a set's members, and with a goal the plan in observing time: the
+        same plan as ``polstd plan SET --band B``. None means the command's default.
+
+        Parameters
+        ----------
+        set_name, band
+            The set and the CGI band.
+        start, end
+            The period searched (YYYY-MM-DD; the CGI's first year by default).
+        objective
+            ``mean`` | ``worst`` | ``pa=DEG`` over the target PAs [mean].
+        sign
+            ``robust`` | ``minus`` | ``plus`` [the catalog's convention].
+        realizations, screen_realizations, seed
+            The confirmation's N per run [20,000], the screening's [2,000], the seed [2026].
+        target_p_pct, target_pa_deg
+            The targets [20 %, all 12 PAs].
+        axis_offset_deg
+            The CGI axis offset [the catalog's convention].
+        values, mueller, reconstruction
+            As for :meth:`budget`.
+        detector_response
+            ``shared`` | ``per-visit`` | ``window:DAYS`` [shared].
+        goal_pp, time_budget_h
+            The plan in time: the least time to this budget, or the lowest budget within these hours.
+        visit_overhead_s, roll_change_s
+            Per visit and per roll change (placeholders: 1800 s, 600 s).
+        throughput_scale
+            Multiplies cgi-eetc's throughput [1].
+        executor
+            A :class:`polstd.execution.DaskExecutor` for the Monte Carlo's chunks.
+
+        Returns
+        -------
+        polstd.budget.planning.SetPlan
+            ``to_dict()`` is the JSON of ``polstd plan --json``.
+        """
         from polstd.services.plans import PlanRequest, plan_set
 
-        return plan_set(self._uow(), PlanRequest(set_name=set_name, band=band, **options), executor=executor)
+        given: dict[str, Any] = {
+            name: value
+            for name, value in (
+                ("start", start),
+                ("end", end),
+                ("objective", objective),
+                ("sign", sign),
+                ("realizations", realizations),
+                ("screen_realizations", screen_realizations),
+                ("seed", seed),
+                ("target_p_pct", target_p_pct),
+                ("target_pa_deg", target_pa_deg),
+                ("axis_offset_deg", axis_offset_deg),
+                ("values", values),
+                ("mueller", mueller),
+                ("reconstruction", reconstruction),
+                ("detector_response", detector_response),
+                ("goal_pp", goal_pp),
+                ("time_budget_h", time_budget_h),
+                ("visit_overhead_s", visit_overhead_s),
+                ("roll_change_s", roll_change_s),
+                ("throughput_scale", throughput_scale),
+            )
+            if value is not None
+        }
+        return plan_set(self._uow(), PlanRequest(set_name=set_name, band=band, **given), executor=executor)
 
     def followup(
         self,
