@@ -205,39 +205,27 @@ def enclosed_flux(request: BudgetRequest, dither: bool) -> tuple[float, str]:
     return f_enc, source
 
 
-def parse_noise_cal(text: str | None) -> float | tuple[float, float, float] | None:
-    """``--noise-cal``: one percentage for the three calibrators, or three (``a,b,c``, weak first)."""
-    if text is None:
-        return None
-    parts = [p.strip() for p in str(text).split(",")]
-    try:
-        values = tuple(float(p) for p in parts)
-    except ValueError:
-        raise InputError(
-            f"expected a percentage or three (a,b,c), got {text!r}", field="noise_cal_pct"
-        ) from None
-    if len(values) == 1:
-        return values[0]
-    if len(values) != 3:
-        raise InputError(
-            f"give one value or three (weak star first), got {len(values)}", field="noise_cal_pct"
-        )
-    return values[0], values[1], values[2]
-
-
-def parse_exposures(text: str | None) -> float | tuple[float, float, float] | None:
-    """``--exposure-s``: seconds for the three calibrators, or three (``a,b,c``, weak first)."""
+def _one_or_three(text: str | None, field: str, what: str) -> float | tuple[float, float, float] | None:
+    """One number for the three calibrators, or three (``a,b,c``, weak star first); None for None."""
     if text is None:
         return None
     try:
         values = tuple(float(p) for p in str(text).split(","))
     except ValueError:
-        raise InputError(f"expected seconds or three (a,b,c), got {text!r}", field="exposure_s") from None
+        raise InputError(f"expected {what} or three (a,b,c), got {text!r}", field=field) from None
     if len(values) not in (1, 3):
-        raise InputError(
-            f"give one exposure or three (weak star first), got {len(values)}", field="exposure_s"
-        )
+        raise InputError(f"give one value or three (weak star first), got {len(values)}", field=field)
     return values[0] if len(values) == 1 else (values[0], values[1], values[2])
+
+
+def parse_noise_cal(text: str | None) -> float | tuple[float, float, float] | None:
+    """``--noise-cal``: one percentage for the three calibrators, or three (``a,b,c``, weak first)."""
+    return _one_or_three(text, "noise_cal_pct", "a percentage")
+
+
+def parse_exposures(text: str | None) -> float | tuple[float, float, float] | None:
+    """``--exposure-s``: seconds for the three calibrators, or three (``a,b,c``, weak first)."""
+    return _one_or_three(text, "exposure_s", "seconds")
 
 
 def _member_noise(values: tuple[float, ...], snr: float | None) -> tuple[float, float, float]:
