@@ -8,8 +8,8 @@ import typer
 from rich.table import Table
 from rich.text import Text
 
+from polstd.formatting import KIND_NOTE
 from polstd.json_text import strict_json
-from polstd.polarimetry.fit_inputs import KIND_NOTE
 from polstd_cli.resolve import ResolveOption, finish_ingest
 from polstd_cli.support import (
     PolstdGroup,

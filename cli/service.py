@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from typing import Annotated
 
 import typer
 
-from polstd.budget.triplets import DEFAULT_MAX_TRIPLETS
 from polstd.execution import DEFAULT_JOB_NICENESS, DEFAULT_REQUEST_THREADS, MAX_NICENESS
 from polstd.json_text import strict_json
 from polstd_cli.support import PolstdGroup, catalog_uow, state, stdout_console
@@ -66,8 +66,9 @@ def serve_command(
     max_target_points: Annotated[int, typer.Option(help="most target points (LPFs × PAs) of a job")] = 36,
     max_queued_jobs: Annotated[int, typer.Option(help="most jobs one user may have queued or running")] = 5,
     max_triplets: Annotated[
-        int, typer.Option(help="largest candidate pool (triplets) of a suggestion job")
-    ] = DEFAULT_MAX_TRIPLETS,
+        int | None,
+        typer.Option(help="largest candidate pool (triplets) of a suggestion job [20,000,000]"),
+    ] = None,
 ) -> None:
     """Serve the catalog: web pages, the HTTP API (/api/v1, schema at /api/openapi.json), accounts and jobs."""
     import logging
@@ -90,8 +91,9 @@ def serve_command(
         max_realizations=max_realizations,
         max_target_points=max_target_points,
         max_queued_jobs=max_queued_jobs,
-        max_triplets=max_triplets,
     )
+    if max_triplets is not None:  # else the settings' default
+        settings = dataclasses.replace(settings, max_triplets=max_triplets)
     from polstd.web.processes import check_port_free
 
     check_port_free(host, port)  # before saying it serves (and before the job thread starts)

@@ -18,30 +18,6 @@ MODEL_STATUSES = ("ok", "lambda_max_prior", "lambda_max_fixed")
 #: The measurements fits use: single values and the combination of a night's sets (not the sets themselves).
 FIT_KINDS = ("single", "combined")
 
-#: How a star's measurement listings name each kind of row (a HONIR night stores its sets and their combined
-#: value: only the combined value enters the fit, so the listing says which row is which).
-KIND_LABELS = {"single": "single", "combined": "combined", "set": "set {n}"}
-#: The listings' note on the kinds.
-KIND_NOTE = "a HONIR night's sets are combined per band: the fit uses the combined and single rows"
-
-
-def kind_label(kind: str, set_number: int | None) -> str:
-    """The kind of a measurement row as the listings show it (``set 2``, ``combined``, ``single``).
-
-    Parameters
-    ----------
-    kind
-        The row's kind (``single``, ``set``, ``combined``).
-    set_number
-        The HONIR set number of a ``set`` row.
-
-    Returns
-    -------
-    str
-        The label.
-    """
-    return KIND_LABELS.get(kind, kind).format(n=set_number if set_number is not None else "?")
-
 
 @dataclass(frozen=True)
 class FitSettings:

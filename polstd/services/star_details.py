@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from polstd.formatting import kind_label
 from polstd.polarimetry.band_designs import DesignFactory
-from polstd.polarimetry.fit_inputs import kind_label
 from polstd.polarimetry.serkowski import band_average_serkowski, k_of_lambda
 from polstd.polarimetry.spectra import estimate_teff
 from polstd.polarimetry.star_fits import FitMeasurement, make_design_factory
