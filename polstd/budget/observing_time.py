@@ -177,13 +177,10 @@ class TimeAllocation:
     marks: dict[str, float | None] = field(default_factory=dict)
 
     def noise_pct(self, point: CurvePoint | None = None) -> tuple[float, float, float]:
-        steps = (point or self.chosen).steps
-        return tuple(self._option(k, s).noise_pct for k, s in enumerate(steps))  # type: ignore[return-value]
+        return steps_noise(self.options, (point or self.chosen).steps)
 
-    def _option(self, member: int, step: int) -> VisitOption:
-        option = self.options[member][step]
-        assert option is not None  # the path only visits reachable steps
-        return option
+    def option(self, member: int, step: int) -> VisitOption:
+        return reachable_option(self.options, member, step)
 
 
 def _start(options: list[list[VisitOption | None]], names: Sequence[str]) -> tuple[int, int, int]:
@@ -200,14 +197,22 @@ def _start(options: list[list[VisitOption | None]], names: Sequence[str]) -> tup
     return tuple(steps)  # type: ignore[return-value]
 
 
-def _reachable(options: list[list[VisitOption | None]], member: int, step: int) -> VisitOption:
+def reachable_option(options: list[list[VisitOption | None]], member: int, step: int) -> VisitOption:
+    """A member's visit at a step the path reached (never None there)."""
     option = options[member][step]
     assert option is not None  # the path only visits reachable steps
     return option
 
 
-def _total(options, steps) -> float:
-    return float(sum(_reachable(options, k, s).cost_s for k, s in enumerate(steps)))
+def steps_noise(options: list[list[VisitOption | None]], steps) -> tuple[float, float, float]:
+    """The three members' noise (%) at their steps."""
+    a, b, c = (reachable_option(options, k, s).noise_pct for k, s in enumerate(steps))
+    return a, b, c
+
+
+def steps_total_s(options: list[list[VisitOption | None]], steps) -> float:
+    """The three members' visits' cost (s) at their steps."""
+    return float(sum(reachable_option(options, k, s).cost_s for k, s in enumerate(steps)))
 
 
 def greedy_path(
@@ -234,8 +239,7 @@ def greedy_path(
     steps = _start(options, names)
 
     def point(s: tuple[int, int, int]) -> CurvePoint:
-        a, b, c = (_reachable(options, k, i).noise_pct for k, i in enumerate(s))
-        return CurvePoint(s, _total(options, s), budget_pp((a, b, c)))
+        return CurvePoint(s, steps_total_s(options, s), budget_pp(steps_noise(options, s)))
 
     path = [point(steps)]
     while True:
@@ -309,7 +313,7 @@ def visits_dict(allocation: TimeAllocation, names: Sequence[str], dates: Sequenc
     """The JSON rows of the chosen point's visits: one per member and roll."""
     rows = []
     for k, step in enumerate(allocation.chosen.steps):
-        option = allocation._option(k, step)
+        option = allocation.option(k, step)
         result = option.result
         for roll in rolls[k]:
             for prism in result.prisms:

@@ -26,6 +26,8 @@ from polstd.budget.observing_time import (
     choose_point,
     curve_marks,
     greedy_path,
+    steps_noise,
+    steps_total_s,
     visit_options,
     visits_dict,
 )
@@ -112,11 +114,11 @@ def plan_in_time(
     if not goal.given:  # the plan as confirmed, its own noise priced
         steps = _own_noise_steps(options, stars, request, overheads, plan)
         own = plan.after.value(max(plan.signs, key=plan.after.value))
-        chosen = CurvePoint(steps, _total(options, steps), own)
+        chosen = CurvePoint(steps, steps_total_s(options, steps), own)
         allocation = TimeAllocation(options, curve, chosen, own, goal, True, marks)
         return replace(plan, time=time_dict(plan, allocation, overheads, request))
     chosen, confirmed, met = choose_point(
-        curve, goal, lambda p: _budget(plan, _noise(options, p), full, executor)
+        curve, goal, lambda p: _budget(plan, steps_noise(options, p.steps), full, executor)
     )
     allocation = TimeAllocation(options, curve, chosen, confirmed, goal, met, marks)
     inputs = replace(plan.after.inputs, noise_cal_pct=allocation.noise_pct())
@@ -133,15 +135,6 @@ def plan_in_time(
     return replace(timed, time=time_dict(timed, allocation, overheads, request))
 
 
-def _noise(options, point: CurvePoint) -> tuple[float, float, float]:
-    a, b, c = (options[k][s].noise_pct for k, s in enumerate(point.steps))
-    return a, b, c
-
-
-def _total(options, steps) -> float:
-    return float(sum(options[k][s].cost_s for k, s in enumerate(steps)))
-
-
 def time_dict(
     plan: SetPlan, allocation: TimeAllocation, overheads: Overheads, request: ExposureRequest
 ) -> dict[str, Any]:
@@ -150,6 +143,7 @@ def time_dict(
     dates = [plan.calendars[k].dates[plan.choice[k][0]].isoformat() for k in range(3)]
     rolls = geometry(plan.calendars, plan.choice)
     chosen = allocation.chosen
+    chosen_options = [allocation.option(k, s) for k, s in enumerate(chosen.steps)]
     goal = allocation.goal
     return {
         "noise_source": "exposure model (polstd etc): each member's per-channel noise at its chosen exposure",
@@ -163,13 +157,8 @@ def time_dict(
         "floor_pp": max(plan.after.floor_pp[s] for s in plan.signs),
         "limit_pp": allocation.curve[-1].budget_pp,
         "members": [
-            {
-                "star": names[k],
-                "noise_pct": allocation.options[k][s].noise_pct,  # type: ignore[union-attr]
-                "nd": allocation.options[k][s].result.nd,  # type: ignore[union-attr]
-                "visit_s": allocation.options[k][s].cost_s,  # type: ignore[union-attr]
-            }
-            for k, s in enumerate(chosen.steps)
+            {"star": name, "noise_pct": o.noise_pct, "nd": o.result.nd, "visit_s": o.cost_s}
+            for name, o in zip(names, chosen_options, strict=True)
         ],
         "visits": visits_dict(allocation, names, dates, rolls),
         "overheads": {
