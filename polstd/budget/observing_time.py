@@ -20,8 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from polstd.errors import InputError
-from polstd.exposure.calculator import ExposureRequest, ExposureResult, StarBrightness, exposure
-from polstd.exposure.instrument import ND_FILTERS
+from polstd.exposure.calculator import ExposureRequest, ExposureResult, StarBrightness, visits_over_nd_filters
 
 #: The per-channel noise steps (%) a plan chooses from, loosest first: 1 % to 0.01 % in steps of 0.1 dex.
 NOISE_LADDER_PCT = tuple(float(x) for x in np.geomspace(1.0, 0.01, 21))
@@ -105,16 +104,8 @@ def cheapest_visit(star: StarBrightness, request: ExposureRequest) -> ExposureRe
     ExposureResult or None
         The cheapest visit.
     """
-    options = [None] if request.scenario == "fpm" else list(ND_FILTERS)
-    best: ExposureResult | None = None
-    for nd in options:
-        try:
-            result = exposure(star, replace(request, nd=nd))
-        except InputError:
-            continue  # saturated, or beyond one activity's frames: not an option at this noise
-        if best is None or result.visit_wall_s < best.visit_wall_s:
-            best = result
-    return best
+    visits, _ = visits_over_nd_filters(star, request)  # a refused filter is not an option at this noise
+    return min(visits, key=lambda v: v.visit_wall_s) if visits else None
 
 
 def visit_options(

@@ -12,7 +12,7 @@ flux; the photometric aperture has radius 2 λ/D at the band's centre on EXCAM's
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -25,7 +25,6 @@ from polstd.exposure.detector import (
     settings_for_noise,
 )
 from polstd.exposure.instrument import (
-    BAND_MASKS,
     ND_FILTERS,
     PIXEL_SCALE_MAS,
     PIXEL_SCALE_SOURCE,
@@ -340,8 +339,6 @@ def _refusal(
 def _saturates(
     star: StarBrightness, request: ExposureRequest, scenario: str, nd: str | None, instrument
 ) -> bool:
-    from dataclasses import replace
-
     probe = replace(request, scenario=scenario, nd=nd, noise_pct=100.0, exposure_s=None, frames=None)
     flux = channel_flux(star, probe, nd, PRISMS[0], instrument)
     return settings_for_noise(flux, instrument.excam, 1.0, dithered=False).failure == "saturated"
@@ -400,6 +397,35 @@ def exposure(
     return ExposureResult(star, request, nd, tuple(prisms), _sources(request, nd, instrument))
 
 
+def visits_over_nd_filters(
+    star: StarBrightness, request: ExposureRequest, instrument: CgiInstrument | None = None
+) -> tuple[list[ExposureResult], list[InputError]]:
+    """The request's visit with each ND filter of its scenario (the one configuration in ``fpm``), and the
+    refusals of those that cannot meet it (saturated, or beyond one activity's frames).
+
+    Parameters
+    ----------
+    star
+        V and the spectrum.
+    request
+        The configuration and its goal (its ``nd`` is replaced by each filter in the ``nd`` scenario).
+    instrument
+        The carried curves (default: polstd's data file).
+
+    Returns
+    -------
+    tuple
+        The visits, and the refusals.
+    """
+    results, refusals = [], []
+    for nd in [None] if request.scenario == "fpm" else list(ND_FILTERS):
+        try:
+            results.append(exposure(star, replace(request, nd=nd), instrument))
+        except InputError as error:
+            refusals.append(error)
+    return results, refusals
+
+
 def noise_goal_from_snr(snr: float, enclosed_fraction: float) -> float:
     """The per-channel noise (%) of a total-flux photon SNR, as ``polstd budget --snr-cal`` converts it.
 
@@ -421,11 +447,11 @@ def noise_goal_from_snr(snr: float, enclosed_fraction: float) -> float:
 
 
 __all__ = [
-    "BAND_MASKS",
     "ExposureRequest",
     "ExposureResult",
     "StarBrightness",
     "exposure",
     "noise_goal_from_snr",
     "v_from_gaia",
+    "visits_over_nd_filters",
 ]

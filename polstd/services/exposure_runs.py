@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from polstd.budget.configuration import DEFAULT_NOISE_CAL_PCT, BudgetRequest, enclosed_flux
 from polstd.budget.observing_time import cheapest_visit
@@ -16,8 +16,8 @@ from polstd.exposure.calculator import (
     exposure,
     noise_goal_from_snr,
     v_from_gaia,
+    visits_over_nd_filters,
 )
-from polstd.exposure.instrument import ND_FILTERS
 from polstd.polarimetry.passbands import cgi_band
 from polstd.polarimetry.spectra import KuruczGrid, estimate_teff, stellar_spectrum
 
@@ -170,16 +170,10 @@ def run_exposure(star: StarBrightness, command: VisitCommand) -> ExposureResult:
 
 def _least_noise(star: StarBrightness, request: ExposureRequest) -> ExposureResult:
     """The exposure's least-noise ND filter in the ``nd`` scenario (the only configuration in ``fpm``)."""
-    options = [None] if request.scenario == "fpm" else list(ND_FILTERS)
-    results, errors = [], []
-    for nd in options:
-        try:
-            results.append(exposure(star, replace(request, nd=nd)))
-        except InputError as error:
-            errors.append(error)
-    if not results:
-        raise errors[0]
-    return min(results, key=lambda r: r.noise_pct)
+    visits, refusals = visits_over_nd_filters(star, request)
+    if not visits:
+        raise refusals[0]
+    return min(visits, key=lambda v: v.noise_pct)
 
 
 def member_exposures(values: float | tuple[float, ...]) -> tuple[float, float, float]:
