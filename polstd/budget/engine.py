@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from polstd.budget.inputs import BudgetInputs, Calibrator, validate_realizations
+from polstd.budget.inputs import BudgetInputs, Calibrator, first_of_group, validate_realizations
 from polstd.budget.statistics import Diagnostics, ErrorStatistics, diagnose, heavy_tail_warnings
 from polstd.budget.targets import GridSummary, TargetGrid
 from polstd.execution import Executor, LocalExecutor
@@ -213,8 +213,8 @@ def _calibrator_detector(
         shared = _detector(inputs, switches, (n_rolls, 4, n), rng)
         return None if shared is None else np.broadcast_to(shared, (3, n_rolls, 4, n))
     per_visit = _detector(inputs, switches, (3, n_rolls, 4, n), rng)
-    first_of_group = [groups.index(g) for g in groups]
-    return per_visit if per_visit is None or first_of_group == [0, 1, 2] else per_visit[first_of_group]
+    first = first_of_group(groups)
+    return per_visit if per_visit is None or first == [0, 1, 2] else per_visit[first]
 
 
 def _target_detector(

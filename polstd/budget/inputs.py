@@ -203,6 +203,11 @@ def parse_detector_response(text: str) -> tuple[str, float | None]:
     )
 
 
+def first_of_group(groups: tuple[int, int, int]) -> list[int]:
+    """For each calibrator, the first calibrator of its response group, whose per-visit draw it takes."""
+    return [groups.index(g) for g in groups]
+
+
 def window_groups(dates, window_days: float) -> tuple[int, int, int]:
     """The calibrators' response groups from their visit dates: a visit within ``window_days`` of another in
     the group joins it (single linkage along the dates); labels by first appearance.

@@ -42,7 +42,7 @@ from polstd.budget.engine import (
     simulate,
 )
 from polstd.budget.geometry import ROLL_SIGNS, signed_rolls, with_sign
-from polstd.budget.inputs import BudgetInputs, window_groups
+from polstd.budget.inputs import BudgetInputs, first_of_group, window_groups
 from polstd.budget.plan_objective import TARGET_ROLLS_DEG, PlanObjective
 from polstd.budget.plan_starts import analytic_starts
 from polstd.budget.report import grid_summary_dict, grid_terms_summary
@@ -104,7 +104,7 @@ class Screen:
         ``groups`` (a window's), the calibrators of a group share their first member's detector response."""
         draws = self.draws
         if groups is not None and draws.f_cal is not None:
-            draws = replace(draws, f_cal=draws.f_cal[[groups.index(g) for g in groups]])
+            draws = replace(draws, f_cal=draws.f_cal[first_of_group(groups)])
         out = {}
         for sign in self.signs:
             inputs = self.inputs.with_member_rolls(signed_rolls(member_rolls, sign))
