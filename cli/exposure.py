@@ -107,7 +107,7 @@ def _print(data: dict) -> None:
         table.add_row(
             p["prism"],
             f"{p['rate_e_per_s_per_channel']:.4g}",
-            f"{p['rate_e_per_s_per_channel'] * data['peak_e_per_pixel_per_s'] / data['rate_e_per_s_per_channel']:.4g}",
+            f"{p['peak_e_per_pixel_per_s']:.4g}",
             f"{p['frame_time_s']:.3g}",
             str(p["frames"]),
             f"{p['em_gain']:.3g}",

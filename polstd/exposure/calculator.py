@@ -271,6 +271,7 @@ class ExposureResult:
                 {
                     "prism": p.prism,
                     "rate_e_per_s_per_channel": p.flux.rate_e_per_s,
+                    "peak_e_per_pixel_per_s": p.flux.peak_e_per_pixel_per_s,
                     **{k: v for k, v in asdict(p.settings).items() if k != "noise_frac"},
                     "noise_pct": 100.0 * p.settings.noise_frac,
                 }
